@@ -1,0 +1,194 @@
+"""``plan``: from a start to a goal configuration through a PSE scene, checked end to end.
+
+The call checks its input, drops obstacles that cannot matter, runs the compiled field loop
+(``app.core.loop``), finishes exactly on the goal when the remaining straight move is certified
+free, and validates the path with coal (``app.core.validate``) before calling it reached.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from app.core.errors import GoalInCollisionError, StartInCollisionError
+from app.core.geometry import chain_arrays
+from app.core.loop import (
+    NOT_REACHED,
+    R_ITERATION_LIMIT,
+    R_LOCAL_MINIMUM,
+    R_TIME_BUDGET,
+    REACHED,
+    _TRACE_FIXED,
+    certify_segment,
+    run,
+)
+from app.core.result import PlanMetrics, PlanResult, Reason, Status
+from app.core.robot import RobotModel
+from app.core.scene import Scene
+from app.core.settings import Method, PlannerSettings
+from app.core.validate import CollisionChecker, validate_path
+
+_REASONS = {
+    R_LOCAL_MINIMUM: Reason.LOCAL_MINIMUM,
+    R_ITERATION_LIMIT: Reason.ITERATION_LIMIT,
+    R_TIME_BUDGET: Reason.TIME_BUDGET,
+}
+
+_SKIN = 0.05
+
+
+def relevant_obstacles(robot: RobotModel, scene: Scene, influence: float) -> np.ndarray:
+    """Mask of obstacles the arm could come within ``influence`` (m) of in any configuration.
+
+    Every robot point lies within ``robot.max_reach`` of the first joint's origin, whatever the
+    joints do; an obstacle farther than that plus the influence can never exert a force or be
+    touched, so it costs nothing from here on.
+    """
+    if len(scene) == 0:
+        return np.zeros(0, dtype=bool)
+    centre = robot.chain.placement[0][:3, 3]
+    a, b, r = scene.capsules[:, 0:3], scene.capsules[:, 3:6], scene.capsules[:, 6]
+    ab = b - a
+    denom = np.einsum("ij,ij->i", ab, ab)
+    t = np.where(denom > 0, np.einsum("ij,ij->i", centre - a, ab) / np.where(denom > 0, denom, 1), 0)
+    t = np.clip(t, 0.0, 1.0)
+    dist = np.linalg.norm(a + t[:, None] * ab - centre, axis=1) - r
+    return dist <= robot.max_reach + influence + _SKIN
+
+
+def _probes(seed: int, count: int, n: int) -> np.ndarray:
+    """Escape probe directions from a private generator (reproducible from the seed)."""
+    rng = np.random.default_rng(seed)
+    return rng.standard_normal((max(count, 1), n))
+
+
+def plan(
+    robot: RobotModel,
+    scene: Scene,
+    start,
+    goal,
+    settings: PlannerSettings | None = None,
+    *,
+    trace: bool = False,
+    clamp_tol: float = 1e-6,
+    simplify_tolerance: float = 0.005,
+) -> PlanResult:
+    """Plan a collision-free joint path from ``start`` to ``goal`` (radians).
+
+    Raises a ``PlannerInputError`` subclass for bad input (wrong length, non-finite, outside
+    the joint limits by more than ``clamp_tol`` rad, start or goal in collision). Otherwise
+    returns a ``PlanResult``: ``reached`` with validated waypoints, or ``not_reached`` with the
+    reason. ``trace=True`` evaluates every obstacle at every iteration so the per-link
+    clearance curves are exact (slower; for plots). ``simplify_tolerance`` (rad) is how far the
+    returned waypoints may deviate from the field's iterates.
+    """
+    t0 = time.perf_counter()
+    settings = settings or PlannerSettings()
+    q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
+    q_goal = robot.check_configuration(goal, "goal", clamp_tol=clamp_tol)
+    mask = relevant_obstacles(robot, scene, settings.influence)
+    active = Scene(np.ascontiguousarray(scene.capsules[mask]), 0)
+
+    checker = CollisionChecker(robot, active)
+    c_start = checker.clearance(q_start)
+    if c_start <= 0.0:
+        raise StartInCollisionError(
+            f"the start configuration touches an obstacle (clearance {c_start * 1000:.1f} mm)",
+            field="start",
+        )
+    c_goal = checker.clearance(q_goal)
+    if c_goal <= 0.0:
+        raise GoalInCollisionError(
+            f"the goal configuration touches an obstacle (clearance {c_goal * 1000:.1f} mm)",
+            field="goal",
+        )
+
+    ch = robot.chain
+    lp = settings.loop
+    packed = settings.pack()
+    packed[-1] = max(settings.time_budget_s - (time.perf_counter() - t0), 1e-3)
+    n_buf = lp.max_iterations + 2
+    path = np.empty((n_buf, robot.nq))
+    tr = np.full((n_buf, _TRACE_FIXED + len(ch.cap_radius)), np.nan)
+    clear = np.empty(n_buf)
+    escape_count = lp.max_escapes if lp.escape else 0
+    status, reason, n_path, iterations, escapes, field_error = run(
+        chain_arrays(ch), ch.cap_radius, ch.reach, ch.point_joint, ch.point_local,
+        robot.lower, robot.upper, active.capsules, q_start, q_goal, packed,
+        _probes(lp.seed, escape_count, robot.nq), trace, path, tr, clear,
+    )
+    t_loop = time.perf_counter()
+    field_end = path[n_path - 1].copy()
+    waypoints = path[:n_path]
+    exact = False
+    if status == REACHED and lp.exact_finish and not np.array_equal(field_end, q_goal):
+        exact = _certify(robot, active, field_end, q_goal)
+        if exact:
+            waypoints = np.vstack([waypoints, q_goal])
+    t_finish = time.perf_counter()
+
+    final_status, final_reason = Status.NOT_REACHED, _REASONS.get(reason)
+    report = None
+    if status == REACHED:
+        report = validate_path(robot, active, waypoints, tolerance=simplify_tolerance)
+        if report.valid:
+            final_status, final_reason = Status.REACHED, None
+        else:
+            final_reason = Reason.VALIDATION_FAILED
+    t_end = time.perf_counter()
+
+    out = report.waypoints if (report is not None and report.valid) else np.zeros((0, robot.nq))
+    end = out[-1] if len(out) else field_end
+    err = np.degrees(end - q_goal)
+    field_err = np.degrees(field_end - q_goal)
+    metrics = PlanMetrics(
+        iterations=int(iterations),
+        planning_time_ms=(t_end - t0) * 1e3,
+        loop_time_ms=(t_loop - t0) * 1e3,
+        validation_time_ms=(t_end - t_finish) * 1e3,
+        joint_error_deg=err.tolist(),
+        total_error_deg=float(np.linalg.norm(err)),
+        field_joint_error_deg=field_err.tolist(),
+        field_total_error_deg=float(np.linalg.norm(field_err)),
+        exact_finish=exact,
+        min_clearance_m=float(report.min_clearance) if report is not None else float(np.min(clear[:n_path])),
+        path_length_rad=float(np.linalg.norm(np.diff(out, axis=0), axis=1).sum()) if len(out) else 0.0,
+        lmt_escapes=int(escapes),
+        checked_configurations=(report.checked if report is not None else 0) + checker.evaluations,
+    )
+    traces = {
+        "iterates": path[:n_path].copy(),
+        "goal_error": tr[:n_path, 0].copy(),
+        "attraction": tr[:n_path, 1].copy(),
+        "repulsion": tr[:n_path, 2].copy(),
+        "link_clearance": tr[:n_path, _TRACE_FIXED:].copy(),
+    }
+    return PlanResult(
+        status=final_status,
+        reason=final_reason,
+        method="apf" if settings.method == Method.APF else "iapf",
+        start=q_start,
+        goal=q_goal,
+        waypoints=out,
+        metrics=metrics,
+        seed=lp.seed,
+        trace=traces,
+    )
+
+
+def _certify(robot: RobotModel, scene: Scene, qa: np.ndarray, qb: np.ndarray) -> bool:
+    """The kernel's own certification of the straight move qa -> qb (no margin, just free)."""
+    ch = robot.chain
+    n, k = robot.nq, len(ch.cap_radius)
+    return bool(
+        certify_segment(
+            chain_arrays(ch), ch.cap_radius, ch.reach, scene.capsules, qa, qb, 1e-9, 24,
+            np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((k, 3)), np.empty((k, 3)),
+            np.empty(3), np.empty(3), np.empty(3), np.zeros(n), np.empty(k),
+            np.empty(len(scene), dtype=np.int64),
+        )
+    )
+
+
+__all__ = ["plan", "relevant_obstacles", "NOT_REACHED"]

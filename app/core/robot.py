@@ -1,0 +1,264 @@
+"""The robot: a Pinocchio model loaded once from its URDF, and the arrays the kernels read.
+
+``RobotModel`` owns the Pinocchio ``Model`` and collision ``GeometryModel`` (never mutated
+after loading) and a ``Chain``: the same serial kinematics flattened into numpy arrays for the
+compiled planning loop. Nothing here hard-codes a link length: every number comes from the
+URDF (or, for the 2-D point robot of the paper's plane experiments, from ``point_robot_2d``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from app.core.errors import JointLimitError, NonFiniteError, ShapeError
+
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
+"""Where the shipped robot descriptions live; requests choose among these by name only."""
+
+REVOLUTE, PRISMATIC = 0, 1
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A serial chain as flat arrays (joint ``j`` is the child of joint ``j - 1``).
+
+    ``placement[j]`` (4x4) is joint j's fixed frame in its parent's frame (joint 0's in the
+    base); the joint then turns (or slides) by ``q[j]`` about (along) ``axis[j]`` in its own
+    frame. Capsules ``k`` are segments ``cap_a[k]``-``cap_b[k]`` (metres, in the frame of
+    joint ``cap_joint[k]``, -1 for the base) swept by a sphere of radius ``cap_radius[k]``.
+    ``point_joint``/``point_local`` are the points pulled by classic APF's attraction: every
+    joint frame origin and the tool point.
+    """
+
+    placement: np.ndarray  # (n, 4, 4)
+    joint_type: np.ndarray  # (n,) int64: REVOLUTE or PRISMATIC
+    axis: np.ndarray  # (n, 3) unit vectors
+    cap_joint: np.ndarray  # (k,) int64
+    cap_a: np.ndarray  # (k, 3)
+    cap_b: np.ndarray  # (k, 3)
+    cap_radius: np.ndarray  # (k,)
+    point_joint: np.ndarray  # (p,) int64
+    point_local: np.ndarray  # (p, 3)
+    reach: np.ndarray  # (n,) bound on |velocity| of any robot point per unit joint speed
+
+    @property
+    def nq(self) -> int:
+        return len(self.joint_type)
+
+
+def _motion_bound(chain_without_reach: dict) -> np.ndarray:
+    """For each joint, a bound on how fast any point of the bodies it moves can move.
+
+    For a revolute joint the speed of a point is its distance to the axis times the joint
+    speed; that distance is at most the path length along the chain from the joint's origin to
+    the point (each hop is a fixed length inside one rigid body) plus the capsule's radius. A
+    prismatic joint moves every point at the joint speed. Summing ``reach[j] * |dq_j|`` bounds
+    the displacement of every robot point along a straight joint-space segment.
+    """
+    placement = chain_without_reach["placement"]
+    joint_type = chain_without_reach["joint_type"]
+    n = len(joint_type)
+    hop = np.array([np.linalg.norm(placement[j][:3, 3]) for j in range(1, n)] + [0.0])
+    reach = np.zeros(n)
+    for j in range(n):
+        if joint_type[j] == PRISMATIC:
+            reach[j] = 1.0
+            continue
+        best = 0.0
+        for c, a, b, r in zip(
+            chain_without_reach["cap_joint"], chain_without_reach["cap_a"],
+            chain_without_reach["cap_b"], chain_without_reach["cap_radius"],
+        ):
+            if c < j:
+                continue
+            along = hop[j:c].sum()
+            best = max(best, along + max(np.linalg.norm(a), np.linalg.norm(b)) + r)
+        for c, p in zip(chain_without_reach["point_joint"], chain_without_reach["point_local"]):
+            if c >= j:
+                best = max(best, hop[j:c].sum() + np.linalg.norm(p))
+        reach[j] = best
+    return reach
+
+
+def _axis_of(joint: pin.JointModel) -> tuple[int, np.ndarray]:
+    short = joint.shortname()
+    table = {
+        "JointModelRX": (REVOLUTE, (1, 0, 0)), "JointModelRY": (REVOLUTE, (0, 1, 0)),
+        "JointModelRZ": (REVOLUTE, (0, 0, 1)), "JointModelPX": (PRISMATIC, (1, 0, 0)),
+        "JointModelPY": (PRISMATIC, (0, 1, 0)), "JointModelPZ": (PRISMATIC, (0, 0, 1)),
+    }
+    if short in table:
+        kind, ax = table[short]
+        return kind, np.array(ax, dtype=float)
+    if short == "JointModelRevoluteUnaligned":
+        return REVOLUTE, np.array(joint.axis, dtype=float)
+    if short == "JointModelPrismaticUnaligned":
+        return PRISMATIC, np.array(joint.axis, dtype=float)
+    raise ValueError(f"unsupported joint type {short}: only 1-dof revolute/prismatic chains")
+
+
+class RobotModel:
+    """A serial robot loaded from a URDF: Pinocchio model, collision geometry, kernel arrays.
+
+    Load it once per process (``load_robot`` caches); algorithms take it read-only and keep
+    their own workspaces (``pin.Data``), so it is safe to share.
+    """
+
+    def __init__(self, model: pin.Model, geom: pin.GeometryModel, tool_frame: str, name: str):
+        if model.nq != model.nv or model.njoints - 1 != model.nq:
+            raise ValueError("only chains of 1-dof joints are supported")
+        for j in range(2, model.njoints):
+            if model.parents[j] != j - 1:
+                raise ValueError("only serial chains are supported")
+        if not model.existFrame(tool_frame):
+            raise ValueError(f"no frame {tool_frame!r} in the model")
+        self.name = name
+        self.model = model
+        self.geom = geom
+        self.tool_frame_id = model.getFrameId(tool_frame)
+        self.lower = np.array(model.lowerPositionLimit, dtype=float)
+        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        self.velocity_limit = np.array(model.velocityLimit, dtype=float)
+        self.joint_names = [model.names[j] for j in range(1, model.njoints)]
+        self.chain = self._build_chain()
+        self.max_reach = self._max_reach()
+
+    @property
+    def nq(self) -> int:
+        """Number of joints."""
+        return self.model.nq
+
+    def _max_reach(self) -> float:
+        """Bound (m) on the distance of any robot point from joint 1's origin, any q."""
+        ch = self.chain
+        if (ch.joint_type != REVOLUTE).any():
+            return float("inf")
+        origin = ch.placement[0][:3, 3]
+        hop = np.array([np.linalg.norm(ch.placement[j][:3, 3]) for j in range(1, ch.nq)] + [0.0])
+        best = 0.0
+        for c, a, b, r in zip(ch.cap_joint, ch.cap_a, ch.cap_b, ch.cap_radius):
+            if c < 0:
+                far = max(np.linalg.norm(a - origin), np.linalg.norm(b - origin))
+            else:
+                far = hop[:c].sum() + max(np.linalg.norm(a), np.linalg.norm(b))
+            best = max(best, far + r)
+        return float(best)
+
+    def _build_chain(self) -> Chain:
+        m = self.model
+        n = m.nq
+        placement = np.stack([m.jointPlacements[j].homogeneous for j in range(1, n + 1)])
+        kinds, axes = zip(*(_axis_of(m.joints[j]) for j in range(1, n + 1)))
+        cap_joint, cap_a, cap_b, cap_r = [], [], [], []
+        for obj in self.geom.geometryObjects:
+            g = obj.geometry
+            M = obj.placement.homogeneous
+            if isinstance(g, coal.Capsule):
+                h, r = g.halfLength, g.radius
+            elif isinstance(g, coal.Sphere):
+                h, r = 0.0, g.radius
+            else:
+                raise ValueError(
+                    f"collision shape of {obj.name} is {type(g).__name__}: the planner models"
+                    " the arm with capsules (declare them under <collision_checking>)"
+                )
+            cap_joint.append(obj.parentJoint - 1)
+            cap_a.append(M[:3, :3] @ [0.0, 0.0, -h] + M[:3, 3])
+            cap_b.append(M[:3, :3] @ [0.0, 0.0, h] + M[:3, 3])
+            cap_r.append(r)
+        point_joint = list(range(n))
+        point_local = [np.zeros(3)] * n
+        tool = m.frames[self.tool_frame_id]
+        point_joint.append(tool.parentJoint - 1)
+        point_local.append(np.array(tool.placement.translation))
+        arrays = dict(
+            placement=np.ascontiguousarray(placement),
+            joint_type=np.array(kinds, dtype=np.int64),
+            axis=np.array(axes, dtype=float),
+            cap_joint=np.array(cap_joint, dtype=np.int64),
+            cap_a=np.array(cap_a, dtype=float).reshape(-1, 3),
+            cap_b=np.array(cap_b, dtype=float).reshape(-1, 3),
+            cap_radius=np.array(cap_r, dtype=float),
+            point_joint=np.array(point_joint, dtype=np.int64),
+            point_local=np.array(point_local, dtype=float).reshape(-1, 3),
+        )
+        return Chain(**arrays, reach=_motion_bound(arrays))
+
+    # -- input checks -------------------------------------------------------------------------
+
+    def check_configuration(self, q, field: str, *, clamp_tol: float = 0.0) -> np.ndarray:
+        """``q`` as a float array after checking length, finiteness and joint limits.
+
+        Values outside a limit by at most ``clamp_tol`` radians (encoder noise) are clamped;
+        anything further raises ``JointLimitError`` naming the joint.
+        """
+        arr = np.asarray(q, dtype=float)
+        if arr.shape != (self.nq,):
+            raise ShapeError(f"expected {self.nq} joint values, got shape {arr.shape}", field=field)
+        if not np.all(np.isfinite(arr)):
+            raise NonFiniteError("joint values must be finite numbers", field=field)
+        low = arr < self.lower - clamp_tol
+        high = arr > self.upper + clamp_tol
+        if low.any() or high.any():
+            j = int(np.flatnonzero(low | high)[0])
+            raise JointLimitError(
+                f"{self.joint_names[j]} = {arr[j]:.6g} rad is outside"
+                f" [{self.lower[j]:.6g}, {self.upper[j]:.6g}]",
+                field=f"{field}[{j}]",
+            )
+        return np.clip(arr, self.lower, self.upper)
+
+    # -- kinematics (Pinocchio) ---------------------------------------------------------------
+
+    def tool_pose(self, q: np.ndarray, data: pin.Data | None = None) -> pin.SE3:
+        """The tool frame's pose in the base frame at ``q`` (metres)."""
+        data = data or self.model.createData()
+        pin.framesForwardKinematics(self.model, data, np.asarray(q, dtype=float))
+        return data.oMf[self.tool_frame_id].copy()
+
+
+def load_urdf(path: Path, tool_frame: str = "tool") -> RobotModel:
+    """Load a robot from a URDF file with Pinocchio (kinematics and collision capsules)."""
+    path = Path(path)
+    model = pin.buildModelFromUrdf(str(path))
+    geom = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION)
+    return RobotModel(model, geom, tool_frame, path.stem)
+
+
+def shipped_robots() -> list[str]:
+    """Names of the robots shipped under ``robots/`` (the only ones a request may choose)."""
+    return sorted(p.stem for p in ROBOTS_DIR.glob("*.urdf"))
+
+
+@lru_cache(maxsize=None)
+def load_robot(name: str = "ec63m") -> RobotModel:
+    """A shipped robot by name, loaded once per process."""
+    if name not in shipped_robots():
+        raise ValueError(f"unknown robot {name!r}; shipped: {shipped_robots()}")
+    return load_urdf(ROBOTS_DIR / f"{name}.urdf")
+
+
+def point_robot_2d(lower=(-1.0, -1.0), upper=(11.0, 11.0)) -> RobotModel:
+    """The paper's plane experiments' body: a point on the x-y plane (two prismatic joints).
+
+    Its configuration is its position, its Jacobian the identity and its one collision shape a
+    sphere of radius 1e-9 m (a point), so the arm's planning loop runs on it unchanged.
+    """
+    model = pin.Model()
+    jx = model.addJoint(0, pin.JointModelPX(), pin.SE3.Identity(), "x")
+    jy = model.addJoint(jx, pin.JointModelPY(), pin.SE3.Identity(), "y")
+    model.addJointFrame(jx)
+    model.addJointFrame(jy)
+    model.addFrame(pin.Frame("tool", jy, model.getFrameId("y"), pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    model.lowerPositionLimit = np.array(lower, dtype=float)
+    model.upperPositionLimit = np.array(upper, dtype=float)
+    model.velocityLimit = np.ones(2)
+    geom = pin.GeometryModel()
+    geom.addGeometryObject(pin.GeometryObject("point", jy, pin.SE3.Identity(), coal.Sphere(1e-9)))
+    return RobotModel(model, geom, "tool", "point2d")

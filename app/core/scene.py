@@ -1,0 +1,113 @@
+"""The PSE scene: spheres for the canopy, line segments for the branches near the fruit.
+
+Both primitives are stored in one array of capsules: a sphere is a segment of zero length. The
+distance kernel then has one case (segment to segment), and the scene compiles once per
+request into the contiguous ``(N, 7)`` array ``[ax, ay, az, bx, by, bz, radius]`` (metres).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.core.errors import InvalidGeometryError, NonFiniteError, ShapeError
+
+MAX_PRIMITIVES = 2000
+"""Largest scene accepted (spheres plus segments); the service documents the same bound."""
+
+MAX_COORDINATE = 100.0
+"""Largest absolute coordinate accepted, metres: anything further is a unit mistake."""
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Obstacles in the robot's base frame (metres).
+
+    ``capsules[i] = [ax, ay, az, bx, by, bz, r]``; the first ``n_spheres`` rows are spheres
+    (a == b), the rest branch segments. Build it with ``Scene.from_primitives``.
+    """
+
+    capsules: np.ndarray
+    n_spheres: int
+
+    @property
+    def n_segments(self) -> int:
+        return len(self.capsules) - self.n_spheres
+
+    def __len__(self) -> int:
+        return len(self.capsules)
+
+    @staticmethod
+    def empty() -> "Scene":
+        return Scene(np.zeros((0, 7)), 0)
+
+    @staticmethod
+    def from_primitives(spheres=(), segments=()) -> "Scene":
+        """Check and compile spheres ``(centre[3], radius)`` and segments ``(a[3], b[3], radius)``.
+
+        Accepts arrays of shape (S, 4) and (G, 7), or sequences of such rows. Raises
+        ``ShapeError``, ``NonFiniteError`` or ``InvalidGeometryError`` naming the first bad
+        primitive (``spheres[3].radius``).
+        """
+        sph = _as_rows(spheres, 4, "spheres")
+        seg = _as_rows(segments, 7, "segments")
+        if len(sph) + len(seg) > MAX_PRIMITIVES:
+            raise InvalidGeometryError(
+                f"{len(sph) + len(seg)} primitives exceed the maximum of {MAX_PRIMITIVES}",
+                field="scene",
+            )
+        for name, rows, rcol in (("spheres", sph, 3), ("segments", seg, 6)):
+            _check_rows(rows, name, rcol)
+        caps = np.empty((len(sph) + len(seg), 7))
+        caps[: len(sph), 0:3] = sph[:, 0:3]
+        caps[: len(sph), 3:6] = sph[:, 0:3]
+        caps[: len(sph), 6] = sph[:, 3]
+        caps[len(sph) :] = seg
+        return Scene(np.ascontiguousarray(caps), len(sph))
+
+    def without(self, index: int) -> "Scene":
+        """The scene with primitive ``index`` removed (e.g. a fruit once it is picked)."""
+        keep = np.ones(len(self), dtype=bool)
+        keep[index] = False
+        return Scene(self.capsules[keep], self.n_spheres - int(index < self.n_spheres))
+
+    def spheres(self) -> np.ndarray:
+        """Spheres as (S, 4) rows ``[cx, cy, cz, r]``."""
+        c = self.capsules[: self.n_spheres]
+        return np.concatenate([c[:, 0:3], c[:, 6:7]], axis=1)
+
+    def segments(self) -> np.ndarray:
+        """Segments as (G, 7) rows ``[ax, ay, az, bx, by, bz, r]``."""
+        return self.capsules[self.n_spheres :].copy()
+
+
+def _as_rows(rows, width: int, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(rows, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"must be rows of {width} numbers ({exc})", field=name) from None
+    if arr.size == 0:
+        return np.zeros((0, width))
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise ShapeError(f"must be rows of {width} numbers, got shape {arr.shape}", field=name)
+    return arr
+
+
+def _check_rows(rows: np.ndarray, name: str, rcol: int) -> None:
+    finite = np.isfinite(rows).all(axis=1)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite)[0])
+        raise NonFiniteError("coordinates and radius must be finite", field=f"{name}[{i}]")
+    big = (np.abs(rows[:, :rcol]) > MAX_COORDINATE).any(axis=1)
+    if big.any():
+        i = int(np.flatnonzero(big)[0])
+        raise InvalidGeometryError(
+            f"a coordinate exceeds {MAX_COORDINATE} m (units are metres)", field=f"{name}[{i}]"
+        )
+    bad_r = rows[:, rcol] <= 0.0
+    if bad_r.any():
+        i = int(np.flatnonzero(bad_r)[0])
+        raise InvalidGeometryError(
+            f"radius must be > 0 m, got {rows[i, rcol]:g}", field=f"{name}[{i}].radius"
+        )
