@@ -62,3 +62,9 @@ class SettingsError(PlannerInputError):
     """A planner setting is out of its documented range."""
 
     reason = "invalid_settings"
+
+
+class FruitUnreachableError(PlannerInputError):
+    """No configuration within the joint limits puts the tool at the fruit."""
+
+    reason = "fruit_unreachable"

@@ -110,7 +110,20 @@ class RobotModel:
     their own workspaces (``pin.Data``), so it is safe to share.
     """
 
-    def __init__(self, model: pin.Model, geom: pin.GeometryModel, tool_frame: str, name: str):
+    def __init__(
+        self,
+        model: pin.Model,
+        geom: pin.GeometryModel,
+        tool_frame: str,
+        name: str,
+        *,
+        apf_points: str = "frames",
+    ):
+        """``apf_points``: where classic APF pulls: ``"frames"`` (every joint origin and the
+        tool, the paper's ETS frame origins) or ``"tool"`` (the tool point only: a point robot)."""
+        if apf_points not in ("frames", "tool"):
+            raise ValueError("apf_points must be 'frames' or 'tool'")
+        self.apf_points = apf_points
         if model.nq != model.nv or model.njoints - 1 != model.nq:
             raise ValueError("only chains of 1-dof joints are supported")
         for j in range(2, model.njoints):
@@ -172,8 +185,8 @@ class RobotModel:
             cap_a.append(M[:3, :3] @ [0.0, 0.0, -h] + M[:3, 3])
             cap_b.append(M[:3, :3] @ [0.0, 0.0, h] + M[:3, 3])
             cap_r.append(r)
-        point_joint = list(range(n))
-        point_local = [np.zeros(3)] * n
+        point_joint = list(range(n)) if self.apf_points == "frames" else []
+        point_local = [np.zeros(3)] * len(point_joint)
         tool = m.frames[self.tool_frame_id]
         point_joint.append(tool.parentJoint - 1)
         point_local.append(np.array(tool.placement.translation))
@@ -261,4 +274,4 @@ def point_robot_2d(lower=(-1.0, -1.0), upper=(11.0, 11.0)) -> RobotModel:
     model.velocityLimit = np.ones(2)
     geom = pin.GeometryModel()
     geom.addGeometryObject(pin.GeometryObject("point", jy, pin.SE3.Identity(), coal.Sphere(1e-9)))
-    return RobotModel(model, geom, "tool", "point2d")
+    return RobotModel(model, geom, "tool", "point2d", apf_points="tool")
