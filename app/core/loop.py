@@ -382,14 +382,15 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
             dq[j] = q[j] - q_goal[j]
         err_now = _norm(dq)
         # stall: over the window the configuration moved (net) less than `progress` times the
-        # remaining joint error: at rest in a minimum or oscillating about one. Going around an
-        # obstacle moves the arm a lot even when the error does not shrink, so that is no stall.
+        # remaining joint error (or, far from the goal, times the most the window's steps can
+        # move): at rest in a minimum or oscillating about one. Going around an obstacle moves
+        # the arm a lot even when the error does not shrink, so that is no stall.
         if escape_left == 0 and not stalled:
             slot = since_reset % window
             if since_reset >= window:
                 for j in range(n):
                     dq[j] = q[j] - hist[slot, j]
-                if _norm(dq) < progress * err_now:
+                if _norm(dq) < progress * min(err_now, window * max_step):
                     stalled = True
             for j in range(n):
                 hist[slot, j] = q[j]

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from app.core.errors import GoalInCollisionError, StartInCollisionError
-from app.core.geometry import chain_arrays
+from app.core.geometry import chain_arrays, clearances
 from app.core.loop import (
     NOT_REACHED,
     R_ITERATION_LIMIT,
@@ -27,7 +27,7 @@ from app.core.result import PlanMetrics, PlanResult, Reason, Status
 from app.core.robot import RobotModel
 from app.core.scene import Scene
 from app.core.settings import Method, PlannerSettings
-from app.core.validate import CollisionChecker, validate_path
+from app.core.validate import validate_path
 
 _REASONS = {
     R_LOCAL_MINIMUM: Reason.LOCAL_MINIMUM,
@@ -55,6 +55,13 @@ def relevant_obstacles(robot: RobotModel, scene: Scene, influence: float) -> np.
     t = np.clip(t, 0.0, 1.0)
     dist = np.linalg.norm(a + t[:, None] * ab - centre, axis=1) - r
     return dist <= robot.max_reach + influence + _SKIN
+
+
+def min_clearance(robot: RobotModel, scene: Scene, q: np.ndarray) -> float:
+    """Smallest link-obstacle clearance at ``q``, metres (inf without obstacles)."""
+    if len(scene) == 0:
+        return float("inf")
+    return float(clearances(robot.chain, scene, q)[0].min())
 
 
 def _probes(seed: int, count: int, n: int) -> np.ndarray:
@@ -90,14 +97,14 @@ def plan(
     mask = relevant_obstacles(robot, scene, settings.influence)
     active = Scene(np.ascontiguousarray(scene.capsules[mask]), 0)
 
-    checker = CollisionChecker(robot, active)
-    c_start = checker.clearance(q_start)
+    # the compiled capsule kernel (tested against coal); the validator re-checks both ends
+    c_start = min_clearance(robot, active, q_start)
     if c_start <= 0.0:
         raise StartInCollisionError(
             f"the start configuration touches an obstacle (clearance {c_start * 1000:.1f} mm)",
             field="start",
         )
-    c_goal = checker.clearance(q_goal)
+    c_goal = min_clearance(robot, active, q_goal)
     if c_goal <= 0.0:
         raise GoalInCollisionError(
             f"the goal configuration touches an obstacle (clearance {c_goal * 1000:.1f} mm)",
@@ -155,7 +162,7 @@ def plan(
         min_clearance_m=float(report.min_clearance) if report is not None else float(np.min(clear[:n_path])),
         path_length_rad=float(np.linalg.norm(np.diff(out, axis=0), axis=1).sum()) if len(out) else 0.0,
         lmt_escapes=int(escapes),
-        checked_configurations=(report.checked if report is not None else 0) + checker.evaluations,
+        checked_configurations=report.checked if report is not None else 0,
     )
     traces = {
         "iterates": path[:n_path].copy(),

@@ -41,11 +41,11 @@ class APFFieldSettings:
     of each link to each obstacle, mapped through ``J_Pm^T``.
     """
 
-    k_a: float = 5.0
+    k_a: float = 200.0
     """Attractive gain, force per metre of frame-origin error."""
-    k_r: float = 0.0005
+    k_r: float = 0.003
     """Repulsive gain (force times metre squared)."""
-    d_0: float = 0.08
+    d_0: float = 0.04
     """Influence distance of an obstacle, metres (surface to surface)."""
 
     def __post_init__(self) -> None:
@@ -60,9 +60,11 @@ class IAPFFieldSettings:
 
     Attraction acts on the configuration error ``dTheta = |Theta - Theta_goal|`` (radians);
     repulsion at the nearest link points, bounded by ``u_r_max``. Table 3's plane values are
-    rescaled here to the arm: the repulsion's half-force distance ``k_r2 / k_r1`` is 0.03 m
-    and its influence ``d_0`` 0.08 m (Table 3: 2 and 5 on a 10 x 10 plane); the attraction's
-    step sits at ``k_a2 / k_a1`` = 0.25 rad of joint error.
+    rescaled here to the arm: the repulsion's half-force distance ``k_r2 / k_r1`` is 0.015 m
+    and its influence ``d_0`` 0.04 m (Table 3: 2 and 5 on a 10 x 10 plane, the same shape);
+    the attraction's step sits at ``k_a2 / k_a1`` = 0.05 rad (2.9 deg) of joint error, so the
+    pull is strongest just outside the stop tolerance, where an obstacle near the goal would
+    otherwise hold the arm off (TPNR).
     """
 
     k_a: float = 8.0
@@ -77,11 +79,11 @@ class IAPFFieldSettings:
     """Radius (rad) inside which the step's pull ramps to zero so the force vanishes at the goal."""
     u_r_max: float = 50.0
     """Bound of the repulsive force (Table 3: 50)."""
-    k_r1: float = 266.0
+    k_r1: float = 533.0
     """Steepness of the anti-S repulsion, 1/m."""
     k_r2: float = 8.0
     """Offset of the anti-S repulsion (Table 3: 8); half force at k_r2/k_r1 m."""
-    d_0: float = 0.08
+    d_0: float = 0.04
     """Influence distance of an obstacle, metres (surface to surface)."""
 
     def __post_init__(self) -> None:
@@ -110,7 +112,8 @@ class LoopSettings:
     ``max_backtracks`` times) and otherwise refused, which counts as a stall.
     Stop: joint error ``|Theta - Theta_goal| <= goal_tolerance``.
     Stall: over the last ``stall_window`` iterations the configuration moved (net) less than
-    ``stall_progress`` times the remaining joint error, or no step could be taken. With ``escape`` on (IAPF) a stall adds the temporary force ``F_t`` for
+    ``stall_progress`` times the smaller of the joint error and ``stall_window * max_step``,
+    or no step could be taken. With ``escape`` on (IAPF) a stall adds the temporary force ``F_t`` for
     ``escape_iterations`` iterations, at most ``max_escapes`` times; otherwise the plan ends
     with reason ``local_minimum``.
     """

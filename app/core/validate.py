@@ -13,11 +13,11 @@ This is exact in the limit and needs no fixed sampling resolution: a link cannot
 even the thinnest branch between two checks, because every check spans at most the clearance
 it has measured.
 
-**Thinning.** The field takes hundreds of sub-centimetre steps. The returned path keeps only
-the iterates needed to stay within ``tolerance`` radians of the field's path (Douglas-Peucker
-in joint space), and every kept segment is certified as above; a chord that fails is split at
-its field iterates until each piece passes. Every returned waypoint and segment has been
-checked by coal.
+**Thinning.** The field takes hundreds of sub-centimetre steps. After every one of them has
+been evaluated with coal and every segment certified, the returned path keeps only the
+iterates needed to stay within ``tolerance`` radians of the field's path (Douglas-Peucker in
+joint space); each chord that replaces iterates is certified from the clearances already
+known (see ``_thin``), so no returned segment goes unchecked.
 """
 
 from __future__ import annotations
@@ -137,18 +137,58 @@ class CollisionChecker:
         return float(self.gdata.distanceResults[k].min_distance)
 
 
-def _deviation(path: np.ndarray, i: int, j: int) -> tuple[float, int]:
-    """Largest distance (rad) of iterates i+1..j-1 from the chord i-j, and where it is."""
-    if j - i < 2:
-        return 0.0, i
-    a, b = path[i], path[j]
-    ab = b - a
-    inner = path[i + 1 : j]
-    denom = float(ab @ ab)
-    t = np.clip((inner - a) @ ab / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(inner))
-    dist = np.linalg.norm(inner - (a + t[:, None] * ab), axis=1)
-    m = int(np.argmax(dist))
-    return float(dist[m]), i + 1 + m
+@njit(cache=True)
+def _thin(path, lower_bound, reach_norm, tolerance, min_clearance, kept):
+    """Douglas-Peucker over the certified path; returns how many indices were written to kept.
+
+    A chord i-j replaces the iterates between them when they all lie within ``tolerance`` rad
+    of it and it is certified free from what is already known: every chord point is within
+    ``dev`` (the iterates' largest distance from the chord) of some point of the field's path,
+    whose clearance is at least ``min(lower_bound[i:j])``, and a joint move of norm ``dev``
+    moves no robot point farther than ``|reach|_2 dev`` (Cauchy-Schwarz on the motion bound).
+    """
+    n = path.shape[0]
+    stack = np.empty((2 * n + 2, 2), dtype=np.int64)
+    top = 0
+    stack[0, 0], stack[0, 1] = 0, n - 1
+    top = 1
+    count = 1
+    kept[0] = 0
+    dim = path.shape[1]
+    while top > 0:
+        top -= 1
+        i, j = stack[top, 0], stack[top, 1]
+        if j - i < 2:
+            kept[count] = j
+            count += 1
+            continue
+        denom = 0.0
+        for d in range(dim):
+            denom += (path[j, d] - path[i, d]) ** 2
+        dev, far, lb = 0.0, i + 1, np.inf
+        for m in range(i + 1, j):
+            t = 0.0
+            if denom > 0.0:
+                for d in range(dim):
+                    t += (path[m, d] - path[i, d]) * (path[j, d] - path[i, d])
+                t = min(max(t / denom, 0.0), 1.0)
+            e = 0.0
+            for d in range(dim):
+                e += (path[m, d] - path[i, d] - t * (path[j, d] - path[i, d])) ** 2
+            e = np.sqrt(e)
+            if e > dev:
+                dev, far = e, m
+        for m in range(i, j):
+            lb = min(lb, lower_bound[m])
+        if dev <= tolerance and lb - reach_norm * dev > min_clearance:
+            kept[count] = j
+            count += 1
+            continue
+        stack[top, 0], stack[top, 1] = far, j
+        top += 1
+        stack[top, 0], stack[top, 1] = i, far
+        top += 1
+    return count
 
 
 def validate_path(
@@ -160,10 +200,13 @@ def validate_path(
     min_clearance: float = 0.0,
     max_depth: int = 24,
 ) -> ValidationReport:
-    """Thin ``path`` (W, n) within ``tolerance`` rad and certify every kept segment with coal.
+    """Certify ``path`` (W, n) with coal, then thin it within ``tolerance`` rad.
 
-    A configuration passes when its coal clearance exceeds ``min_clearance`` metres (0: no
-    contact). The report's ``waypoints`` keep the first and last configuration exactly.
+    Every configuration of ``path`` is evaluated with coal; each segment between consecutive
+    ones is certified by the motion bound, bisected with further coal evaluations where the
+    end clearances do not suffice. A configuration passes when its clearance exceeds
+    ``min_clearance`` metres (0: no contact). The report's ``waypoints`` are a subset of
+    ``path`` (first and last kept exactly) whose chords are certified as well (``_thin``).
     """
     path = np.ascontiguousarray(path, dtype=float)
     reach = robot.chain.reach
@@ -172,62 +215,56 @@ def validate_path(
         _swept_filter(chain_arrays(robot.chain), robot.chain.cap_radius, reach, path,
                       scene.capsules, 0.05, keep)
     checker = CollisionChecker(robot, scene, keep)
-    cache: dict[int, float] = {}
+    clear = np.array([checker.clearance(q) for q in path])
 
-    def at(i: int) -> float:
-        if i not in cache:
-            cache[i] = checker.clearance(path[i])
-        return cache[i]
+    def report(failure: str | None, waypoints=None) -> ValidationReport:
+        return ValidationReport(
+            valid=failure is None,
+            waypoints=path[:0] if waypoints is None else waypoints,
+            min_clearance=float(clear.min()) if len(clear) else np.inf,
+            checked=checker.evaluations,
+            failure=failure,
+        )
 
-    lowest = [np.inf]
+    bad = np.flatnonzero(clear <= min_clearance)
+    if len(bad):
+        return report(f"configuration {bad[0]} is in collision (coal clearance {clear[bad[0]]:.4f} m)")
+    if len(path) < 2:
+        return report(None, path.copy())
+    travel = np.abs(np.diff(path, axis=0)) @ reach
+    with np.errstate(invalid="ignore"):  # inf - inf where a stretch has no obstacle near
+        lower = 0.5 * (clear[:-1] + clear[1:] - travel)
+    lower[~np.isfinite(lower)] = np.inf
+    for k in np.flatnonzero(lower <= min_clearance):
+        lb = _bisect(checker, reach, path[k], clear[k], path[k + 1], clear[k + 1], min_clearance, max_depth)
+        if lb is None:
+            return report(f"segment {k}-{k + 1} could not be certified collision-free (coal)")
+        lower[k] = lb
+    kept = np.empty(len(path), dtype=np.int64)
+    count = _thin(path, lower, float(np.linalg.norm(reach)), tolerance, min_clearance, kept)
+    return report(None, path[kept[:count]])
 
-    def note(c: float) -> float:
-        lowest[0] = min(lowest[0], c)
-        return c
 
-    def certify(qa: np.ndarray, ca: float, qb: np.ndarray, cb: float, depth: int) -> bool:
-        # iterative bisection on the motion bound (see the module docstring)
-        stack = [(qa, ca, qb, cb, depth)]
-        while stack:
-            qa, ca, qb, cb, d = stack.pop()
-            if ca + cb - 2.0 * min_clearance > float(reach @ np.abs(qb - qa)):
-                continue
-            if d >= max_depth:
-                return False
-            qm = 0.5 * (qa + qb)
-            cm = note(checker.clearance(qm))
-            if cm <= min_clearance:
-                return False
-            stack.append((qa, ca, qm, cm, d + 1))
-            stack.append((qm, cm, qb, cb, d + 1))
-        return True
+def _bisect(checker, reach, qa, ca, qb, cb, min_clearance, max_depth) -> float | None:
+    """Certified lower bound on the clearance along qa -> qb, or None if it cannot be had.
 
-    kept = [0]
-    failure = None
-    stack = [(0, len(path) - 1)]
-    # Douglas-Peucker, left to right, with certification of each accepted chord
+    Halves the segment until each piece's end clearances exceed its motion bound; the bound
+    of a piece is ``(c_a + c_b - travel) / 2``. Evaluates the midpoints with coal.
+    """
+    stack = [(qa, ca, qb, cb, 0)]
+    lowest = np.inf
     while stack:
-        i, j = stack.pop()
-        ci, cj = note(at(i)), note(at(j))
-        if ci <= min_clearance or cj <= min_clearance:
-            failure = f"configuration {i if ci <= min_clearance else j} is in collision (coal)"
-            break
-        dev, split = _deviation(path, i, j)
-        if dev <= tolerance and certify(path[i], ci, path[j], cj, 0):
-            kept.append(j)
+        qa, ca, qb, cb, depth = stack.pop()
+        lb = 0.5 * (ca + cb - float(reach @ np.abs(qb - qa)))
+        if lb > min_clearance:
+            lowest = min(lowest, lb)
             continue
-        if j - i < 2:
-            failure = f"segment {i}-{j} could not be certified collision-free (coal)"
-            break
-        if dev <= tolerance:
-            split = (i + j) // 2
-        stack.append((split, j))
-        stack.append((i, split))
-    waypoints = path[kept] if failure is None else path[:0]
-    return ValidationReport(
-        valid=failure is None,
-        waypoints=waypoints,
-        min_clearance=lowest[0],
-        checked=checker.evaluations,
-        failure=failure,
-    )
+        if depth >= max_depth:
+            return None
+        qm = 0.5 * (qa + qb)
+        cm = checker.clearance(qm)
+        if cm <= min_clearance:
+            return None
+        stack.append((qa, ca, qm, cm, depth + 1))
+        stack.append((qm, cm, qb, cb, depth + 1))
+    return lowest
