@@ -35,6 +35,9 @@ _ESCAPE, _ESC_IT, _ESC_GAIN, _MAX_ESC, _BUDGET = range(21, 26)
 _SKIN = 0.05
 """Verlet skin (m): obstacles farther than d_0 + skin are skipped until the arm has moved that far."""
 
+_OSCILLATION = 0.2
+"""A window whose net motion is below this share of the distance travelled is a stall."""
+
 _TRACE_FIXED = 3
 """Trace columns before the per-capsule clearances: joint error, |Gamma_a|, |Gamma_r|."""
 
@@ -256,6 +259,8 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
     dq = np.empty(n)
     step = np.empty(n)
     hist = np.empty((window, n))
+    hist_len = np.zeros(window)
+    hist_err = np.zeros(window)
     probe = np.zeros(n)
 
     # APF's attraction targets: every attraction point where it sits at the goal.
@@ -385,15 +390,27 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
         # remaining joint error (or, far from the goal, times the most the window's steps can
         # move): at rest in a minimum or oscillating about one. Going around an obstacle moves
         # the arm a lot even when the error does not shrink, so that is no stall.
+        # An oscillation (TPNR: pushed back and forth about a point short of the goal) moves a
+        # lot and gets nowhere: net motion below `_OSCILLATION` of the distance travelled while
+        # the error shrinks by less than `progress` of itself (a zig-zag that converges is fine).
         if escape_left == 0 and not stalled:
             slot = since_reset % window
             if since_reset >= window:
+                travelled = 0.0
+                for w in range(window):
+                    travelled += hist_len[w]
                 for j in range(n):
                     dq[j] = q[j] - hist[slot, j]
-                if _norm(dq) < progress * min(err_now, window * max_step):
+                net = _norm(dq)
+                shrink = hist_err[slot] - err_now
+                if net < progress * min(err_now, window * max_step):
+                    stalled = True
+                elif net < _OSCILLATION * travelled and shrink < progress * hist_err[slot]:
                     stalled = True
             for j in range(n):
                 hist[slot, j] = q[j]
+            hist_len[slot] = _norm(step) if accepted else 0.0
+            hist_err[slot] = err_now
             since_reset += 1
         if stalled:
             if escape_on and escapes < max_esc:

@@ -114,7 +114,7 @@ def plan(
     ch = robot.chain
     lp = settings.loop
     packed = settings.pack()
-    packed[-1] = max(settings.time_budget_s - (time.perf_counter() - t0), 1e-3)
+    packed[-1] = settings.time_budget_s - (time.perf_counter() - t0)  # what is left of it
     n_buf = lp.max_iterations + 2
     path = np.empty((n_buf, robot.nq))
     tr = np.full((n_buf, _TRACE_FIXED + len(ch.cap_radius)), np.nan)

@@ -1,0 +1,205 @@
+"""Behaviour of ``plan``: the paper's EC63M case, exact arrival, outcomes and bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.core import planner as planner_module
+from app.core.errors import (
+    GoalInCollisionError,
+    JointLimitError,
+    NonFiniteError,
+    ShapeError,
+    StartInCollisionError,
+)
+from app.core.planner import plan
+from app.core.result import Reason, Status
+from app.core.robot import load_robot, point_robot_2d
+from app.core.scenarios import paper_table6
+from app.core.scene import Scene
+from app.core.settings import Method, apf_defaults, iapf_defaults, with_overrides
+from app.core.validate import CollisionChecker, ValidationReport
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+@pytest.fixture(scope="module")
+def table6():
+    return paper_table6()
+
+
+@pytest.fixture(scope="module")
+def results(robot, table6):
+    return {
+        name: plan(robot, table6.scene, table6.start, table6.goal, settings)
+        for name, settings in (("iapf", iapf_defaults()), ("apf", apf_defaults()))
+    }
+
+
+def dense_min_clearance(robot, scene, path, step=0.002):
+    """Coal clearance sampled every ``step`` rad along a joint path (independent of the planner)."""
+    checker = CollisionChecker(robot, scene)
+    lowest = np.inf
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
+        for t in np.linspace(0.0, 1.0, n):
+            lowest = min(lowest, checker.clearance(a + t * (b - a)))
+    return lowest
+
+
+def test_table6_straight_line_collides(robot, table6):
+    line = np.array([table6.start, table6.goal])
+    assert dense_min_clearance(robot, table6.scene, line) < -0.05
+
+
+@pytest.mark.parametrize("method", ["iapf", "apf"])
+def test_table6_both_planners_return_collision_free_paths(robot, table6, results, method):
+    res = results[method]
+    assert res.status == Status.REACHED, res.reason
+    wp = res.waypoints
+    np.testing.assert_array_equal(wp[0], table6.start)
+    np.testing.assert_array_equal(wp[-1], table6.goal)
+    assert np.all(wp >= robot.lower) and np.all(wp <= robot.upper)
+    assert dense_min_clearance(robot, table6.scene, wp) > 0.0
+    assert res.metrics.min_clearance_m > 0.0
+
+
+def test_iapf_needs_fewer_iterations_than_apf(results):
+    iapf, apf = results["iapf"].metrics, results["apf"].metrics
+    ratio = iapf.iterations / apf.iterations
+    print(f"IAPF {iapf.iterations} / APF {apf.iterations} iterations = {ratio:.0%} (paper: 238/549 = 43%)")
+    assert ratio < 0.8
+
+
+def test_field_stops_inside_tolerance_and_exact_finish_lands_on_goal(results):
+    m = results["iapf"].metrics
+    assert m.field_total_error_deg <= 1.0 + 1e-9
+    assert m.field_total_error_deg > 0.0  # the field alone does not land exactly
+    assert m.exact_finish
+    assert m.total_error_deg < 0.01
+    assert math.isclose(m.total_error_deg, float(np.linalg.norm(m.joint_error_deg)), abs_tol=1e-12)
+
+
+def test_without_exact_finish_the_error_is_the_fields(robot, table6):
+    s = with_overrides(iapf_defaults(), loop={"exact_finish": False})
+    res = plan(robot, table6.scene, table6.start, table6.goal, s)
+    assert res.reached and not res.metrics.exact_finish
+    assert res.metrics.total_error_deg == pytest.approx(res.metrics.field_total_error_deg)
+    assert 0.0 < res.metrics.total_error_deg <= 1.0
+
+
+def test_metrics_are_consistent(results):
+    res = results["iapf"]
+    m = res.metrics
+    length = float(np.linalg.norm(np.diff(res.waypoints, axis=0), axis=1).sum())
+    assert m.path_length_rad == pytest.approx(length)
+    # the straight distance is a lower bound on any path
+    assert m.path_length_rad >= np.linalg.norm(res.goal - res.start) - 1e-9
+    assert m.planning_time_ms >= m.loop_time_ms > 0.0
+    assert m.checked_configurations >= len(res.trace["iterates"])
+    assert len(res.trace["goal_error"]) == len(res.trace["iterates"])
+
+
+def test_time_budget_is_a_reason_not_an_exception(robot, table6):
+    s = with_overrides(iapf_defaults(), time_budget_s=1e-4)
+    res = plan(robot, table6.scene, table6.start, table6.goal, s)
+    assert res.status == Status.NOT_REACHED
+    assert res.reason == Reason.TIME_BUDGET
+    assert len(res.waypoints) == 0
+
+
+def test_iteration_limit(robot, table6):
+    s = with_overrides(iapf_defaults(), loop={"max_iterations": 20})
+    res = plan(robot, table6.scene, table6.start, table6.goal, s)
+    assert (res.status, res.reason) == (Status.NOT_REACHED, Reason.ITERATION_LIMIT)
+    assert res.metrics.iterations == 20
+
+
+def test_failed_validation_is_never_a_success(robot, table6, monkeypatch):
+    def reject(robot, scene, path, **kw):
+        return ValidationReport(False, path[:0], 0.0, 1, "forced")
+
+    monkeypatch.setattr(planner_module, "validate_path", reject)
+    res = plan(robot, table6.scene, table6.start, table6.goal, iapf_defaults())
+    assert res.status == Status.NOT_REACHED
+    assert res.reason == Reason.VALIDATION_FAILED
+    assert len(res.waypoints) == 0
+
+
+def test_local_minimum_trap_on_the_plane():
+    """An obstacle on the start-goal line: APF stalls, IAPF's temporary force gets round it."""
+    body = point_robot_2d()
+    scene = Scene.from_primitives([[5.0, 5.0, 0.0, 0.5]])
+    loop = {"eta": 0.05, "max_step": 0.5, "goal_tolerance": 0.05, "safety_margin": 0.01}
+    apf = with_overrides(apf_defaults(), apf={"k_a": 1.0, "k_r": 1.0, "d_0": 2.0}, loop=loop)
+    iapf = with_overrides(
+        iapf_defaults(),
+        iapf={"k_a": 1.0, "u_a_max": 50.0, "k_a1": 5.0, "k_a2": 10.0, "u_r_max": 50.0,
+              "k_r1": 4.0, "k_r2": 8.0, "d_0": 2.0},
+        loop=loop,
+    )
+    start, goal = np.array([10.0, 10.0]), np.array([0.0, 0.0])
+    stuck = plan(body, scene, start, goal, apf)
+    assert (stuck.status, stuck.reason) == (Status.NOT_REACHED, Reason.LOCAL_MINIMUM)
+    escaped = plan(body, scene, start, goal, iapf)
+    assert escaped.status == Status.REACHED, escaped.reason
+    assert escaped.metrics.lmt_escapes >= 1
+    np.testing.assert_allclose(escaped.waypoints[-1], goal)
+
+
+# -- bad input --------------------------------------------------------------------------------
+
+
+def test_start_in_collision(robot):
+    scene = Scene.from_primitives([[0.4, 0.0, 0.14, 0.05]])  # on the forearm at q = 0
+    with pytest.raises(StartInCollisionError) as exc:
+        plan(robot, scene, np.zeros(6), np.array([1.0, -1.5, 1.0, 0, 0, 0]))
+    assert exc.value.field == "start" and exc.value.reason == "start_in_collision"
+
+
+def test_goal_in_collision(robot, table6):
+    goal = np.zeros(6)
+    scene = Scene.from_primitives([[0.4, 0.0, 0.14, 0.05]])
+    with pytest.raises(GoalInCollisionError):
+        plan(robot, scene, table6.goal, goal)
+
+
+@pytest.mark.parametrize(
+    "start, error, field",
+    [
+        (np.zeros(5), ShapeError, "start"),
+        (np.array([0, 0, np.nan, 0, 0, 0]), NonFiniteError, "start"),
+        (np.array([0, 0, 3.0, 0, 0, 0]), JointLimitError, "start[2]"),
+    ],
+)
+def test_bad_start(robot, table6, start, error, field):
+    with pytest.raises(error) as exc:
+        plan(robot, table6.scene, start, table6.goal)
+    assert exc.value.field == field
+
+
+def test_encoder_noise_outside_a_limit_is_clamped(robot, table6):
+    start = table6.start.copy()
+    goal = table6.goal.copy()
+    goal[2] = robot.upper[2] + 5e-7  # elbow limit + float noise
+    res = plan(robot, Scene.empty(), start, goal)
+    assert res.reached
+    assert res.goal[2] == robot.upper[2]
+
+
+def test_settings_are_validated():
+    from app.core.errors import SettingsError
+
+    with pytest.raises(SettingsError) as exc:
+        with_overrides(iapf_defaults(), loop={"max_step": -1.0})
+    assert exc.value.field == "max_step"
+    with pytest.raises(SettingsError) as exc:
+        with_overrides(iapf_defaults(), loop={"max_stepp": 0.1})
+    assert exc.value.field == "loop.max_stepp"
+    assert iapf_defaults().method == Method.IAPF
