@@ -75,6 +75,11 @@ def mp(values, fmt: str = ".2f") -> str:
     return f"{q(values, 50):{fmt}} / {q(values, 90):{fmt}}"
 
 
+def load() -> str:
+    """The 1-minute load average: other processes on the 2 cores inflate the medians."""
+    return f"load {os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "load n/a"
+
+
 def verdict(value: float, target: float) -> str:
     return "met" if value <= target else "MISSED"
 
@@ -176,11 +181,13 @@ def profile_line(robot, scenario, settings, reps: int) -> str:
 def part_table6(robot, reps: int) -> None:
     sc = paper_table6()
     print(f"\n(a) paper Table 6 ({len(sc.scene)} spheres), {reps} runs per planner after warm-up,"
-          " median / p90")
-    res = {
-        "IAPF": run_case(robot, sc, iapf_defaults(), reps),
-        "APF": run_case(robot, sc, apf_defaults(), reps),
-    }
+          f" interleaved, median / p90 ({load()})")
+    # interleaved, so that a burst of load from other processes hits both planners alike
+    settings = {"IAPF": iapf_defaults(), "APF": apf_defaults()}
+    res = {m: run_case(robot, sc, s, 0) for m, s in settings.items()}
+    for _ in range(reps):
+        for m, s in settings.items():
+            res[m].append(plan(robot, sc.scene, sc.start, sc.goal, s))
     head = f"  {'':24s}{'IAPF':>22s}{'APF':>22s}   target (IAPF)"
     print(head)
 
@@ -210,7 +217,8 @@ def part_table6(robot, reps: int) -> None:
 def part_canopies(robot, label: str, scenarios, reps: int, target_ms: float) -> None:
     settings = iapf_defaults()
     print(f"\n({label}) IAPF on {len(scenarios)} seeds of {scenarios[0].name.split('(')[0]}"
-          f" ({len(scenarios[0].scene)} primitives), {reps} runs per seed after warm-up")
+          f" ({len(scenarios[0].scene)} primitives), {reps} runs per seed after warm-up"
+          f" ({load()})")
     all_t, reached_t, per_seed, val_share, us_it, lengths, relevant = [], [], [], [], [], [], []
     reasons = collections.Counter()
     val_sum = plan_sum = 0.0
@@ -271,8 +279,7 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     print("citrus-planner core benchmark (issue 2, 'Numbers to reach')")
     print(f"commit {git_commit()}")
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    print(f"{platform.machine()}, {os.cpu_count()} cores, load {load[0]:.2f}, Python"
+    print(f"{platform.machine()}, {os.cpu_count()} cores, {load()}, Python"
           f" {platform.python_version()}, numpy {np.__version__}")
 
     t = time.perf_counter()
@@ -291,7 +298,7 @@ def main(argv=None) -> int:
     print(f"\n(scenario generation: {time.perf_counter() - t:.1f} s, not timed below)")
     part_canopies(robot, "b", canopies, args.canopy_reps, TARGET_CANOPY_MS)
     part_canopies(robot, "c", larges, args.large_reps, TARGET_LARGE_MS)
-    print(f"\ntotal benchmark time {time.perf_counter() - t_start:.0f} s")
+    print(f"\ntotal benchmark time {time.perf_counter() - t_start:.0f} s ({load()})")
     return 0
 
 
