@@ -24,9 +24,9 @@ from app.core.loop import (
     run,
 )
 from app.core.result import PlanMetrics, PlanResult, Reason, Status
-from app.core.robot import RobotModel
+from app.core.robot import RobotModel, point_robot_2d
 from app.core.scene import Scene
-from app.core.settings import Method, PlannerSettings
+from app.core.settings import Method, PlannerSettings, with_overrides
 from app.core.validate import validate_path
 
 _REASONS = {
@@ -70,6 +70,27 @@ def _probes(seed: int, count: int, n: int) -> np.ndarray:
     return rng.standard_normal((max(count, 1), n))
 
 
+_compiled = False
+
+
+def warm_up() -> None:
+    """Compile every kernel ``plan`` uses (a few seconds once; numba caches them on disk).
+
+    ``plan`` calls it before its clock starts, so compilation never eats a time budget; a
+    service calls it when a worker starts, so the first request is as fast as the rest.
+    """
+    global _compiled
+    if _compiled:
+        return
+    _compiled = True
+    body = point_robot_2d()
+    scene = Scene.from_primitives([[0.5, 0.3, 0.0, 0.1]])
+    plan(body, scene, np.zeros(2), np.array([1.0, 0.0]),
+         with_overrides(PlannerSettings(), loop={"max_step": 0.1, "eta": 0.1}))
+    plan(body, scene, np.zeros(2), np.array([1.0, 0.0]),
+         with_overrides(PlannerSettings(method=Method.APF), loop={"max_step": 0.1, "eta": 0.1}))
+
+
 def plan(
     robot: RobotModel,
     scene: Scene,
@@ -90,6 +111,7 @@ def plan(
     clearance curves are exact (slower; for plots). ``simplify_tolerance`` (rad) is how far the
     returned waypoints may deviate from the field's iterates.
     """
+    warm_up()
     t0 = time.perf_counter()
     settings = settings or PlannerSettings()
     q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
@@ -198,4 +220,4 @@ def _certify(robot: RobotModel, scene: Scene, qa: np.ndarray, qb: np.ndarray) ->
     )
 
 
-__all__ = ["plan", "relevant_obstacles", "NOT_REACHED"]
+__all__ = ["plan", "warm_up", "relevant_obstacles", "NOT_REACHED"]
