@@ -68,6 +68,9 @@ class Scene:
 
     def without(self, index: int) -> "Scene":
         """The scene with primitive ``index`` removed (e.g. a fruit once it is picked)."""
+        # normalise first: a negative index would remove the right row but be counted as a
+        # sphere below (-1 < n_spheres), mislabelling the rows; out of range raises IndexError
+        index = range(len(self))[index]
         keep = np.ones(len(self), dtype=bool)
         keep[index] = False
         return Scene(self.capsules[keep], self.n_spheres - int(index < self.n_spheres))

@@ -34,6 +34,10 @@ from app.core.robot import RobotModel
 from app.core.scene import Scene
 
 
+_FILTER_SKIN = 0.05
+"""Extra distance (m) beyond what the path needs at which the pre-filter still keeps an obstacle."""
+
+
 @dataclass(frozen=True)
 class ValidationReport:
     """Outcome of checking one path."""
@@ -212,8 +216,13 @@ def validate_path(
     reach = robot.chain.reach
     keep = np.zeros(len(scene), dtype=bool)
     if len(scene):
+        # An obstacle the filter drops is never seen by coal, so its margin must cover what
+        # is asked of the path (min_clearance) and how far a thinned chord may stray from the
+        # iterates (up to |reach|_2 * tolerance m of arm motion, see _thin); a fixed skin
+        # alone let a chord through an obstacle beyond it, or a too-close one pass.
+        margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
         _swept_filter(chain_arrays(robot.chain), robot.chain.cap_radius, reach, path,
-                      scene.capsules, 0.05, keep)
+                      scene.capsules, margin, keep)
     checker = CollisionChecker(robot, scene, keep)
     clear = np.array([checker.clearance(q) for q in path])
 
