@@ -1,0 +1,257 @@
+"""Every failure as HTTP, in one place: ``{"detail": [{"loc", "msg", "type", "reason"}], "reason"}``.
+
+- pydantic's validation errors keep FastAPI's 422 shape; each item and the body gain a
+  ``reason`` code, the same codes the planning core uses (``non_finite``, ``wrong_shape``,
+  ``invalid_geometry``, ``invalid_settings``), ``invalid_request`` for the rest;
+- the core's ``PlannerInputError`` subclasses: 422 with their ``reason`` and ``field`` as ``loc``;
+- the pool: 503 ``queue_full``/``queue_timeout``/``unavailable`` with ``Retry-After``,
+  500 ``worker_died``, 504 ``worker_timeout``, 500 ``internal_error``;
+- a body over ``max_body_bytes``: 413 ``body_too_large`` (``BodySizeLimit``).
+
+The body builders are plain functions so that ``citrus-planner plan`` prints the same JSON.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import ValidationError
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from app.api.pool import (
+    PoolBusy,
+    PoolUnavailable,
+    QueueTimeout,
+    WorkerDied,
+    WorkerError,
+    WorkerTimeout,
+)
+from app.core.errors import PlannerInputError, SettingsError
+
+log = logging.getLogger("citrus_planner.api")
+
+
+def error_body(items: list[dict]) -> dict:
+    """The error JSON: the items and the first one's reason at the top level."""
+    return {"detail": items, "reason": items[0]["reason"] if items else "invalid_request"}
+
+
+def error_item(loc: list, msg: str, reason: str, type_: str | None = None) -> dict:
+    return {"loc": loc, "msg": msg, "type": type_ or reason, "reason": reason}
+
+
+# -- pydantic's errors ----------------------------------------------------------------------
+
+_SHAPE_TYPES = {"too_short", "too_long"}
+_BOUND_TYPES = {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}
+_CUSTOM_REASONS = {
+    "too_many_primitives": "invalid_geometry",
+    "zero_approach": "invalid_geometry",
+    "fruit_or_goal": "invalid_request",
+}
+
+
+def _reason_for(error: dict) -> str:
+    """Our reason code for one pydantic error (by its type and where it is)."""
+    kind, loc = error["type"], [p for p in error["loc"] if isinstance(p, str)]
+    if kind in _CUSTOM_REASONS:
+        return _CUSTOM_REASONS[kind]
+    if kind == "finite_number":
+        return "non_finite"
+    if kind in _SHAPE_TYPES:
+        if loc and loc[-1] in ("spheres", "segments"):
+            return "invalid_geometry"  # more primitives than the documented maximum
+        return "wrong_shape"
+    if kind in _BOUND_TYPES:
+        if "planner" in loc:
+            return "invalid_settings"
+        if "scene" in loc or "fruit" in loc:
+            return "invalid_geometry"
+    return "invalid_request"
+
+
+def validation_items(errors: list[dict]) -> list[dict]:
+    """pydantic's error list in our shape: loc, msg, type, ctx kept; input and url dropped."""
+    items = []
+    for e in errors:
+        item = {"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"], "reason": _reason_for(e)}
+        if e.get("ctx"):
+            item["ctx"] = jsonable_encoder(e["ctx"], custom_encoder={Exception: str})
+        items.append(item)
+    return items
+
+
+def validation_error_body(exc: ValidationError | RequestValidationError, prefix: tuple = ()) -> dict:
+    errors = exc.errors()
+    if prefix:
+        errors = [{**e, "loc": (*prefix, *e["loc"])} for e in errors]
+    return error_body(validation_items(errors))
+
+
+# -- the core's errors --------------------------------------------------------------------------
+
+_SETTINGS_NAMES = {
+    "goal_tolerance": "goal_tolerance_deg",
+    "time_budget_s": "time_budget_ms",
+}
+_TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+
+
+def core_loc(exc: PlannerInputError) -> list:
+    """The request path of a core error's ``field``: ``spheres[3].radius`` ->
+    ``["body", "scene", "spheres", 3, "radius"]``, ``loop.max_step`` -> ``["body", "planner",
+    "max_step"]``."""
+    if not exc.field:
+        return ["body"]
+    parts: list[str | int] = [
+        name if name else int(index) for name, index in _TOKEN.findall(exc.field)
+    ]
+    if isinstance(exc, SettingsError):
+        name = str(parts[-1])
+        return ["body", "planner", _SETTINGS_NAMES.get(name, name)]
+    if parts and parts[0] in ("spheres", "segments"):
+        parts = ["scene", *parts]
+    return ["body", *parts]
+
+
+def core_error_body(exc: PlannerInputError) -> dict:
+    return error_body([error_item(core_loc(exc), exc.message, exc.reason)])
+
+
+# -- handlers -----------------------------------------------------------------------------------
+
+
+def _json(status: int, body: dict, headers: dict[str, str] | None = None) -> JSONResponse:
+    return JSONResponse(status_code=status, content=body, headers=headers)
+
+
+def _retry(seconds: int) -> dict[str, str]:
+    return {"Retry-After": str(int(seconds))}
+
+
+async def _on_validation(request: Request, exc: RequestValidationError) -> JSONResponse:
+    return _json(422, validation_error_body(exc))
+
+
+async def _on_input(request: Request, exc: PlannerInputError) -> JSONResponse:
+    return _json(422, core_error_body(exc))
+
+
+async def _on_busy(request: Request, exc: PoolBusy) -> JSONResponse:
+    reason = "queue_timeout" if isinstance(exc, QueueTimeout) else "queue_full"
+    body = error_body([error_item([], str(exc), reason)])
+    return _json(503, body, _retry(exc.retry_after_s))
+
+
+async def _on_unavailable(request: Request, exc: PoolUnavailable) -> JSONResponse:
+    body = error_body([error_item([], str(exc), "unavailable")])
+    return _json(503, body, _retry(exc.retry_after_s))
+
+
+async def _on_died(request: Request, exc: WorkerDied) -> JSONResponse:
+    msg = f"{exc}; it is being replaced, other requests are unaffected"
+    return _json(500, error_body([error_item([], msg, "worker_died")]))
+
+
+async def _on_timeout(request: Request, exc: WorkerTimeout) -> JSONResponse:
+    return _json(504, error_body([error_item([], str(exc), "worker_timeout")]))
+
+
+async def _on_worker_error(request: Request, exc: WorkerError) -> JSONResponse:
+    msg = f"unexpected error in the planner ({exc.type_name}); see the service log"
+    return _json(500, error_body([error_item([], msg, "internal_error")]))
+
+
+async def _on_http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    reason = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
+    return _json(exc.status_code, error_body([error_item([], str(exc.detail), reason)]),
+                 getattr(exc, "headers", None))
+
+
+async def _on_unexpected(request: Request, exc: Exception) -> JSONResponse:
+    log.exception("unhandled error on %s %s", request.method, request.url.path)
+    msg = f"unexpected error in the service ({type(exc).__name__}); see the service log"
+    return _json(500, error_body([error_item([], msg, "internal_error")]))
+
+
+def install_handlers(app: FastAPI) -> None:
+    """Register every handler above on ``app``."""
+    app.add_exception_handler(RequestValidationError, _on_validation)
+    app.add_exception_handler(PlannerInputError, _on_input)
+    app.add_exception_handler(PoolBusy, _on_busy)
+    app.add_exception_handler(PoolUnavailable, _on_unavailable)
+    app.add_exception_handler(WorkerDied, _on_died)
+    app.add_exception_handler(WorkerTimeout, _on_timeout)
+    app.add_exception_handler(WorkerError, _on_worker_error)
+    app.add_exception_handler(StarletteHTTPException, _on_http)
+    app.add_exception_handler(Exception, _on_unexpected)
+
+
+# -- the body size limit ------------------------------------------------------------------------
+
+
+class BodySizeLimit:
+    """ASGI middleware: refuse a request body over ``max_bytes`` with 413 ``body_too_large``.
+
+    A declared ``Content-Length`` over the limit is refused before reading; a chunked body is
+    read up to the limit and refused as soon as it passes it. The body read is replayed to the
+    app, so memory stays bounded by ``max_bytes``.
+    """
+
+    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        length = dict(scope.get("headers") or []).get(b"content-length")
+        if length is not None and length.isdigit() and int(length) > self.max_bytes:
+            await self._refuse(scope, receive, send)
+            return
+        chunks: list[bytes] = []
+        size = 0
+        more = True
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":
+                break  # a disconnect: let the app see it
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.max_bytes:
+                await self._refuse(scope, receive, send)
+                return
+            chunks.append(chunk)
+            more = message.get("more_body", False)
+        body = b"".join(chunks)
+        replayed = False
+
+        async def replay() -> Message:
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
+
+        await self.app(scope, replay, send)
+
+    async def _refuse(self, scope: Scope, receive: Receive, send: Send) -> None:
+        response = JSONResponse(
+            status_code=413,
+            content=body_too_large_body(self.max_bytes),
+            headers={"Connection": "close"},
+        )
+        await response(scope, receive, send)
+
+
+def body_too_large_body(max_bytes: int) -> dict[str, Any]:
+    msg = f"request body exceeds {max_bytes} bytes (CITRUS_MAX_BODY_BYTES)"
+    return error_body([error_item(["body"], msg, "body_too_large")])

@@ -1,0 +1,99 @@
+"""A validated request as plain data for a worker process (no pydantic, no numpy).
+
+The route turns a ``PlanRequest`` into a ``PlanJob``: numbers and lists, the planner options
+already named as the core's settings groups. The worker (``app.api.worker``) does everything
+numeric with it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from app.api.settings import ServiceSettings
+from app.core.errors import SettingsError
+from app.models import PlanRequest
+
+
+@dataclass(frozen=True)
+class FruitJob:
+    position: list[float]
+    approach: list[float] | None
+    radius: float
+
+
+@dataclass(frozen=True)
+class PlanJob:
+    """One planning request as the worker receives it (metres, radians, seconds)."""
+
+    robot: str
+    start: list[float]
+    goal: list[float] | None
+    fruit: FruitJob | None
+    spheres: list[list[float]]
+    """Rows ``[cx, cy, cz, r]``."""
+    segments: list[list[float]]
+    """Rows ``[ax, ay, az, bx, by, bz, r]``."""
+    method: str
+    time_budget_s: float
+    clamp_tol: float
+    seed: int | None = None
+    loop: dict = field(default_factory=dict)
+    """Overrides of ``app.core.settings.LoopSettings`` by field name."""
+    field_overrides: dict = field(default_factory=dict)
+    """Overrides of the method's field settings (``IAPFFieldSettings`` or ``APFFieldSettings``)."""
+
+
+def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob:
+    """Map a request onto the core's names. Raises ``SettingsError`` past the service's cap."""
+    opts = request.planner
+    budget_ms = settings.time_budget_ms if opts.time_budget_ms is None else opts.time_budget_ms
+    if budget_ms > settings.max_time_budget_ms:
+        raise SettingsError(
+            f"must be at most {settings.max_time_budget_ms:g} ms on this service,"
+            f" got {budget_ms:g}",
+            field="time_budget_ms",
+        )
+    loop: dict = {}
+    if opts.max_iterations is not None:
+        loop["max_iterations"] = opts.max_iterations
+    if opts.goal_tolerance_deg is not None:
+        loop["goal_tolerance"] = math.radians(opts.goal_tolerance_deg)
+    if opts.max_step is not None:
+        loop["max_step"] = opts.max_step
+    if opts.safety_margin is not None:
+        loop["safety_margin"] = opts.safety_margin
+    if opts.exact_finish is not None:
+        loop["exact_finish"] = opts.exact_finish
+    if opts.seed is not None:
+        loop["seed"] = opts.seed
+    field_overrides = {"d_0": opts.d_0} if opts.d_0 is not None else {}
+    fruit = None
+    if request.fruit is not None:
+        fruit = FruitJob(
+            position=list(request.fruit.position),
+            approach=list(request.fruit.approach) if request.fruit.approach is not None else None,
+            radius=request.fruit.radius,
+        )
+    return PlanJob(
+        robot=settings.robot,
+        start=list(request.start),
+        goal=list(request.goal) if request.goal is not None else None,
+        fruit=fruit,
+        spheres=[[*s.center, s.radius] for s in request.scene.spheres],
+        segments=[[*g.start, *g.end, g.radius] for g in request.scene.segments],
+        method=opts.method,
+        time_budget_s=budget_ms / 1000.0,
+        clamp_tol=settings.clamp_tol_rad,
+        seed=opts.seed,
+        loop=loop,
+        field_overrides=field_overrides,
+    )
+
+
+def run_plan_job(job: PlanJob) -> dict:
+    """``app.api.worker.plan_job`` for the pool: pickled by reference from this light module,
+    so the web process never imports the numeric core (the worker imported it at warm-up)."""
+    from app.api.worker import plan_job
+
+    return plan_job(job)

@@ -1,0 +1,464 @@
+"""A pool of planning worker processes with a bounded queue, timeouts and replacement.
+
+Why not ``concurrent.futures.ProcessPoolExecutor``: when one of its workers dies the whole
+executor breaks and every request in flight fails with it, and a job past its timeout cannot be
+stopped (the worker stays busy, the pool wedges). Here each worker is a ``spawn``-ed process
+with its own pipe, so
+
+- a worker that dies fails only the request it was running (``WorkerDied``), and is replaced;
+- a job past its hard timeout gets its worker killed and replaced (``WorkerTimeout``);
+- admission is bounded: at most ``size + queue_size`` requests in flight, the next one gets
+  ``PoolBusy`` at once (the service answers 503 with Retry-After) instead of queueing forever;
+- the event loop never blocks on a result: it watches each pipe with ``loop.add_reader``.
+
+Each worker loads the robot and warms the compiled kernels before it takes work
+(``app.api.worker.initialize``). This module is imported by the web process and stays light:
+the heavy imports happen in the workers.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing
+import os
+import signal
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+from app.core.errors import PlannerInputError
+
+log = logging.getLogger("citrus_planner.pool")
+
+_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+class PoolError(Exception):
+    """Base of the pool's own failures (not the planner's input errors)."""
+
+
+class PoolBusy(PoolError):
+    """Every worker is busy and the queue is full; try again after ``retry_after_s``."""
+
+    def __init__(self, retry_after_s: int, message: str = "all workers are busy and the queue is full"):
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
+class QueueTimeout(PoolBusy):
+    """The request waited longer than the queue timeout for a free worker."""
+
+
+class PoolUnavailable(PoolError):
+    """The pool is not running (starting, shutting down, or no worker could start)."""
+
+    def __init__(self, message: str, retry_after_s: int = 1):
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
+class WorkerDied(PoolError):
+    """The worker running the request exited (crash, out of memory, killed)."""
+
+    def __init__(self, pid: int | None, exitcode: int | None):
+        super().__init__(f"the worker process (pid {pid}) died with exit code {exitcode}")
+        self.pid = pid
+        self.exitcode = exitcode
+
+
+class WorkerTimeout(PoolError):
+    """The job ran past its hard wall-clock timeout; its worker was killed and replaced."""
+
+    def __init__(self, timeout_s: float):
+        super().__init__(f"planning did not finish within {timeout_s:.3g} s; the worker was replaced")
+        self.timeout_s = timeout_s
+
+
+class WorkerError(PoolError):
+    """The job raised an unexpected exception in the worker (a bug, not bad input)."""
+
+    def __init__(self, type_name: str, message: str, remote_traceback: str):
+        super().__init__(f"{type_name}: {message}")
+        self.type_name = type_name
+        self.remote_traceback = remote_traceback
+
+
+# -- the worker process -------------------------------------------------------------------------
+
+
+def _worker_main(conn: Connection, robot: str, warmup: bool) -> None:
+    """Entry point of a worker process: initialise, then run jobs until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the server, which stops us
+    for name in _THREAD_ENV:  # one thread per worker, so workers = cores (before numpy loads)
+        os.environ.setdefault(name, "1")
+    try:
+        from app.api.worker import initialize
+
+        info = initialize(robot, warmup=warmup)
+    except BaseException:  # report any start-up failure to the parent, then exit
+        conn.send(("startup_failed", traceback.format_exc()))
+        return
+    conn.send(("ready", info))
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return  # the parent is gone
+        if message is None:
+            return
+        fn, args = message
+        try:
+            reply = ("ok", fn(*args))
+        except PlannerInputError as exc:
+            reply = ("input_error", type(exc), exc.message, exc.field)
+        except Exception as exc:
+            reply = ("error", type(exc).__name__, str(exc), traceback.format_exc())
+        try:
+            conn.send(reply)
+        except Exception as exc:  # e.g. an unpicklable result: still answer the parent
+            conn.send(("error", type(exc).__name__, str(exc), traceback.format_exc()))
+
+
+# -- the parent's view --------------------------------------------------------------------------
+
+
+@dataclass
+class _Worker:
+    index: int
+    process: multiprocessing.process.BaseProcess
+    conn: Connection
+    state: str = "starting"  # starting | idle | busy | dead
+    info: dict | None = None
+    job: asyncio.Future | None = None
+    ready: asyncio.Future | None = None
+
+    @property
+    def pid(self) -> int | None:
+        return self.process.pid
+
+
+@dataclass(frozen=True)
+class PoolStats:
+    size: int
+    alive: int
+    busy: int
+    waiting: int
+    in_flight: int
+    capacity: int
+    restarts: int
+    robot_loaded: bool
+    running: bool
+
+
+class WorkerPool:
+    """``size`` planning processes; ``run`` submits a job and awaits its result.
+
+    Create it, ``await start()`` (in the app's lifespan), ``await run(fn, *args, timeout=...)``
+    from request handlers, ``await close()`` at shutdown. ``fn`` must be a module-level function
+    (it is pickled by reference); it runs in a worker with the robot loaded.
+    """
+
+    def __init__(
+        self,
+        size: int,
+        queue_size: int,
+        *,
+        robot: str = "ec63m",
+        warmup: bool = True,
+        retry_after_s: int = 1,
+        start_method: str = "spawn",
+    ) -> None:
+        if size < 1 or queue_size < 0:
+            raise ValueError("size must be >= 1 and queue_size >= 0")
+        self.size = size
+        self.queue_size = queue_size
+        self.robot = robot
+        self.warmup = warmup
+        self.retry_after_s = retry_after_s
+        self._ctx = multiprocessing.get_context(start_method)
+        self._workers: dict[int, _Worker] = {}
+        self._idle: asyncio.Queue[_Worker | None] | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._in_flight = 0
+        self._waiting = 0
+        self._restarts = 0
+        self._running = False
+        self._started = False
+        self._closing = False
+        self._startup_timeout_s = 300.0
+        self._start_failures: dict[int, int] = {}
+        self._background: set[asyncio.Task] = set()
+
+    # -- lifecycle ------------------------------------------------------------------------------
+
+    @property
+    def capacity(self) -> int:
+        """Most requests admitted at once: one per worker plus the queue."""
+        return self.size + self.queue_size
+
+    async def start(self, timeout_s: float = 300.0) -> None:
+        """Start every worker and wait until each has loaded the robot and warmed up.
+
+        Raises ``PoolUnavailable`` when a worker fails to start (its traceback is logged).
+        """
+        self._loop = asyncio.get_running_loop()
+        self._idle = asyncio.Queue()
+        self._startup_timeout_s = timeout_s
+        workers = [await self._spawn(i) for i in range(self.size)]
+        try:
+            await asyncio.wait_for(
+                asyncio.gather(*(w.ready for w in workers)), timeout=timeout_s
+            )
+        except BaseException:
+            await self.close()
+            raise
+        self._running = True
+        self._started = True
+        log.info("worker pool ready: %d workers (pids %s)", self.size, self.worker_pids())
+
+    async def close(self, timeout_s: float = 5.0) -> None:
+        """Stop every worker (politely, then by force) and fail whatever is still pending."""
+        self._closing = True
+        self._running = False
+        for task in list(self._background):
+            task.cancel()
+        if self._idle is not None:
+            for _ in range(self._waiting):
+                self._idle.put_nowait(None)  # wakes every request waiting for a worker
+        workers = list(self._workers.values())
+        for w in workers:
+            self._forget(w)
+            if w.state != "dead":
+                try:
+                    w.conn.send(None)
+                except OSError:
+                    pass
+            for fut in (w.job, w.ready):
+                if fut is not None and not fut.done():
+                    fut.set_exception(PoolUnavailable("the service is shutting down"))
+        loop = asyncio.get_running_loop()
+        await asyncio.gather(
+            *(loop.run_in_executor(None, _stop_process, w.process, timeout_s) for w in workers)
+        )
+        for w in workers:
+            w.conn.close()
+        self._workers.clear()
+
+    async def _spawn(self, index: int) -> _Worker:
+        parent, child = self._ctx.Pipe(duplex=True)
+        process = self._ctx.Process(
+            target=_worker_main,
+            args=(child, self.robot, self.warmup),
+            name=f"citrus-planner-worker-{index}",
+            daemon=True,
+        )
+        await asyncio.get_running_loop().run_in_executor(None, process.start)
+        child.close()  # the parent keeps one end only, so a dead worker reads as EOF
+        worker = _Worker(index, process, parent)
+        worker.ready = self._loop.create_future()
+        worker.ready.add_done_callback(_silence)
+        self._workers[index] = worker
+        self._loop.add_reader(parent.fileno(), self._on_readable, worker)
+        return worker
+
+    def _forget(self, worker: _Worker) -> None:
+        try:
+            self._loop.remove_reader(worker.conn.fileno())
+        except (OSError, ValueError):
+            pass
+
+    # -- messages from workers ------------------------------------------------------------------
+
+    def _on_readable(self, worker: _Worker) -> None:
+        try:
+            message = worker.conn.recv()
+        except (EOFError, OSError):
+            self._on_death(worker)
+            return
+        except Exception as exc:  # an undecodable reply: fail the job, do not trust the pipe
+            log.exception("unreadable reply from worker %s", worker.pid)
+            self._fail_job(worker, WorkerError(type(exc).__name__, str(exc), ""))
+            worker.process.kill()
+            return
+        kind = message[0]
+        if kind == "ready":
+            worker.info = message[1]
+            worker.state = "idle"
+            log.info("worker %d (pid %s) ready in %.0f ms", worker.index, worker.pid,
+                     worker.info.get("warmup_ms", 0.0))
+            self._start_failures.pop(worker.index, None)
+            if not worker.ready.done():
+                worker.ready.set_result(worker.info)
+            if not self._closing:
+                self._idle.put_nowait(worker)
+            return
+        if kind == "startup_failed":
+            log.error("worker %d failed to start:\n%s", worker.index, message[1])
+            if not worker.ready.done():
+                worker.ready.set_exception(PoolUnavailable("a planning worker failed to start"))
+            return
+        job, worker.job = worker.job, None
+        worker.state = "idle"
+        if job is not None and not job.done():
+            if kind == "ok":
+                job.set_result(message[1])
+            elif kind == "input_error":
+                _, cls, text, field = message
+                job.set_exception(cls(text, field=field))
+            else:
+                _, type_name, text, remote = message
+                log.error("planning job failed in worker %s:\n%s", worker.pid, remote)
+                job.set_exception(WorkerError(type_name, text, remote))
+        if not self._closing:
+            self._idle.put_nowait(worker)
+
+    def _fail_job(self, worker: _Worker, exc: BaseException) -> None:
+        job, worker.job = worker.job, None
+        if job is not None and not job.done():
+            job.set_exception(exc)
+
+    def _on_death(self, worker: _Worker) -> None:
+        if worker.state == "dead":
+            return
+        was = worker.state
+        worker.state = "dead"
+        self._forget(worker)
+        task = self._loop.create_task(self._bury(worker, was))
+        self._background.add(task)
+        task.add_done_callback(self._background.discard)
+
+    async def _bury(self, worker: _Worker, was: str) -> None:
+        """Reap the dead process, fail its job, start a replacement (unless shutting down)."""
+        loop = asyncio.get_running_loop()
+        await loop.run_in_executor(None, _stop_process, worker.process, 1.0)
+        worker.conn.close()
+        exitcode = worker.process.exitcode
+        log.error("worker %d (pid %s) died with exit code %s while %s",
+                  worker.index, worker.pid, exitcode, was)
+        self._fail_job(worker, WorkerDied(worker.pid, exitcode))
+        if worker.ready is not None and not worker.ready.done():
+            worker.ready.set_exception(PoolUnavailable("a planning worker died while starting"))
+        if self._workers.get(worker.index) is worker:
+            del self._workers[worker.index]
+        if self._closing or not self._started:
+            return
+        self._restarts += 1
+        # a worker that cannot even start (was == "starting") is retried with a back-off
+        failures = self._start_failures.get(worker.index, 0) + 1 if was == "starting" else 0
+        self._start_failures[worker.index] = failures
+        await asyncio.sleep(0.0 if failures == 0 else min(2.0 ** (failures - 1), 30.0))
+        if self._closing:
+            return
+        replacement = await self._spawn(worker.index)
+        try:
+            await asyncio.wait_for(asyncio.shield(replacement.ready), self._startup_timeout_s)
+        except asyncio.TimeoutError:
+            log.error("replacement worker %d did not warm up in %.0f s: killing it",
+                      worker.index, self._startup_timeout_s)
+            replacement.process.kill()  # its EOF buries it and tries again
+        except PoolError:
+            pass  # it died while starting: its own burial retries
+
+    # -- running jobs ---------------------------------------------------------------------------
+
+    async def run(
+        self,
+        fn: Callable[..., Any],
+        *args: Any,
+        timeout_s: float,
+        queue_timeout_s: float = 10.0,
+    ) -> Any:
+        """Run ``fn(*args)`` in a worker and return its result.
+
+        Raises ``PoolBusy`` when ``capacity`` requests are already admitted, ``QueueTimeout``
+        after ``queue_timeout_s`` without a free worker, ``WorkerTimeout`` when the job runs
+        past ``timeout_s`` (its worker is killed and replaced), ``WorkerDied``, ``WorkerError``,
+        ``PoolUnavailable``, and re-raises the planner's ``PlannerInputError`` from the worker.
+        """
+        if not self._running:
+            raise PoolUnavailable("the planning workers are not running", self.retry_after_s)
+        if self._in_flight >= self.capacity:
+            raise PoolBusy(self.retry_after_s)
+        self._in_flight += 1
+        try:
+            worker = await self._acquire(queue_timeout_s)
+            job = self._loop.create_future()
+            job.add_done_callback(_silence)
+            worker.job = job
+            worker.state = "busy"
+            try:
+                worker.conn.send((fn, args))
+            except OSError:
+                self._on_death(worker)
+            try:
+                return await asyncio.wait_for(asyncio.shield(job), timeout_s)
+            except asyncio.TimeoutError:
+                if worker.job is job:
+                    log.error("job past its %.3g s timeout in worker %s: killing it",
+                              timeout_s, worker.pid)
+                    job.cancel()
+                    worker.process.kill()  # EOF follows: the worker is buried and replaced
+                raise WorkerTimeout(timeout_s) from None
+        finally:
+            self._in_flight -= 1
+
+    async def _acquire(self, queue_timeout_s: float) -> _Worker:
+        self._waiting += 1
+        try:
+            async with asyncio.timeout(queue_timeout_s):
+                while True:
+                    worker = await self._idle.get()
+                    if worker is None or self._closing:
+                        raise PoolUnavailable("the service is shutting down")
+                    if worker.state == "idle":
+                        return worker
+        except TimeoutError:
+            raise QueueTimeout(
+                self.retry_after_s, f"no worker became free within {queue_timeout_s:.3g} s"
+            ) from None
+        finally:
+            self._waiting -= 1
+
+    # -- observation ----------------------------------------------------------------------------
+
+    def stats(self) -> PoolStats:
+        alive = [w for w in self._workers.values() if w.state in ("idle", "busy")]
+        return PoolStats(
+            size=self.size,
+            alive=len(alive),
+            busy=sum(w.state == "busy" for w in alive),
+            waiting=self._waiting,
+            in_flight=self._in_flight,
+            capacity=self.capacity,
+            restarts=self._restarts,
+            robot_loaded=bool(alive) and all(w.info is not None for w in alive),
+            running=self._running,
+        )
+
+    def worker_pids(self) -> list[int]:
+        """PIDs of the live workers (for operators and tests)."""
+        return [w.pid for w in self._workers.values() if w.state in ("idle", "busy")]
+
+    def busy_pids(self) -> list[int]:
+        """PIDs of the workers running a job right now."""
+        return [w.pid for w in self._workers.values() if w.state == "busy"]
+
+
+def _stop_process(process: multiprocessing.process.BaseProcess, timeout_s: float) -> None:
+    """Join ``process``; terminate, then kill it if it does not exit in time (blocking)."""
+    process.join(timeout_s)
+    if process.is_alive():
+        process.terminate()
+        process.join(1.0)
+    if process.is_alive():
+        process.kill()
+        process.join()
+
+
+def _silence(future: asyncio.Future) -> None:
+    """Retrieve a future's exception so an abandoned one is not logged as never retrieved."""
+    if not future.cancelled():
+        future.exception()
