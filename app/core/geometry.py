@@ -8,6 +8,8 @@ check them against coal on random cases.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -24,15 +26,14 @@ def _clamp01(x):
 
 
 @njit(cache=True)
-def closest_params(p1, q1, p2, q2):
-    """Parameters (s, t) in [0, 1] of the closest points of segments p1-q1 and p2-q2.
+def _closest_scalar(p1x, p1y, p1z, d1x, d1y, d1z, p2x, p2y, p2z, d2x, d2y, d2z):
+    """Parameters (s, t) in [0, 1] of the closest points of segments p1 + s d1 and p2 + t d2.
 
     The classic clamped solution (Ericson, Real-Time Collision Detection, 5.1.9), with the
-    degenerate cases (either segment a point) handled first.
+    degenerate cases (either segment a point) handled first. Scalars only: no array views are
+    made in the hot loop (each costs a reference count).
     """
-    d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
-    d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
-    rx, ry, rz = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
+    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
     a = d1x * d1x + d1y * d1y + d1z * d1z
     e = d2x * d2x + d2y * d2y + d2z * d2z
     f = d2x * rx + d2y * ry + d2z * rz
@@ -55,27 +56,36 @@ def closest_params(p1, q1, p2, q2):
 
 
 @njit(cache=True)
-def capsule_pair(a1, b1, r1, a2, b2, r2, on_link, normal):
-    """Signed clearance (m) between capsules 1 (a link) and 2 (an obstacle).
+def closest_params(p1, q1, p2, q2):
+    """Parameters (s, t) in [0, 1] of the closest points of segments p1-q1 and p2-q2."""
+    return _closest_scalar(
+        p1[0], p1[1], p1[2], q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2],
+        p2[0], p2[1], p2[2], q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2],
+    )
 
-    Writes ``on_link``, the point of capsule 1's surface nearest to capsule 2, and ``normal``,
-    the unit direction in which moving ``on_link`` increases the clearance. Negative clearance
-    is the penetration depth. When the two axes touch the direction is undefined; the normal is
-    then taken perpendicular to the link's axis (or +z), so forces stay finite.
+
+@njit(cache=True)
+def pair_scalar(ax, ay, az, bx, by, bz, r1, cx, cy, cz, dx, dy, dz, r2):
+    """Signed clearance of capsule a-b (radius r1, a link) to capsule c-d (r2, an obstacle).
+
+    Returns ``(clearance, px, py, pz, nx, ny, nz)``: clearance in metres (negative: the
+    penetration depth), ``p`` the point of the link's surface nearest to the obstacle and ``n``
+    the unit direction in which moving ``p`` increases the clearance. When the two axes touch
+    the direction is undefined; ``n`` is then taken perpendicular to the link's axis (or +z),
+    so forces stay finite.
     """
-    s, t = closest_params(a1, b1, a2, b2)
-    dx = dy = dz = 0.0
-    px = a1[0] + s * (b1[0] - a1[0])
-    py = a1[1] + s * (b1[1] - a1[1])
-    pz = a1[2] + s * (b1[2] - a1[2])
-    dx = px - (a2[0] + t * (b2[0] - a2[0]))
-    dy = py - (a2[1] + t * (b2[1] - a2[1]))
-    dz = pz - (a2[2] + t * (b2[2] - a2[2]))
-    dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    s, t = _closest_scalar(ax, ay, az, ux, uy, uz, cx, cy, cz, dx - cx, dy - cy, dz - cz)
+    px = ax + s * ux
+    py = ay + s * uy
+    pz = az + s * uz
+    ex = px - (cx + t * (dx - cx))
+    ey = py - (cy + t * (dy - cy))
+    ez = pz - (cz + t * (dz - cz))
+    dist = math.sqrt(ex * ex + ey * ey + ez * ez)
     if dist > 1e-12:
-        nx, ny, nz = dx / dist, dy / dist, dz / dist
+        nx, ny, nz = ex / dist, ey / dist, ez / dist
     else:
-        ux, uy, uz = b1[0] - a1[0], b1[1] - a1[1], b1[2] - a1[2]
         # any unit vector perpendicular to the link axis: cross with the least aligned axis
         if abs(ux) <= abs(uy) and abs(ux) <= abs(uz):
             nx, ny, nz = 0.0, -uz, uy
@@ -83,15 +93,26 @@ def capsule_pair(a1, b1, r1, a2, b2, r2, on_link, normal):
             nx, ny, nz = uz, 0.0, -ux
         else:
             nx, ny, nz = -uy, ux, 0.0
-        nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
         if nn < 1e-12:
             nx, ny, nz, nn = 0.0, 0.0, 1.0, 1.0
         nx, ny, nz = nx / nn, ny / nn, nz / nn
+    return dist - r1 - r2, px - r1 * nx, py - r1 * ny, pz - r1 * nz, nx, ny, nz
+
+
+@njit(cache=True)
+def capsule_pair(a1, b1, r1, a2, b2, r2, on_link, normal):
+    """Signed clearance (m) between capsules 1 (a link) and 2 (an obstacle), array form.
+
+    Writes ``on_link``, the point of capsule 1's surface nearest to capsule 2, and ``normal``,
+    the unit direction in which moving ``on_link`` increases the clearance (``pair_scalar``).
+    """
+    d, px, py, pz, nx, ny, nz = pair_scalar(
+        a1[0], a1[1], a1[2], b1[0], b1[1], b1[2], r1, a2[0], a2[1], a2[2], b2[0], b2[1], b2[2], r2
+    )
+    on_link[0], on_link[1], on_link[2] = px, py, pz
     normal[0], normal[1], normal[2] = nx, ny, nz
-    on_link[0] = px - r1 * nx
-    on_link[1] = py - r1 * ny
-    on_link[2] = pz - r1 * nz
-    return dist - r1 - r2
+    return d
 
 
 @njit(cache=True)

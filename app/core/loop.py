@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, objmode
 
 from app.core.fields import apf_repulsive_force, iapf_attractive_force, iapf_repulsive_force
-from app.core.geometry import capsule_pair, link_capsules
+from app.core.geometry import link_capsules, pair_scalar
 from app.core.kinematics import add_jacobian_transpose, forward, to_world
 
 # Status and reason codes shared with app.core.planner.
@@ -81,17 +81,22 @@ def _evaluate(ch, cap_radius, obstacles, near, n_near_in, full, d_infl, method, 
     d0 = prm[_APF_D0] if method == 0 else prm[_I_D0]
     for ii in range(count):
         i = ii if full else near[ii]
-        o = obstacles[i]
+        cx, cy, cz = obstacles[i, 0], obstacles[i, 1], obstacles[i, 2]
+        dx, dy, dz, r2 = obstacles[i, 3], obstacles[i, 4], obstacles[i, 5], obstacles[i, 6]
         omin = np.inf
         for k in range(ncap):
-            d = capsule_pair(ca[k], cb[k], cap_radius[k], o[0:3], o[3:6], o[6], pt, nrm)
+            d, px, py, pz, nx, ny, nz = pair_scalar(
+                ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], cap_radius[k],
+                cx, cy, cz, dx, dy, dz, r2,
+            )
             if d < omin:
                 omin = d
             if d < cap_min[k]:
                 cap_min[k] = d
             if d <= d0 and cap_joint[k] >= 0:
                 f = _repulsion(method, prm, d)
-                force[0], force[1], force[2] = f * nrm[0], f * nrm[1], f * nrm[2]
+                pt[0], pt[1], pt[2] = px, py, pz
+                force[0], force[1], force[2] = f * nx, f * ny, f * nz
                 add_jacobian_transpose(rot, pos, joint_type, axis, cap_joint[k], pt, force, tau_r)
         if omin < cmin:
             cmin = omin
