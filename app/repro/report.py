@@ -60,12 +60,19 @@ def reproduce(out_dir: Path | str, *, timing_repeats: int = 5) -> list[Path]:
 # -- the report --------------------------------------------------------------------------------
 
 
-def _num(x: float | None, digits: int = 3) -> str:
-    if x is None:
-        return "never"
+def _num(x: float, digits: int = 3) -> str:
+    """``x`` with ``digits`` decimals, or in scientific notation when that would print 0.000."""
     if x != 0 and abs(x) < 10 ** -digits:
         return f"{x:.1e}"
     return f"{x:.{digits}f}"
+
+
+def _iterate(k: int | None) -> str:
+    return "never" if k is None else str(k)
+
+
+def _outcome(s: RunSummary) -> str:
+    return s.status + (f" ({s.reason})" if s.reason else "")
 
 
 def _machine() -> str:
@@ -90,9 +97,8 @@ def _plane_table(runs, claims: dict[Method, str]) -> list[str]:
     ]
     for method, run in runs.items():
         s = RunSummary.of(run)
-        outcome = s.status + (f" ({s.reason})" if s.reason else "")
         rows.append(
-            f"| {s.method} | {outcome} | {s.iterations} | {_num(s.arrival_iteration, 0) if s.arrival_iteration is not None else 'never'}"
+            f"| {s.method} | {_outcome(s)} | {s.iterations} | {_iterate(s.arrival_iteration)}"
             f" | {_num(s.final_goal_distance)} | {_num(s.min_obstacle_distance)} | {s.escapes}"
             f" | {claims[method]} |"
         )
@@ -105,14 +111,15 @@ def _sweep_table(rows) -> list[str]:
         " | IAPF outcome | IAPF final distance | IAPF first iterate within tolerance |",
         "|---|---|---|---|---|---|---|",
     ]
+    o3 = np.asarray(tpnr.CASE.obstacles[2]) - np.asarray(tpnr.CASE.goal)
     for r, a, i in rows:
-        gap = float(np.hypot(2.0, 2.0)) - r
+        gap = float(np.hypot(*o3)) - r
         label = "point (1e-6)" if r < 1e-3 else f"{r:g}"
         out.append(
             f"| {label} | {gap:.2f} ({'inside' if gap <= D_0 else 'outside'} d_0) |"
-            f" {a.status}{' (' + a.reason + ')' if a.reason else ''} | {_num(a.final_goal_distance)} |"
-            f" {i.status}{' (' + i.reason + ')' if i.reason else ''} | {_num(i.final_goal_distance)} |"
-            f" {i.arrival_iteration if i.arrival_iteration is not None else 'never'} |"
+            f" {_outcome(a)} | {_num(a.final_goal_distance)} |"
+            f" {_outcome(i)} | {_num(i.final_goal_distance)} |"
+            f" {_iterate(i.arrival_iteration)} |"
         )
     return out
 
