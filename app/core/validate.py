@@ -142,6 +142,52 @@ class CollisionChecker:
 
 
 @njit(cache=True)
+def _spaced(path, reach, spacing, tolerance, chosen):
+    """Indices of iterates about ``spacing`` m of travel apart; returns how many were written.
+
+    A run ends before the travel bound from its first iterate reaches ``spacing``, or before an
+    iterate inside it would lie more than ``tolerance`` rad from the chord; the first and last
+    iterates are always chosen.
+    """
+    n, dim = path.shape
+    count = 1
+    chosen[0] = 0
+    i = 0
+    k = 1
+    while k < n:
+        travel = 0.0
+        for d in range(dim):
+            travel += reach[d] * abs(path[k, d] - path[i, d])
+        ok = travel <= spacing
+        if ok and k - i >= 2:
+            denom = 0.0
+            for d in range(dim):
+                denom += (path[k, d] - path[i, d]) ** 2
+            for m in range(i + 1, k):
+                t = 0.0
+                if denom > 0.0:
+                    for d in range(dim):
+                        t += (path[m, d] - path[i, d]) * (path[k, d] - path[i, d])
+                    t = min(max(t / denom, 0.0), 1.0)
+                e = 0.0
+                for d in range(dim):
+                    e += (path[m, d] - path[i, d] - t * (path[k, d] - path[i, d])) ** 2
+                if e > tolerance * tolerance:
+                    ok = False
+                    break
+        if ok and k < n - 1:
+            k += 1
+            continue
+        # close the run at the last iterate that kept it within bounds (at least one step)
+        end = k if (ok or k == i + 1) else k - 1
+        chosen[count] = end
+        count += 1
+        i = end
+        k = end + 1
+    return count
+
+
+@njit(cache=True)
 def _thin(path, lower_bound, reach_norm, tolerance, min_clearance, kept):
     """Douglas-Peucker over the certified path; returns how many indices were written to kept.
 
@@ -203,8 +249,14 @@ def validate_path(
     tolerance: float = 0.005,
     min_clearance: float = 0.0,
     max_depth: int = 24,
+    spacing: float = 0.03,
 ) -> ValidationReport:
     """Certify ``path`` (W, n) with coal, then thin it within ``tolerance`` rad.
+
+    With ``spacing > 0`` (metres of arm travel by the motion bound) only iterates about that
+    far apart are candidates, as long as the skipped ones stay within half the tolerance of
+    the chords (``_spaced``): the field's sub-centimetre steps would otherwise cost one coal
+    evaluation each. The candidates are then what is certified and thinned.
 
     Every configuration of ``path`` is evaluated with coal; each segment between consecutive
     ones is certified by the motion bound, bisected with further coal evaluations where the
@@ -214,6 +266,11 @@ def validate_path(
     """
     path = np.ascontiguousarray(path, dtype=float)
     reach = robot.chain.reach
+    if spacing > 0.0 and len(path) > 2:
+        # half the tolerance for the candidates, half for the thinning below
+        chosen = np.empty(len(path), dtype=np.int64)
+        path = path[chosen[: _spaced(path, reach, spacing, 0.5 * tolerance, chosen)]]
+        tolerance *= 0.5
     keep = np.zeros(len(scene), dtype=bool)
     if len(scene):
         # An obstacle the filter drops is never seen by coal, so its margin must cover what
