@@ -102,7 +102,7 @@ def test_metrics_are_consistent(results):
     # the straight distance is a lower bound on any path
     assert m.path_length_rad >= np.linalg.norm(res.goal - res.start) - 1e-9
     assert m.planning_time_ms >= m.loop_time_ms > 0.0
-    assert m.checked_configurations >= len(res.trace["iterates"])
+    assert m.checked_configurations >= len(res.waypoints)  # every returned waypoint, at least
     assert len(res.trace["goal_error"]) == len(res.trace["iterates"])
 
 
