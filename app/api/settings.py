@@ -7,6 +7,7 @@ override the dependency instead of touching the environment.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Literal
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -62,7 +63,8 @@ class ServiceSettings(BaseSettings):
         default=300.0, gt=0.0,
         description="Longest a worker may take to load the robot and warm the compiled kernels.",
     )
-    log_level: str = Field(default="info", description="uvicorn log level.")
+    log_level: Literal["critical", "error", "warning", "info", "debug", "trace"] = Field(default="info", description="Log level of uvicorn and the service.")
+    access_log: bool = Field(default=True, description="uvicorn's one line per request.")
 
 
 @lru_cache(maxsize=1)

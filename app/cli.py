@@ -1,0 +1,212 @@
+"""``citrus-planner``: serve the API, plan a request file, reproduce the paper.
+
+    citrus-planner serve [--host H] [--port P] [--workers N] [--queue-size Q]
+    citrus-planner plan request.json [--url URL]     # prints the response JSON
+    citrus-planner reproduce --out DIR
+
+Exit codes of ``plan``: 0 a plan was made (``status`` says whether it reached), 1 the request
+was refused (the error JSON is printed, as the service would answer), 2 usage or I/O errors.
+Imports are deferred to each subcommand, so ``plan --url`` never loads the numeric core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any, Sequence, TextIO
+
+EXIT_OK, EXIT_REFUSED, EXIT_USAGE = 0, 1, 2
+
+
+class RequestRefused(Exception):
+    """A plan request was refused; ``body`` is the error JSON, ``status_code`` its HTTP code."""
+
+    def __init__(self, body: dict, status_code: int | None):
+        super().__init__(body.get("reason", "refused"))
+        self.body = body
+        self.status_code = status_code
+
+
+# -- serve ------------------------------------------------------------------------------------
+
+
+def serve(host: str | None, port: int | None, workers: int | None, queue_size: int | None) -> None:
+    """Run ONE uvicorn process whose lifespan starts the pool of ``workers`` planners."""
+    import uvicorn
+    import uvicorn.config
+
+    from app.api.main import create_app
+    from app.api.settings import ServiceSettings
+
+    overrides = {k: v for k, v in (("host", host), ("port", port), ("workers", workers),
+                                   ("queue_size", queue_size)) if v is not None}
+    settings = ServiceSettings(**overrides)
+    log_config = copy.deepcopy(uvicorn.config.LOGGING_CONFIG)
+    log_config["loggers"]["citrus_planner"] = {  # the pool's and the API's own messages
+        "handlers": ["default"], "level": settings.log_level.upper(), "propagate": False,
+    }
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level,
+        log_config=log_config,
+        access_log=settings.access_log,
+        timeout_graceful_shutdown=10,
+    )
+
+
+# -- plan -------------------------------------------------------------------------------------
+
+
+def load_request(path: Path) -> dict:
+    """The JSON object in ``path`` (``-`` reads stdin). Raises OSError/ValueError."""
+    text = sys.stdin.read() if str(path) == "-" else Path(path).read_text()
+    payload = json.loads(text)
+    if not isinstance(payload, dict):
+        raise ValueError("a plan request is a JSON object")
+    return payload
+
+
+def plan_in_process(payload: dict) -> dict:
+    """Validate and plan ``payload`` here, as a worker would; returns the response JSON.
+
+    Raises ``RequestRefused`` with the error JSON the service would send.
+    """
+    from pydantic import ValidationError
+
+    from app.api.errors import core_error_body, validation_error_body
+    from app.api.jobs import job_from_request
+    from app.api.settings import get_settings
+    from app.api.worker import plan_job
+    from app.core.errors import PlannerInputError
+    from app.models import PlanRequest, PlanResponse
+
+    try:
+        request = PlanRequest.model_validate(payload)
+    except ValidationError as exc:
+        raise RequestRefused(validation_error_body(exc, prefix=("body",)), 422) from None
+    try:
+        result = plan_job(job_from_request(request, get_settings()))
+    except PlannerInputError as exc:
+        raise RequestRefused(core_error_body(exc), 422) from None
+    return PlanResponse.model_validate(result).model_dump(mode="json")
+
+
+def plan_over_http(payload: dict, url: str, timeout_s: float) -> dict:
+    """Send ``payload`` to a running service; returns the response JSON."""
+    from app.client import PlannerClient, PlannerError
+
+    with PlannerClient(url, timeout=timeout_s) as client:
+        try:
+            return client.plan(payload).model_dump(mode="json")
+        except PlannerError as exc:
+            body = {"detail": exc.detail, "reason": exc.reason}
+            if not exc.detail:
+                body["message"] = str(exc)
+            raise RequestRefused(body, exc.status_code) from None
+
+
+def plan_file(path: Path, url: str | None = None, timeout_s: float = 30.0) -> tuple[dict, dict]:
+    """``(request, response)`` for the request in ``path``: planned here or by ``url``.
+
+    The one entry point for anything that wants the plan of a file (a later ``--plot`` draws
+    from the pair). Raises ``RequestRefused``, ``OSError``, ``ValueError``.
+    """
+    payload = load_request(path)
+    response = plan_over_http(payload, url, timeout_s) if url else plan_in_process(payload)
+    return payload, response
+
+
+def _print_json(data: Any, out: TextIO, compact: bool) -> None:
+    text = json.dumps(data, separators=(",", ":")) if compact else json.dumps(data, indent=2)
+    try:
+        out.write(text + "\n")
+        out.flush()
+    except BrokenPipeError:  # `citrus-planner plan f.json | head`: the reader left
+        devnull = os.open(os.devnull, os.O_WRONLY)  # the Python docs' recipe: no second
+        os.dup2(devnull, sys.stdout.fileno())  # error when the interpreter flushes at exit
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    try:
+        _, response = plan_file(Path(args.request), args.url, args.timeout)
+    except RequestRefused as exc:
+        _print_json(exc.body, sys.stdout, args.compact)
+        return EXIT_REFUSED
+    except (OSError, ValueError) as exc:
+        print(f"citrus-planner plan: cannot read {args.request}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    _print_json(response, sys.stdout, args.compact)
+    return EXIT_OK
+
+
+# -- reproduce --------------------------------------------------------------------------------
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    try:
+        from app.repro import reproduce
+    except ImportError as exc:
+        print(
+            "citrus-planner reproduce: the reproduction package app.repro is not available"
+            f" in this installation ({exc})",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
+    written = reproduce(Path(args.out))
+    for path in written or ():
+        print(path)
+    return EXIT_OK
+
+
+# -- parser -----------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="citrus-planner",
+        description="Collision-free motion planning for the EC63 arm of a citrus-picking robot.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("serve", help="run the HTTP service (one uvicorn process + a worker pool)")
+    p.add_argument("--host", default=None, help="bind address (default CITRUS_HOST or 127.0.0.1)")
+    p.add_argument("--port", type=int, default=None, help="port (default CITRUS_PORT or 8000)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="planning worker processes (default CITRUS_WORKERS or 2; size it to the cores)")
+    p.add_argument("--queue-size", type=int, default=None,
+                   help="requests that may wait for a worker (default CITRUS_QUEUE_SIZE or 8)")
+
+    p = sub.add_parser("plan", help="plan the request in a JSON file and print the response")
+    p.add_argument("request", help="request JSON file (POST /plan body), or - for stdin")
+    p.add_argument("--url", default=None,
+                   help="plan through a running service at URL instead of in this process")
+    p.add_argument("--timeout", type=float, default=30.0, help="HTTP timeout with --url, seconds")
+    p.add_argument("--compact", action="store_true", help="print the JSON on one line")
+
+    p = sub.add_parser("reproduce", help="reproduce the paper's figures and tables")
+    p.add_argument("--out", required=True, help="output directory")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "serve":
+        try:
+            serve(args.host, args.port, args.workers, args.queue_size)
+        except ValueError as exc:  # pydantic's ValidationError of the settings
+            print(f"citrus-planner serve: invalid setting: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        return EXIT_OK
+    if args.command == "plan":
+        return _cmd_plan(args)
+    return _cmd_reproduce(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
