@@ -30,7 +30,7 @@ R_NONE, R_LOCAL_MINIMUM, R_ITERATION_LIMIT, R_TIME_BUDGET = 0, 1, 2, 3
 _METHOD, _APF_KA, _APF_KR, _APF_D0 = 0, 1, 2, 3
 _I_KA, _I_UAMAX, _I_KA1, _I_KA2, _I_BLEND, _I_URMAX, _I_KR1, _I_KR2, _I_D0 = range(4, 13)
 _ETA, _MAXSTEP, _TOL, _MAXIT, _MARGIN, _BACKTRACK, _WINDOW, _PROGRESS = range(13, 21)
-_ESCAPE, _ESC_IT, _ESC_GAIN, _MAX_ESC, _BUDGET = range(21, 26)
+_ESCAPE, _ESC_IT, _ESC_GAIN, _MAX_ESC, _BUDGET, _ESC_DIST = range(21, 27)
 
 _SKIN = 0.05
 """Verlet skin (m): obstacles farther than d_0 + skin are skipped until the arm has moved that far."""
@@ -38,8 +38,9 @@ _SKIN = 0.05
 _OSCILLATION = 0.2
 """A window whose net motion is below this share of the distance travelled is a stall."""
 
-_TRACE_FIXED = 3
-"""Trace columns before the per-capsule clearances: joint error, |Gamma_a|, |Gamma_r|."""
+_TRACE_FIXED = 4
+"""Trace columns before the per-capsule clearances: joint error, |Gamma_a|, |Gamma_r|, and
+whether the temporary force acted on the step from that iterate (1.0) or not (0.0)."""
 
 
 @njit(cache=True)
@@ -170,7 +171,7 @@ def certify_segment(ch, cap_radius, reach, obstacles, q_a, q_b, margin, max_dept
     midpoints must keep ``margin``; false after ``max_depth`` halvings.
     """
     n = q_a.shape[0]
-    prm = np.zeros(26)
+    prm = np.zeros(_ESC_DIST + 1)
     prm[_APF_D0] = -1.0  # no repulsion needed, clearances only
     c_a, _ = _evaluate(ch, cap_radius, obstacles, near, 0, True, -1.0, 0, prm, q_a,
                        rot, pos, ca, cb, pt, nrm, force, tau, cap_min)
@@ -238,6 +239,7 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
     progress = prm[_PROGRESS]
     escape_on = prm[_ESCAPE] > 0.5
     esc_it = int(prm[_ESC_IT])
+    esc_dist = prm[_ESC_DIST]
     esc_gain = prm[_ESC_GAIN]
     max_esc = int(prm[_MAX_ESC])
     budget = prm[_BUDGET]
@@ -285,7 +287,10 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
     c_eff = min(c, d0)
     path[0] = q
     clear[0] = c
+    for k in range(ncap):
+        trace[0, _TRACE_FIXED + k] = cap_min[k]
     n_path = 1
+    escape_travel = 0.0
     status, reason = NOT_REACHED, R_ITERATION_LIMIT
     escapes = 0
     escape_left = 0
@@ -332,6 +337,7 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
         na = _norm(tau_a)
         trace[n_path - 1, 1] = na
         trace[n_path - 1, 2] = _norm(tau_r)
+        trace[n_path - 1, 3] = 1.0 if escape_left > 0 else 0.0
         if escape_left > 0:
             if _orthogonal(probe, tau_a, tau_r, u):
                 for j in range(n):
@@ -383,6 +389,11 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
                 cap_min[k] = cap_min_try[k]
             path[n_path] = q
             clear[n_path] = c_eff if c > d0 else c
+            if escape_left > 0:
+                # the escape ends after escape_distance of motion (or escape_iterations)
+                escape_travel += _norm(step)
+                if escape_travel >= esc_dist:
+                    escape_left = 0
             for k in range(ncap):
                 trace[n_path, _TRACE_FIXED + k] = cap_min[k]
             n_path += 1
@@ -423,6 +434,7 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
                     probe[j] = probes[escapes, j]
                 escapes += 1
                 escape_left = esc_it
+                escape_travel = 0.0
                 since_reset = 0
             else:
                 reason = R_LOCAL_MINIMUM

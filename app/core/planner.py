@@ -19,6 +19,7 @@ from app.core.loop import (
     R_LOCAL_MINIMUM,
     R_TIME_BUDGET,
     REACHED,
+    _BUDGET,
     _TRACE_FIXED,
     certify_segment,
     run,
@@ -136,7 +137,7 @@ def plan(
     ch = robot.chain
     lp = settings.loop
     packed = settings.pack()
-    packed[-1] = settings.time_budget_s - (time.perf_counter() - t0)  # what is left of it
+    packed[_BUDGET] = settings.time_budget_s - (time.perf_counter() - t0)  # what is left of it
     n_buf = lp.max_iterations + 2
     path = np.empty((n_buf, robot.nq))
     tr = np.full((n_buf, _TRACE_FIXED + len(ch.cap_radius)), np.nan)
@@ -191,6 +192,7 @@ def plan(
         "goal_error": tr[:n_path, 0].copy(),
         "attraction": tr[:n_path, 1].copy(),
         "repulsion": tr[:n_path, 2].copy(),
+        "escape": tr[:n_path, 3] > 0.5,
         "link_clearance": tr[:n_path, _TRACE_FIXED:].copy(),
     }
     return PlanResult(

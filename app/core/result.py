@@ -65,8 +65,11 @@ class PlanResult:
     metrics: PlanMetrics
     seed: int
     trace: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    """Per-iteration curves for plots: ``goal_error``, ``attraction``, ``repulsion`` and
-    ``link_clearance`` (iterations x capsules); all iterates, also when not reached."""
+    """Per-iteration curves for plots, one row per iterate (``iterates``), also when not
+    reached: ``goal_error`` (rad), ``attraction`` and ``repulsion`` (|Gamma_a|, |Gamma_r|),
+    ``escape`` (bool: the temporary force acted on the step from that iterate) and
+    ``link_clearance`` (iterates x capsules, m; with ``trace=True`` over every obstacle, else
+    over the near ones, inf where none is near)."""
 
     @property
     def reached(self) -> bool:

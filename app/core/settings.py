@@ -114,7 +114,8 @@ class LoopSettings:
     Stall: over the last ``stall_window`` iterations the configuration moved (net) less than
     ``stall_progress`` times the smaller of the joint error and ``stall_window * max_step``,
     or no step could be taken. With ``escape`` on (IAPF) a stall adds the temporary force ``F_t`` for
-    ``escape_iterations`` iterations, at most ``max_escapes`` times; otherwise the plan ends
+    ``escape_iterations`` iterations or ``escape_distance`` of motion, whichever comes first, at
+    most ``max_escapes`` times; otherwise the plan ends
     with reason ``local_minimum``.
     """
 
@@ -137,7 +138,10 @@ class LoopSettings:
     escape: bool = True
     """Add the temporary force F_t on a stall (IAPF); off for classic APF."""
     escape_iterations: int = 25
-    """How long F_t acts once triggered, iterations."""
+    """Most iterations F_t acts once triggered."""
+    escape_distance: float = 0.25
+    """F_t stops once the steps under it add up to this much motion (rad; plane units in 2-D):
+    the escape's length then does not depend on the step size."""
     escape_gain: float = 1.0
     """|F_t| as a multiple of |Gamma_a| (the paper: equal, 1.0)."""
     max_escapes: int = 12
@@ -158,6 +162,7 @@ class LoopSettings:
         _check("stall_progress", self.stall_progress, 0.0, 10.0)
         _check("escape_iterations", self.escape_iterations, 1, 10_000)
         _check("escape_gain", self.escape_gain, 0.0, 100.0)
+        _check("escape_distance", self.escape_distance, 0.0, 1e3, lo_open=True)
         _check("max_escapes", self.max_escapes, 0, 10_000)
         _check("seed", self.seed, 0, 2**63 - 1)
 
@@ -193,7 +198,7 @@ class PlannerSettings:
                 lp.eta, lp.max_step, lp.goal_tolerance, float(lp.max_iterations),
                 lp.safety_margin, float(lp.max_backtracks), float(lp.stall_window),
                 lp.stall_progress, 1.0 if lp.escape else 0.0, float(lp.escape_iterations),
-                lp.escape_gain, float(lp.max_escapes), self.time_budget_s,
+                lp.escape_gain, float(lp.max_escapes), self.time_budget_s, lp.escape_distance,
             ],
             dtype=np.float64,
         )

@@ -83,10 +83,9 @@ def plane_loop(method: Method) -> LoopSettings:
       start-goal distance of 14.1, about 0.7 per iteration.
     * ``goal_tolerance = 0.01`` (0.1 % of the square's side), ``safety_margin = 0.01``.
     * ``max_iterations = 500``: far more than either planner needs when it arrives.
-    * ``escape_iterations = 7``: F_t acts for as long as a full-length step needs to cross one
-      obstacle's influence disc, 2 (r + d_0) / max_step = 5 / 0.7 ~ 7 iterations. (The arm's
-      default, 25 iterations of 0.01 rad, is a duration in arm steps; 25 plane steps are 17.5
-      units, longer than the square's side.)
+    * ``escape_distance = 5``: F_t acts until the steps under it have crossed one obstacle's
+      influence disc, 2 (r + d_0) = 5 plane units (``escape_iterations = 7``, 5 / 0.7 full
+      steps, only bounds it). The arm's default, 0.25 rad, is a length in joint space.
     * Stall window (15 iterations), progress share (0.05), escape gain (|F_t| = |F_a|, the
       paper's), number of escapes (12), backtracks (6) and seed (0) are the loop's defaults at
       the time of writing, pinned here so the reproduction does not drift when the arm's
@@ -105,6 +104,7 @@ def plane_loop(method: Method) -> LoopSettings:
         stall_progress=0.05,
         escape=method == Method.IAPF,
         escape_iterations=7,
+        escape_distance=5.0,
         escape_gain=1.0,
         max_escapes=12,
         exact_finish=True,

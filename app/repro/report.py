@@ -177,7 +177,8 @@ def render(tpnr_runs, sweep, lmt_runs, arm_runs) -> str:
         f" max step = {lp.max_step:g}, goal tolerance = {lp.goal_tolerance:g},"
         f" safety margin = {lp.safety_margin:g}, max iterations = {lp.max_iterations},"
         f" stall window = {lp.stall_window}, stall progress = {lp.stall_progress:g},"
-        f" F_t for {lp.escape_iterations} iterations with |F_t| = {lp.escape_gain:g} |F_a|,"
+        f" F_t over {lp.escape_distance:g} units of motion (at most {lp.escape_iterations}"
+        f" iterations) with |F_t| = {lp.escape_gain:g} |F_a|,"
         f" at most {lp.max_escapes} escapes, seed {lp.seed}.",
         "",
         "## Section 4.1: field surfaces and force curves (Figures 7-8)",
