@@ -124,9 +124,12 @@ class CollisionChecker:
         n_robot = robot.geom.ngeoms
         rows = scene.capsules if obstacle_mask is None else scene.capsules[obstacle_mask]
         for i, row in enumerate(rows):
-            gid = self.geom.addGeometryObject(_obstacle_object(i, row))
-            for r in range(n_robot):
-                self.geom.addCollisionPair(pin.CollisionPair(r, gid))
+            self.geom.addGeometryObject(_obstacle_object(i, row))
+        # every link against every obstacle, set in one call (one Python call per pair costs
+        # more than the distances themselves on small scenes)
+        pairs = np.zeros((self.geom.ngeoms, self.geom.ngeoms), dtype=bool)
+        pairs[:n_robot, n_robot:] = True
+        self.geom.setCollisionPairs(pairs)
         self.n_obstacles = len(rows)
         self.data = robot.model.createData()
         self.gdata = self.geom.createData()
