@@ -9,6 +9,7 @@ URDF (or, for the 2-D point robot of the paper's plane experiments, from ``point
 from __future__ import annotations
 
 from dataclasses import dataclass
+import tomllib
 from functools import lru_cache
 from pathlib import Path
 
@@ -138,6 +139,10 @@ class RobotModel:
         self.lower = np.array(model.lowerPositionLimit, dtype=float)
         self.upper = np.array(model.upperPositionLimit, dtype=float)
         self.velocity_limit = np.array(model.velocityLimit, dtype=float)
+        self.acceleration_limit: np.ndarray | None = None
+        """Joint acceleration limits (rad/s^2) from ``robots/<name>.toml``, if it gives them."""
+        self.presets: dict[str, np.ndarray] = {}
+        """Named configurations (rad), e.g. the cycle's ``initial`` and ``release``."""
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
         self.chain = self._build_chain()
         self.max_reach = self._max_reach()
@@ -146,6 +151,20 @@ class RobotModel:
     def nq(self) -> int:
         """Number of joints."""
         return self.model.nq
+
+    def set_motion_settings(self, table: dict, source: str = "motion settings") -> None:
+        """Acceleration limits and presets from a parsed ``robots/<name>.toml`` table.
+
+        Presets are checked against the joint limits here, once, so a bad file fails at load.
+        """
+        acc = table.get("limits", {}).get("acceleration")
+        if acc is not None:
+            acc = np.asarray(acc, dtype=float)
+            if acc.shape != (self.nq,) or not np.all(np.isfinite(acc)) or np.any(acc <= 0):
+                raise ValueError(f"{source}: limits.acceleration must be {self.nq} positive numbers")
+            self.acceleration_limit = acc
+        for name, q in table.get("presets", {}).items():
+            self.presets[name] = self.check_configuration(q, f"{source}: presets.{name}")
 
     def _max_reach(self) -> float:
         """Bound (m) on the distance of any robot point from joint 1's origin, any q."""
@@ -237,11 +256,19 @@ class RobotModel:
 
 
 def load_urdf(path: Path, tool_frame: str = "tool") -> RobotModel:
-    """Load a robot from a URDF file with Pinocchio (kinematics and collision capsules)."""
+    """Load a robot from a URDF file with Pinocchio (kinematics and collision capsules).
+
+    A TOML file of the same stem beside it (``ec63m.toml``) adds what a URDF cannot say:
+    ``[limits] acceleration`` (rad/s^2) and ``[presets]`` (named configurations, rad).
+    """
     path = Path(path)
     model = pin.buildModelFromUrdf(str(path))
     geom = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION)
-    return RobotModel(model, geom, tool_frame, path.stem)
+    robot = RobotModel(model, geom, tool_frame, path.stem)
+    extra = path.with_suffix(".toml")
+    if extra.exists():
+        robot.set_motion_settings(tomllib.loads(extra.read_text()), source=str(extra))
+    return robot
 
 
 def shipped_robots() -> list[str]:
