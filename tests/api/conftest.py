@@ -1,0 +1,93 @@
+"""One app with its worker pool for all API tests (one worker, no queue: cheap on 2 cores and
+makes "queue full" deterministic: a second request while one is planning gets 503)."""
+
+from __future__ import annotations
+
+import copy
+import time
+import warnings
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+
+with warnings.catch_warnings():
+    warnings.filterwarnings("ignore", message=".*httpx2")  # Starlette's notice; httpx works
+    from fastapi.testclient import TestClient
+
+from app.api.main import create_app
+from app.api.routes import get_plan_job
+from app.api.settings import ServiceSettings
+from app.models.examples import PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
+
+TEST_SETTINGS = ServiceSettings(
+    workers=1,
+    queue_size=0,
+    time_budget_ms=1000.0,
+    max_time_budget_ms=10_000.0,
+    timeout_margin_ms=1000.0,
+    queue_timeout_ms=20_000.0,
+    retry_after_s=1,
+    max_body_bytes=262_144,
+)
+
+
+@pytest.fixture(scope="session")
+def client() -> Iterator[TestClient]:
+    """The ASGI app with its lifespan running (the pool is up and warm)."""
+    with TestClient(create_app(TEST_SETTINGS)) as test_client:
+        yield test_client
+
+
+@pytest.fixture
+def pool(client):
+    return client.app.state.pool
+
+
+@pytest.fixture
+def use_job(client) -> Iterator[Callable[[Callable], None]]:
+    """``use_job(fn)``: the workers run ``fn`` instead of the planner until the test ends."""
+
+    def install(fn: Callable) -> None:
+        client.app.dependency_overrides[get_plan_job] = lambda: fn
+
+    yield install
+    client.app.dependency_overrides.pop(get_plan_job, None)
+
+
+@pytest.fixture
+def paper() -> dict:
+    return copy.deepcopy(PAPER_TABLE6_EXAMPLE)
+
+
+@pytest.fixture
+def tree() -> dict:
+    return copy.deepcopy(SMALL_TREE_EXAMPLE)
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float = 30.0, what: str = "") -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what or predicate}")
+        time.sleep(0.01)
+
+
+def assert_path(body: dict, start=None, goal=None, tolerance_deg: float = 1.0) -> None:
+    """A reached plan's waypoints run from its start to its goal (exactly when the last move
+    was certified straight onto it, else within the goal tolerance), and those echo the
+    request's start and goal."""
+    assert body["status"] == "reached", body
+    assert body["reason"] is None
+    waypoints = np.array(body["waypoints"])
+    assert waypoints.ndim == 2 and waypoints.shape[1] == 6 and len(waypoints) >= 2
+    np.testing.assert_allclose(waypoints[0], body["start"], atol=1e-12)
+    if body["metrics"]["exact_finish"]:
+        np.testing.assert_allclose(waypoints[-1], body["goal"], atol=1e-9)
+    else:
+        assert np.linalg.norm(waypoints[-1] - body["goal"]) <= np.radians(tolerance_deg) + 1e-9
+    assert body["metrics"]["total_error_deg"] <= tolerance_deg + 1e-9
+    if start is not None:
+        np.testing.assert_allclose(body["start"], start, atol=1e-6)
+    if goal is not None:
+        np.testing.assert_allclose(body["goal"], goal, atol=1e-9)

@@ -1,0 +1,30 @@
+"""Job functions the tests put in place of ``run_plan_job`` (through ``get_plan_job``).
+
+They run in the worker processes, so they live in an importable module (the pool pickles a
+function by reference); the workers inherit the test process's ``sys.path``.
+"""
+
+from __future__ import annotations
+
+import time
+
+from app.api.jobs import PlanJob, run_plan_job
+
+SLOW_S = 0.5
+
+
+def slow_plan_job(job: PlanJob) -> dict:
+    """A plan that takes at least ``SLOW_S`` seconds: holds a worker for the queue tests."""
+    time.sleep(SLOW_S)
+    return run_plan_job(job)
+
+
+def hanging_job(job: PlanJob) -> dict:
+    """Never finishes in test time: for killing a worker mid-request and for the hard timeout."""
+    time.sleep(120.0)
+    return run_plan_job(job)
+
+
+def failing_job(job: PlanJob) -> dict:
+    """A bug in the worker (not bad input)."""
+    raise RuntimeError("simulated planner bug")

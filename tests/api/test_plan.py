@@ -1,0 +1,113 @@
+"""POST /plan through the ASGI app: the examples, fruit requests, options, clamping."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from app.core.robot import load_robot
+from app.models import PlanResponse
+from tests.api.conftest import assert_path
+
+ISSUE_METRICS = {"iterations", "planning_time_ms", "joint_error_deg", "total_error_deg",
+                 "min_clearance_m", "path_length_rad", "lmt_escapes"}
+
+
+def test_paper_scene_reaches_with_iapf(client, paper):
+    response = client.post("/plan", json=paper)
+    assert response.status_code == 200, response.text
+    body = response.json()
+    PlanResponse.model_validate(body)
+    assert_path(body, start=paper["start"], goal=paper["goal"])
+    assert body["method"] == "iapf" and body["seed"] == 0 and body["picking"] is None
+    metrics = body["metrics"]
+    assert ISSUE_METRICS <= set(metrics)
+    assert len(metrics["joint_error_deg"]) == 6
+    assert metrics["min_clearance_m"] > 0.0
+    assert 0 < metrics["planning_time_ms"] <= metrics["worker_time_ms"]
+
+
+def test_paper_scene_with_classic_apf(client, paper):
+    paper["planner"] = {"method": "apf"}
+    body = client.post("/plan", json=paper).json()
+    assert body["method"] == "apf"
+    assert body["metrics"]["lmt_escapes"] == 0
+    if body["status"] == "reached":
+        assert_path(body, start=paper["start"], goal=paper["goal"])
+
+
+def test_fruit_on_the_small_tree(client, tree):
+    response = client.post("/plan", json=tree)
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert_path(body, start=tree["start"])
+    picking = body["picking"]
+    assert picking["solutions"] == len(picking["configurations"]) == 8
+    assert 0 < picking["collision_free"] < picking["solutions"]
+    np.testing.assert_allclose(body["goal"], picking["configurations"][picking["chosen"]])
+    assert picking["fruit_radius"] == tree["fruit"]["radius"]
+    robot = load_robot()
+    tool = robot.tool_pose(np.array(body["goal"])).translation
+    np.testing.assert_allclose(tool, tree["fruit"]["position"], atol=1e-6)
+
+
+def test_fruit_with_an_approach_direction(client, tree):
+    tree["fruit"]["approach"] = [1.0, 0.0, 0.0]
+    body = client.post("/plan", json=tree).json()
+    assert_path(body, start=tree["start"])
+    assert body["picking"]["solutions"] >= 1
+
+
+def test_empty_scene_has_no_clearance_figure(client, paper):
+    paper["scene"] = {"spheres": [], "segments": []}
+    body = client.post("/plan", json=paper).json()
+    assert_path(body, start=paper["start"], goal=paper["goal"])
+    assert body["metrics"]["min_clearance_m"] is None  # JSON has no infinity
+
+
+def test_iteration_limit_is_a_normal_outcome(client, paper):
+    paper["planner"] = {"max_iterations": 10}
+    body = client.post("/plan", json=paper).json()
+    assert (body["status"], body["reason"]) == ("not_reached", "iteration_limit")
+    assert body["waypoints"] == [] and body["metrics"]["iterations"] == 10
+
+
+def test_time_budget_is_passed_to_the_core(client, paper):
+    paper["planner"] = {"max_step": 0.0005, "max_iterations": 100_000, "time_budget_ms": 5}
+    body = client.post("/plan", json=paper).json()
+    assert (body["status"], body["reason"]) == ("not_reached", "time_budget")
+    assert body["metrics"]["worker_time_ms"] < 500
+
+
+def test_seed_and_options_are_echoed(client, paper):
+    paper["planner"] = {"seed": 7, "goal_tolerance_deg": 0.5, "d_0": 0.1, "exact_finish": False,
+                        "safety_margin": 0.004}
+    body = client.post("/plan", json=paper).json()
+    assert body["seed"] == 7
+    assert_path(body, start=paper["start"], tolerance_deg=0.5)
+
+
+@pytest.mark.parametrize("excess", [1e-7, 1e-6])
+def test_start_past_a_limit_by_encoder_noise_is_clamped(client, excess):
+    robot = load_robot()
+    upper = float(robot.upper[2])
+    request = {"start": [0.0, -math.pi / 2, upper + excess, 0.0, 0.0, 0.0],
+               "goal": [0.0, -math.pi / 2, 2.0, 0.0, 0.0, 0.0]}
+    response = client.post("/plan", json=request)
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert body["start"][2] == upper
+    assert_path(body, goal=request["goal"])
+    assert body["waypoints"][0][2] == upper
+
+
+def test_start_past_a_limit_by_more_is_refused(client):
+    robot = load_robot()
+    request = {"start": [0.0, -math.pi / 2, float(robot.upper[2]) + 1e-5, 0.0, 0.0, 0.0],
+               "goal": [0.0, -math.pi / 2, 2.0, 0.0, 0.0, 0.0]}
+    response = client.post("/plan", json=request)
+    assert response.status_code == 422
+    assert response.json()["reason"] == "joint_limits"
+    assert response.json()["detail"][0]["loc"] == ["body", "start", 2]

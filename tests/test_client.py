@@ -1,0 +1,158 @@
+"""The client against a stand-in server (httpx.MockTransport): parsing, errors, 503 retries."""
+
+from __future__ import annotations
+
+import asyncio
+import copy
+
+import httpx
+import pytest
+
+import app.client as client_module
+from app.client import AsyncPlannerClient, PlannerClient, PlannerError
+from app.models import PlanRequest
+from app.models.examples import PAPER_TABLE6_EXAMPLE
+
+PLAN = {
+    "status": "reached", "reason": None, "method": "iapf", "seed": 0,
+    "start": [0.0] * 6, "goal": [1.0] * 6, "waypoints": [[0.0] * 6, [1.0] * 6],
+    "metrics": {
+        "iterations": 10, "planning_time_ms": 1.0, "loop_time_ms": 0.8, "validation_time_ms": 0.1,
+        "joint_error_deg": [0.0] * 6, "total_error_deg": 0.0, "field_joint_error_deg": [0.1] * 6,
+        "field_total_error_deg": 0.2, "exact_finish": True, "min_clearance_m": 0.03,
+        "path_length_rad": 2.4, "lmt_escapes": 0, "checked_configurations": 40,
+        "worker_time_ms": 1.2, "a_field_from_a_newer_service": 1,
+    },
+    "picking": None,
+}
+BUSY = {"detail": [{"loc": [], "msg": "busy", "type": "queue_full", "reason": "queue_full"}],
+        "reason": "queue_full"}
+REFUSED = {"detail": [{"loc": ["body", "start"], "msg": "touches", "type": "start_in_collision",
+                       "reason": "start_in_collision"}], "reason": "start_in_collision"}
+
+
+class Server:
+    """Answers with the given (status, body, headers) in turn and records the requests."""
+
+    def __init__(self, *answers):
+        self.answers = list(answers)
+        self.requests: list[httpx.Request] = []
+
+    def __call__(self, request: httpx.Request) -> httpx.Response:
+        self.requests.append(request)
+        status, body, headers = self.answers.pop(0)
+        return httpx.Response(status, json=body, headers=headers)
+
+
+@pytest.fixture
+def waits(monkeypatch):
+    slept: list[float] = []
+    monkeypatch.setattr(client_module.time, "sleep", slept.append)
+
+    async def fake_sleep(seconds):
+        slept.append(seconds)
+
+    monkeypatch.setattr(client_module.asyncio, "sleep", fake_sleep)
+    return slept
+
+
+def sync_client(server: Server, **options) -> PlannerClient:
+    return PlannerClient("http://planner", transport=httpx.MockTransport(server), **options)
+
+
+def test_plan_returns_the_typed_response_and_tolerates_new_fields():
+    server = Server((200, PLAN, {}))
+    with sync_client(server) as client:
+        plan = client.plan(PAPER_TABLE6_EXAMPLE)
+    assert plan.status == "reached" and plan.metrics.iterations == 10
+    assert server.requests[0].url.path == "/plan"
+
+
+def test_a_request_model_is_sent_without_nulls():
+    server = Server((200, PLAN, {}))
+    with sync_client(server) as client:
+        client.plan(PlanRequest.model_validate(PAPER_TABLE6_EXAMPLE))
+    sent = server.requests[0].read().decode()
+    assert "null" not in sent and '"goal"' in sent and '"fruit"' not in sent
+
+
+def test_503_is_retried_after_retry_after(waits):
+    server = Server((503, BUSY, {"Retry-After": "1"}), (503, BUSY, {"Retry-After": "0"}),
+                    (200, PLAN, {}))
+    with sync_client(server) as client:
+        assert client.plan(PAPER_TABLE6_EXAMPLE).status == "reached"
+    assert waits == [1.0, 0.0] and len(server.requests) == 3
+
+
+def test_retries_are_bounded_in_number_and_wait(waits):
+    server = Server(*[(503, BUSY, {"Retry-After": "120"})] * 3)
+    with sync_client(server, max_retries=2, max_retry_wait_s=0.5) as client:
+        with pytest.raises(PlannerError) as caught:
+            client.plan(PAPER_TABLE6_EXAMPLE)
+    assert caught.value.status_code == 503 and caught.value.reason == "queue_full"
+    assert caught.value.retry_after_s == 120.0
+    assert waits == [0.5, 0.5] and len(server.requests) == 3
+
+
+def test_503_without_retry_after_backs_off(waits):
+    server = Server((503, BUSY, {}), (503, BUSY, {}), (200, PLAN, {}))
+    with sync_client(server, backoff_s=0.01) as client:
+        client.plan(PAPER_TABLE6_EXAMPLE)
+    assert waits == [0.01, 0.02]
+
+
+def test_refusals_raise_with_the_reason_and_are_not_retried(waits):
+    server = Server((422, REFUSED, {}))
+    with sync_client(server) as client:
+        with pytest.raises(PlannerError) as caught:
+            client.plan(PAPER_TABLE6_EXAMPLE)
+    error = caught.value
+    assert (error.status_code, error.reason) == (422, "start_in_collision")
+    assert error.detail[0]["loc"] == ["body", "start"]
+    assert "body.start: touches" in str(error)
+    assert waits == [] and len(server.requests) == 1
+
+
+def test_a_non_json_error_still_raises_planner_error():
+    def handler(request):
+        return httpx.Response(502, text="bad gateway")
+
+    with PlannerClient("http://planner", transport=httpx.MockTransport(handler)) as client:
+        with pytest.raises(PlannerError) as caught:
+            client.plan(PAPER_TABLE6_EXAMPLE)
+    assert (caught.value.status_code, caught.value.reason) == (502, "http_error")
+
+
+@pytest.mark.parametrize("exc, reason", [(httpx.ConnectError("refused"), "connection_error"),
+                                         (httpx.ReadTimeout("slow"), "timeout")])
+def test_transport_failures_raise_planner_error(exc, reason):
+    def handler(request):
+        raise exc
+
+    with PlannerClient("http://planner", transport=httpx.MockTransport(handler)) as client:
+        with pytest.raises(PlannerError) as caught:
+            client.plan(PAPER_TABLE6_EXAMPLE)
+    assert caught.value.status_code is None and caught.value.reason == reason
+
+
+def test_health_returns_503_bodies_instead_of_raising():
+    health = {"status": "unavailable", "version": "0.1.0", "robot": "ec63m", "robot_loaded": False,
+              "workers": 2, "workers_alive": 0, "workers_busy": 0, "queue_depth": 0, "in_flight": 0,
+              "capacity": 10, "worker_restarts": 3}
+    with sync_client(Server((503, health, {}))) as client:
+        assert client.health().status == "unavailable"
+
+
+def test_async_client_retries_and_raises_like_the_sync_one(waits):
+    server = Server((503, BUSY, {"Retry-After": "1"}), (200, PLAN, {}), (422, REFUSED, {}))
+
+    async def scenario():
+        async with AsyncPlannerClient("http://planner", transport=httpx.MockTransport(server)) as c:
+            plan = await c.plan(copy.deepcopy(PAPER_TABLE6_EXAMPLE))
+            with pytest.raises(PlannerError) as caught:
+                await c.plan(PAPER_TABLE6_EXAMPLE)
+            return plan, caught.value
+
+    plan, error = asyncio.run(scenario())
+    assert plan.status == "reached" and waits == [1.0]
+    assert (error.status_code, error.reason) == (422, "start_in_collision")
