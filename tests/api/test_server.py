@@ -30,11 +30,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def children(pid: int) -> set[int]:
+def worker_pids(pid: int) -> set[int]:
+    """The server's spawned worker processes (not multiprocessing's resource tracker)."""
     found: set[int] = set()
     for task in Path(f"/proc/{pid}/task").glob("*"):
         text = (task / "children").read_text() if (task / "children").exists() else ""
-        found |= {int(c) for c in text.split()}
+        for child in map(int, text.split()):
+            cmdline = Path(f"/proc/{child}/cmdline")
+            if cmdline.exists() and b"spawn_main" in cmdline.read_bytes():
+                found.add(child)
     return found
 
 
@@ -70,7 +74,9 @@ def server():
 
 def test_real_server_plans_over_http(server, capsys):
     proc, url = server
-    workers = children(proc.pid)
+    workers = worker_pids(proc.pid)
+    if any(Path(f"/proc/{proc.pid}/task").glob("*/children")):  # kernel with CONFIG_PROC_CHILDREN
+        assert len(workers) == 2
     paper = json.loads((EXAMPLES / "paper_table6.json").read_text())
     tree = json.loads((EXAMPLES / "small_tree.json").read_text())
 
@@ -103,5 +109,5 @@ def test_real_server_plans_over_http(server, capsys):
     log = proc.stdout.read()
     assert "Application shutdown complete" in log, log
     assert "died" not in log, log
-    for pid in workers:
-        assert not Path(f"/proc/{pid}").exists() or "Z" in (Path(f"/proc/{pid}/stat").read_text().split()[2])
+    for pid in workers:  # the pool joined them before the lifespan returned
+        assert not Path(f"/proc/{pid}").exists(), f"worker {pid} outlived the server"
