@@ -28,3 +28,9 @@ def hanging_job(job: PlanJob) -> dict:
 def failing_job(job: PlanJob) -> dict:
     """A bug in the worker (not bad input)."""
     raise RuntimeError("simulated planner bug")
+
+
+def sleep_and_return(seconds: float) -> float:
+    """Any job: sleeps, then returns its argument (for the pool's own tests)."""
+    time.sleep(seconds)
+    return seconds

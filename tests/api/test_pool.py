@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import asyncio
 import os
 import signal
 import threading
 
+import pytest
+
+from app.api.pool import PoolBusy, PoolUnavailable, QueueTimeout, WorkerPool
 from tests.api import hooks
 from tests.api.conftest import assert_path, wait_until
 
@@ -90,3 +94,33 @@ def test_unexpected_error_in_the_worker_is_a_500(client, pool, use_job, paper):
     assert "RuntimeError" in body["detail"][0]["msg"]
     assert "simulated" not in body["detail"][0]["msg"]  # no internals leak to the client
     assert pool.worker_pids() == pids  # the worker survives its job's exception
+
+
+def test_pool_admission_queue_timeout_and_shutdown():
+    """The pool by itself: one worker and one queue slot (no warm-up, to stay quick)."""
+
+    async def scenario():
+        pool = WorkerPool(1, 1, warmup=False, retry_after_s=3)
+        await pool.start(timeout_s=120)
+        try:
+            running = asyncio.create_task(pool.run(hooks.sleep_and_return, 0.5, timeout_s=10))
+            while not pool.busy_pids():
+                await asyncio.sleep(0.01)
+            waiting = asyncio.create_task(
+                pool.run(hooks.sleep_and_return, 0.0, timeout_s=10, queue_timeout_s=0.2))
+            await asyncio.sleep(0.05)
+            assert pool.stats().waiting == 1 and pool.stats().in_flight == 2
+            with pytest.raises(PoolBusy) as busy:  # capacity 2 is taken: refused at once
+                await pool.run(hooks.sleep_and_return, 0.0, timeout_s=10)
+            assert busy.value.retry_after_s == 3 and not isinstance(busy.value, QueueTimeout)
+            with pytest.raises(QueueTimeout):
+                await waiting
+            assert await running == 0.5
+            assert await pool.run(hooks.sleep_and_return, 0.0, timeout_s=10) == 0.0
+        finally:
+            await pool.close()
+        with pytest.raises(PoolUnavailable):
+            await pool.run(hooks.sleep_and_return, 0.0, timeout_s=10)
+        assert pool.worker_pids() == []
+
+    asyncio.run(scenario())
