@@ -396,6 +396,8 @@ class WorkerPool:
             try:
                 return await asyncio.wait_for(asyncio.shield(job), timeout_s)
             except asyncio.TimeoutError:
+                if job.done() and not job.cancelled():
+                    return job.result()  # the reply landed as the timeout fired
                 if worker.job is job:
                     log.error("job past its %.3g s timeout in worker %s: killing it",
                               timeout_s, worker.pid)
