@@ -145,6 +145,29 @@ class CollisionChecker:
 
 
 @njit(cache=True)
+def _chord_deviation(path, i, j):
+    """Largest distance (rad) of iterates i+1..j-1 from the chord i-j, and the iterate's index."""
+    dim = path.shape[1]
+    denom = 0.0
+    for d in range(dim):
+        denom += (path[j, d] - path[i, d]) ** 2
+    dev, far = 0.0, i + 1
+    for m in range(i + 1, j):
+        t = 0.0
+        if denom > 0.0:
+            for d in range(dim):
+                t += (path[m, d] - path[i, d]) * (path[j, d] - path[i, d])
+            t = min(max(t / denom, 0.0), 1.0)
+        e = 0.0
+        for d in range(dim):
+            e += (path[m, d] - path[i, d] - t * (path[j, d] - path[i, d])) ** 2
+        e = np.sqrt(e)
+        if e > dev:
+            dev, far = e, m
+    return dev, far
+
+
+@njit(cache=True)
 def _spaced(path, reach, spacing, tolerance, chosen):
     """Indices of iterates about ``spacing`` m of travel apart; returns how many were written.
 
@@ -163,21 +186,7 @@ def _spaced(path, reach, spacing, tolerance, chosen):
             travel += reach[d] * abs(path[k, d] - path[i, d])
         ok = travel <= spacing
         if ok and k - i >= 2:
-            denom = 0.0
-            for d in range(dim):
-                denom += (path[k, d] - path[i, d]) ** 2
-            for m in range(i + 1, k):
-                t = 0.0
-                if denom > 0.0:
-                    for d in range(dim):
-                        t += (path[m, d] - path[i, d]) * (path[k, d] - path[i, d])
-                    t = min(max(t / denom, 0.0), 1.0)
-                e = 0.0
-                for d in range(dim):
-                    e += (path[m, d] - path[i, d] - t * (path[k, d] - path[i, d])) ** 2
-                if e > tolerance * tolerance:
-                    ok = False
-                    break
+            ok = _chord_deviation(path, i, k)[0] <= tolerance
         if ok and k < n - 1:
             k += 1
             continue
@@ -207,7 +216,6 @@ def _thin(path, lower_bound, reach_norm, tolerance, min_clearance, kept):
     top = 1
     count = 1
     kept[0] = 0
-    dim = path.shape[1]
     while top > 0:
         top -= 1
         i, j = stack[top, 0], stack[top, 1]
@@ -215,22 +223,8 @@ def _thin(path, lower_bound, reach_norm, tolerance, min_clearance, kept):
             kept[count] = j
             count += 1
             continue
-        denom = 0.0
-        for d in range(dim):
-            denom += (path[j, d] - path[i, d]) ** 2
-        dev, far, lb = 0.0, i + 1, np.inf
-        for m in range(i + 1, j):
-            t = 0.0
-            if denom > 0.0:
-                for d in range(dim):
-                    t += (path[m, d] - path[i, d]) * (path[j, d] - path[i, d])
-                t = min(max(t / denom, 0.0), 1.0)
-            e = 0.0
-            for d in range(dim):
-                e += (path[m, d] - path[i, d] - t * (path[j, d] - path[i, d])) ** 2
-            e = np.sqrt(e)
-            if e > dev:
-                dev, far = e, m
+        dev, far = _chord_deviation(path, i, j)
+        lb = np.inf
         for m in range(i, j):
             lb = min(lb, lower_bound[m])
         if dev <= tolerance and lb - reach_norm * dev > min_clearance:
