@@ -22,11 +22,9 @@ RUN python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml
     && rm /tmp/requirements.txt
 
 COPY app ./app
-COPY robots ./robots
 COPY examples ./examples
-# Installed in place (-e): app/core/robot.py reads the URDF from robots/ beside the source
-# tree, which is not package data yet; a plain `pip install .` would leave it behind.
-RUN pip install --no-deps -e . \
+# The URDF and its TOML are package data (app/robots; robots/ at the top is a link to it).
+RUN pip install --no-deps . \
     && mkdir -p "$NUMBA_CACHE_DIR" && chown -R planner:planner /home/planner
 
 USER planner

@@ -7,7 +7,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 WORKERS ?= 2
 
-.PHONY: setup run test bench clean
+.PHONY: setup run test bench bench-service clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,9 @@ test: setup
 
 bench: setup
 	$(PY) bench/bench_core.py
+
+bench-service: setup
+	$(PY) bench/bench_service.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
