@@ -48,7 +48,6 @@ from app.core.errors import (
 )
 from app.core.geometry import chain_arrays, link_capsules
 from app.core.loop import _APF_D0, _ESC_DIST, _bound, _evaluate
-from app.core.planner import relevant_obstacles
 from app.core.result import Status
 from app.core.robot import RobotModel
 from app.core.scene import Scene
@@ -591,6 +590,9 @@ class _Problem:
 
 
 def _prepare(robot: RobotModel, scene: Scene, margin: float) -> _Problem:
+    # imported here so that app.core.planner can import this module at its top (no cycle)
+    from app.core.planner import relevant_obstacles
+
     mask = relevant_obstacles(robot, scene, margin)
     obstacles = np.ascontiguousarray(scene.capsules[mask], dtype=np.float64)
     ch = robot.chain
