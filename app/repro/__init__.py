@@ -3,7 +3,8 @@
 ``reproduce(out_dir)`` runs every experiment on the service's own fields and planning loop and
 writes PNG figures and ``report.md``. One module per experiment: ``surfaces`` (4.1, Figures
 7-8), ``tpnr`` (4.2, Figures 9-10), ``lmt`` (4.3, Figures 11-12), ``ec63m`` (4.4, Figure 13 and
-Table 7); ``plane`` holds the plane experiments' shared setup and ``plotting`` the figures'
+Table 7), ``cycle`` (4.5, the picking cycle on our PSE tree: Figures 14-16 and Table 8);
+``plane`` holds the plane experiments' shared setup and ``plotting`` the figures'
 helpers. Run it with ``citrus-planner reproduce --out DIR`` or ``python -m app.repro --out DIR``.
 """
 

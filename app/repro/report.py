@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from app.core.settings import Method
+from app.repro import cycle as cycle_repro
 from app.repro import ec63m, lmt, surfaces, tpnr
 from app.repro.plane import (
     D_0,
@@ -31,15 +32,17 @@ FIGURES = (
     "fig11_lmt_paths.png",
     "fig12_lmt_curves.png",
     "fig13_ec63m.png",
+    *cycle_repro.FIGURES,
 )
 """Every PNG ``reproduce`` writes, in order."""
 REPORT = "report.md"
 
 
 def reproduce(out_dir: Path | str, *, timing_repeats: int = 5) -> list[Path]:
-    """Run sections 4.1-4.4 and write ``FIGURES`` and ``report.md`` into ``out_dir``.
+    """Run sections 4.1-4.5 and write ``FIGURES`` and ``report.md`` into ``out_dir``.
 
-    ``timing_repeats``: timed EC63M runs per planner (their median is the reported run time).
+    ``timing_repeats``: timed EC63M runs per planner and timed picking cycles (their median is
+    the reported run time).
     Returns the written paths, the figures first and the report last.
     """
     out = Path(out_dir)
@@ -51,7 +54,10 @@ def reproduce(out_dir: Path | str, *, timing_repeats: int = 5) -> list[Path]:
     paths += lmt.write(out, lmt_runs)
     arm_runs = ec63m.run_both(timing_repeats)
     paths += ec63m.write(out, arm_runs)
+    cycle_run = cycle_repro.run(timing_repeats)
+    paths += cycle_repro.write(out, cycle_run)
     text = render(tpnr_runs, tpnr.radius_sweep(), lmt_runs, arm_runs)
+    text += "\n" + "\n".join(cycle_repro.render(cycle_run))
     report = out / REPORT
     report.write_text(text, encoding="utf-8")
     return paths + [report]

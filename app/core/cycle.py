@@ -1,0 +1,678 @@
+"""The picking cycle: fruit after fruit, pick, release, return (Tang et al. 2021, section 2.2).
+
+Each fruit costs three motions (the paper's Figure 4 and Table 8):
+
+1. **picking**: from the arm's current configuration to the picking configuration, found by
+   inverse kinematics at the fruit (``app.core.ik.picking_configuration``, the collision-free
+   solution nearest to the current configuration);
+2. **releasing**: from there to the ``release`` preset, over the storage box;
+3. **initialization**: from there to the ``initial`` preset, where the arm waits for the next
+   fruit.
+
+Each motion is one ``app.core.planner.plan`` call with its own waypoints and metrics, validated
+with coal like every plan. Presets are the robot's (``robots/<name>.toml``, ``[presets]``) unless
+the call overrides them.
+
+**The fruit rule.** The scene of a fruit's three motions is the tree plus every fruit still on
+it, as a sphere of the fruit's radius, *except* the fruit being picked: it is the target of its
+own picking motion, and from then on it is in the gripper, so it has left the tree for its
+releasing and initialization motions and for every later fruit. (The three motions of a fruit
+therefore share one scene.) Tree primitives lying entirely inside a fruit's sphere (the fruit
+itself modelled in the scene, its calyx) belong to that fruit and leave with it, the rule
+``picking_configuration`` applies to the fruit being picked. The fruit in the gripper is not
+added to the arm's collision geometry: the gripper capsule ends where a fruit of 0.04 m begins,
+and the held fruit is not checked against the tree (the paper does not either).
+``fruit_obstacles=False`` drops the fruits from every scene (only the tree is an obstacle).
+
+**Failures are outcomes.** A fruit's three motions are planned before any of them is executed
+and are executed only as a whole. When the inverse kinematics fails (``fruit_unreachable``:
+out of reach or outside the joint limits; ``goal_in_collision``: every picking configuration
+touches the tree or another fruit) or a motion ends ``not_reached`` (its ``Reason``:
+``local_minimum``, ``iteration_limit``, ``time_budget``, ``validation_failed``), the fruit is
+reported as skipped with that reason and the motions planned so far. Nothing is executed: the
+arm stays where it was when the fruit's cycle began, the fruit stays on the tree (an obstacle
+for the fruits after it), and the next fruit is planned from that same configuration. Only bad
+input raises (``PlannerInputError``): a malformed fruit, preset or order, or a start or preset
+that touches the tree or a fruit.
+
+**Order.** ``order="given"`` plans the fruits in the order of the call. ``order="shortest"``
+picks the order that minimises the run's straight-line joint distance (``run_joint_distance``:
+the sum over picked fruits of ``|from - pick| + |pick - release| + |release - initial|``,
+Euclidean over the joints, radians). Because every fruit's cycle ends on the ``initial``
+preset, the next one always starts there, and the picking configuration chosen from there does
+not depend on which fruit came before: only the first fruit starts from ``start``. The exact
+minimiser is therefore to pick first the fruit for which starting from ``start`` instead of
+from ``initial`` saves the most (ties: the earlier fruit of the call), then the others in the
+given order; there are no pick-to-pick moves whose order would matter. When ``start`` is the
+``initial`` preset every order has the same distance and the given order is kept. Picking
+configurations for the order are solved against the tree and all the other fruits; a fruit
+they find unreachable goes last.
+
+Units: metres (positions, radii), radians (configurations), milliseconds (times).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from app.core.errors import (
+    FruitUnreachableError,
+    GoalInCollisionError,
+    InvalidGeometryError,
+    NonFiniteError,
+    PlannerInputError,
+    SettingsError,
+    ShapeError,
+    StartInCollisionError,
+)
+from app.core.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration
+from app.core.planner import min_clearance, plan
+from app.core.result import PlanMetrics, PlanResult, Reason, Status
+from app.core.robot import RobotModel
+from app.core.scene import MAX_COORDINATE, Scene
+from app.core.settings import PlannerSettings, iapf_defaults
+
+ORDERS = ("given", "shortest")
+"""The picking orders ``plan_cycle`` accepts (see the module docstring)."""
+
+_INSIDE_TOL = 1e-9  # m: a primitive this far past a fruit's sphere still counts as inside
+
+
+class MotionKind(str, Enum):
+    """The three motions of a fruit's cycle, named as in the paper's Table 8."""
+
+    PICKING = "picking"
+    """Current configuration -> picking configuration at the fruit."""
+    RELEASING = "releasing"
+    """Picking configuration -> ``release`` preset (over the storage box)."""
+    INITIALIZATION = "initialization"
+    """``release`` preset -> ``initial`` preset (waiting for the next fruit)."""
+
+
+class FruitStatus(str, Enum):
+    PICKED = "picked"
+    """All three motions reached: the fruit's cycle is executed."""
+    SKIPPED = "skipped"
+    """IK failed or a motion did not reach: nothing of this fruit is executed."""
+
+
+@dataclass(frozen=True)
+class Fruit:
+    """A fruit to pick: centre (m, base frame), approach direction (or None), radius (m).
+
+    ``approach`` is the direction the gripper moves into the fruit (any non-zero length); None
+    is ``fruit_target``'s default, horizontal from the robot's base towards the fruit.
+    """
+
+    position: np.ndarray
+    approach: np.ndarray | None = None
+    radius: float = DEFAULT_FRUIT_RADIUS
+
+
+@dataclass(frozen=True)
+class CyclePresets:
+    """The cycle's fixed configurations, radians (checked against the joint limits)."""
+
+    initial: np.ndarray
+    """Where the arm waits for the next fruit; every fruit's cycle ends here."""
+    release: np.ndarray
+    """Over the storage box; every picked fruit is carried here."""
+
+
+@dataclass(frozen=True)
+class CycleMotion:
+    """One motion of a fruit's cycle: the ``PlanResult`` and the scene it was planned in."""
+
+    kind: MotionKind
+    fruit_index: int
+    """The fruit's index in the call's ``fruits``."""
+    scene: Scene
+    """The obstacles of this motion: the tree and the fruits still on it (the fruit rule)."""
+    result: PlanResult
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.result.start
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self.result.goal
+
+    @property
+    def status(self) -> Status:
+        return self.result.status
+
+    @property
+    def reached(self) -> bool:
+        return self.result.reached
+
+    @property
+    def waypoints(self) -> np.ndarray:
+        """(W, n) radians, validated; empty when not reached."""
+        return self.result.waypoints
+
+    @property
+    def metrics(self) -> PlanMetrics:
+        return self.result.metrics
+
+    @property
+    def end(self) -> np.ndarray:
+        """Where the arm is after the motion: the last waypoint (radians)."""
+        return self.result.waypoints[-1]
+
+
+@dataclass(frozen=True)
+class FruitCycle:
+    """The outcome for one fruit: its three motions (or why it was skipped) and their times."""
+
+    index: int
+    """The fruit's index in the call's ``fruits``."""
+    fruit: Fruit
+    status: FruitStatus
+    reason: str | None
+    """Why it was skipped: ``fruit_unreachable``, ``goal_in_collision``, ``start_in_collision``
+    or a motion's ``Reason`` value (``local_minimum``, ...); None when picked."""
+    message: str | None
+    """The IK error's message, or which motion did not reach; None when picked."""
+    failed_motion: MotionKind | None
+    """The motion that did not reach or could not be planned (PICKING for IK failures)."""
+    start: np.ndarray
+    """The arm's configuration when this fruit's cycle began (radians)."""
+    scene: Scene
+    """The obstacles of this fruit's motions (and of its IK) under the fruit rule."""
+    picking: PickingSolution | None
+    """The IK result; None when the IK raised."""
+    motions: tuple[CycleMotion, ...]
+    """The motions planned, in order: all three when picked, up to the failed one otherwise."""
+    ik_time_ms: float
+    """Wall time of the picking configuration's IK, milliseconds."""
+
+    @property
+    def picked(self) -> bool:
+        return self.status == FruitStatus.PICKED
+
+    @property
+    def planning_time_ms(self) -> float:
+        """Sum of the motions' planning times, ms (the paper's 2.56 s "to pick single citrus")."""
+        return float(sum(m.metrics.planning_time_ms for m in self.motions))
+
+    @property
+    def total_time_ms(self) -> float:
+        """IK plus the motions' planning, milliseconds."""
+        return self.ik_time_ms + self.planning_time_ms
+
+    def motion(self, kind: MotionKind | str) -> CycleMotion | None:
+        """The motion of that kind, or None if it was not planned."""
+        kind = MotionKind(kind)
+        return next((m for m in self.motions if m.kind == kind), None)
+
+
+@dataclass(frozen=True)
+class CycleResult:
+    """The whole run: one ``FruitCycle`` per fruit in the order they were planned."""
+
+    fruits: tuple[FruitCycle, ...]
+    order: tuple[int, ...]
+    """Indices into the call's ``fruits``, in the order planned."""
+    order_mode: str
+    """``"given"`` or ``"shortest"``."""
+    start: np.ndarray
+    """The run's start configuration (radians)."""
+    end: np.ndarray
+    """Where the arm is after the run: ``initial`` if any fruit was picked, else ``start``."""
+    presets: CyclePresets
+    fruit_obstacles: bool
+    wall_time_ms: float
+    """Wall time of the whole ``plan_cycle`` call (order, IK, planning, validation), ms."""
+
+    @property
+    def picked(self) -> tuple[int, ...]:
+        """Indices of the picked fruits, in picking order."""
+        return tuple(f.index for f in self.fruits if f.picked)
+
+    @property
+    def skipped(self) -> tuple[int, ...]:
+        return tuple(f.index for f in self.fruits if not f.picked)
+
+    @property
+    def motions(self) -> tuple[CycleMotion, ...]:
+        """The executed motions (of picked fruits), in execution order."""
+        return tuple(m for f in self.fruits if f.picked for m in f.motions)
+
+    @property
+    def planning_time_ms(self) -> float:
+        """Sum of every planned motion's planning time (skipped fruits' too), milliseconds."""
+        return float(sum(f.planning_time_ms for f in self.fruits))
+
+    @property
+    def ik_time_ms(self) -> float:
+        return float(sum(f.ik_time_ms for f in self.fruits))
+
+    def fruit(self, index: int) -> FruitCycle:
+        """The outcome of the call's ``fruits[index]``."""
+        for f in self.fruits:
+            if f.index == index:
+                return f
+        raise KeyError(index)
+
+
+@dataclass(frozen=True)
+class CycleRequest:
+    """A ``/plan/cycle`` request body as core objects (``load_cycle_request``)."""
+
+    start: np.ndarray
+    scene: Scene
+    """The tree: spheres and segments, without the fruits."""
+    fruits: tuple[Fruit, ...]
+    order: str = "given"
+    presets: dict[str, np.ndarray] | None = None
+    """Overrides of the robot's presets by name (radians), or None."""
+    fruit_obstacles: bool = True
+    planner: dict = field(default_factory=dict)
+    """The request's ``planner`` options, uninterpreted: the service maps them onto
+    ``PlannerSettings`` as it does for ``/plan``."""
+
+
+# -- input ------------------------------------------------------------------------------------
+
+
+def _vector(value, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"must be 3 numbers ({exc})", field=name) from None
+    if arr.shape != (3,):
+        raise ShapeError(f"must be 3 numbers, got shape {arr.shape}", field=name)
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError("must be finite numbers", field=name)
+    return arr
+
+
+def as_fruit(value, index: int = 0) -> Fruit:
+    """A ``Fruit`` from a ``Fruit``, a ``(position, approach, radius)`` tuple or a request dict.
+
+    Raises ``ShapeError``/``NonFiniteError``/``InvalidGeometryError`` naming
+    ``fruits[index].position``, ``.approach`` or ``.radius``.
+    """
+    name = f"fruits[{index}]"
+    if isinstance(value, Fruit):
+        position, approach, radius = value.position, value.approach, value.radius
+    elif isinstance(value, Mapping):
+        unknown = set(value) - {"position", "approach", "radius"}
+        if unknown:
+            raise ShapeError(f"unknown field(s) {sorted(unknown)}", field=name)
+        if "position" not in value:
+            raise ShapeError("a fruit needs a position", field=f"{name}.position")
+        position = value["position"]
+        approach = value.get("approach")
+        radius = value.get("radius", DEFAULT_FRUIT_RADIUS)
+    else:
+        try:
+            position, approach, radius = value
+        except (TypeError, ValueError):
+            raise ShapeError("a fruit is (position, approach | None, radius)", field=name) from None
+    p = _vector(position, f"{name}.position")
+    if np.abs(p).max() > MAX_COORDINATE:
+        raise InvalidGeometryError(f"a coordinate exceeds {MAX_COORDINATE} m (units are metres)",
+                                   field=f"{name}.position")
+    a = None
+    if approach is not None:
+        a = _vector(approach, f"{name}.approach")
+        if np.linalg.norm(a) < 1e-9:
+            raise InvalidGeometryError("the approach direction must not be zero",
+                                       field=f"{name}.approach")
+    try:
+        r = float(radius)
+    except (TypeError, ValueError):
+        r = math.nan
+    if not (math.isfinite(r) and 0.0 < r <= 0.25):
+        raise InvalidGeometryError(f"must be a finite radius in (0, 0.25] m, got {radius!r}",
+                                   field=f"{name}.radius")
+    p.setflags(write=False)
+    if a is not None:
+        a.setflags(write=False)
+    return Fruit(p, a, r)
+
+
+def cycle_presets(robot: RobotModel, overrides: Mapping[str, Sequence[float]] | CyclePresets | None = None,
+                  ) -> CyclePresets:
+    """The robot's ``initial`` and ``release`` presets with ``overrides`` applied (radians).
+
+    Raises ``PlannerInputError`` (field ``presets.<name>``) when a preset is neither on the robot
+    nor given, ``ShapeError``/``NonFiniteError``/``JointLimitError`` for a bad override, and
+    ``ShapeError`` for an unknown preset name.
+    """
+    if isinstance(overrides, CyclePresets):
+        overrides = {"initial": overrides.initial, "release": overrides.release}
+    overrides = dict(overrides or {})
+    unknown = set(overrides) - {"initial", "release"}
+    if unknown:
+        raise ShapeError(f"unknown preset(s) {sorted(unknown)}; the cycle uses initial and release",
+                         field="presets")
+    out = {}
+    for name in ("initial", "release"):
+        if name in overrides and overrides[name] is not None:
+            out[name] = robot.check_configuration(overrides[name], f"presets.{name}")
+        elif name in robot.presets:
+            out[name] = robot.presets[name].copy()
+        else:
+            raise PlannerInputError(
+                f"robot {robot.name!r} has no {name!r} preset (robots/{robot.name}.toml); give one",
+                field=f"presets.{name}",
+            )
+        out[name].setflags(write=False)
+    return CyclePresets(**out)
+
+
+# -- scenes under the fruit rule --------------------------------------------------------------
+
+
+class _CycleScenes:
+    """The tree, the fruits as spheres, and which tree primitives belong to which fruit."""
+
+    def __init__(self, tree: Scene, fruits: Sequence[Fruit], fruit_obstacles: bool):
+        self.tree = tree
+        self.fruit_obstacles = fruit_obstacles
+        self.fruit_rows = np.array([[*f.position, f.radius] for f in fruits], dtype=float).reshape(-1, 4)
+        caps = tree.capsules
+        # belongs[i, k]: tree primitive k lies entirely inside fruit i's sphere
+        self.belongs = np.zeros((len(fruits), len(caps)), dtype=bool)
+        for i, f in enumerate(fruits):
+            if len(caps):
+                far = np.maximum(np.linalg.norm(caps[:, 0:3] - f.position, axis=1),
+                                 np.linalg.norm(caps[:, 3:6] - f.position, axis=1))
+                self.belongs[i] = far + caps[:, 6] <= f.radius + _INSIDE_TOL
+
+    def scene(self, on_tree: Sequence[int], gone: Sequence[int]) -> Scene:
+        """The tree without the primitives of the fruits in ``gone``, plus the fruits in
+        ``on_tree`` as spheres (when fruits are obstacles)."""
+        keep = np.ones(len(self.tree), dtype=bool)
+        for i in gone:
+            keep &= ~self.belongs[i]
+        ns = self.tree.n_spheres
+        spheres = self.tree.spheres()[keep[:ns]]
+        segments = self.tree.segments()[keep[ns:]]
+        if self.fruit_obstacles and len(on_tree):
+            spheres = np.vstack([spheres, self.fruit_rows[list(on_tree)]])
+        return Scene.from_primitives(spheres, segments)
+
+
+# -- the order --------------------------------------------------------------------------------
+
+
+def _joint_distance(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)))
+
+
+def run_joint_distance(
+    start: np.ndarray,
+    presets: CyclePresets,
+    picks_from_start: Sequence[np.ndarray | None],
+    picks_from_initial: Sequence[np.ndarray | None],
+    order: Sequence[int],
+) -> float:
+    """Straight-line joint distance (radians) of the run that picks the fruits in ``order``.
+
+    ``picks_from_start[i]`` / ``picks_from_initial[i]``: fruit i's picking configuration as
+    chosen from ``start`` / from the ``initial`` preset (None: unreachable, skipped, the arm
+    does not move). The arm starts at ``start``; each picked fruit adds
+    ``|from - pick| + |pick - release| + |release - initial|`` and leaves the arm at
+    ``initial``.
+    """
+    current_is_start = True
+    total = 0.0
+    back = _joint_distance(presets.release, presets.initial)
+    for i in order:
+        pick = picks_from_start[i] if current_is_start else picks_from_initial[i]
+        if pick is None:
+            continue
+        origin = start if current_is_start else presets.initial
+        total += _joint_distance(origin, pick) + _joint_distance(pick, presets.release) + back
+        current_is_start = False
+    return total
+
+
+def _order_picks(robot, scenes: _CycleScenes, fruits, start, presets, seed):
+    """Each fruit's picking configuration from ``start`` and from ``initial``, solved against
+    the tree and every other fruit (None where the IK fails)."""
+    n = len(fruits)
+    from_start: list[np.ndarray | None] = []
+    from_initial: list[np.ndarray | None] = []
+    for i, f in enumerate(fruits):
+        sc = scenes.scene([k for k in range(n) if k != i], [i])
+        for origin, out in ((start, from_start), (presets.initial, from_initial)):
+            try:
+                sol = picking_configuration(robot, sc, f.position, f.approach, start=origin,
+                                            fruit_radius=f.radius, seed=seed)
+                out.append(sol.goal)
+            except (FruitUnreachableError, GoalInCollisionError):
+                out.append(None)
+    return from_start, from_initial
+
+
+def shortest_order(start, presets, picks_from_start, picks_from_initial) -> tuple[int, ...]:
+    """The order minimising ``run_joint_distance`` (exact; see the module docstring).
+
+    A fruit is unreachable when either pick is None (reachability does not depend on where
+    the arm comes from: the IK fails for the pose, or every solution touches an obstacle).
+    Every order of the reachable fruits costs the first one's cycle from ``start`` plus the
+    others' cycles from ``initial``, so only the first fruit matters: each candidate first
+    fruit is tried with the others behind it in index order, unreachable fruits last; the
+    cheapest wins, ties to the lower index.
+    """
+    n = len(picks_from_start)
+    reachable = [i for i in range(n)
+                 if picks_from_start[i] is not None and picks_from_initial[i] is not None]
+    unreachable = [i for i in range(n) if i not in reachable]
+    best, best_total = tuple(reachable + unreachable), math.inf
+    for first in reachable:
+        candidate = tuple([first] + [k for k in reachable if k != first] + unreachable)
+        total = run_joint_distance(start, presets, picks_from_start, picks_from_initial, candidate)
+        if total < best_total - 1e-12:
+            best, best_total = candidate, total
+    return best
+
+
+# -- the cycle --------------------------------------------------------------------------------
+
+
+def _skipped(index, fruit, start, scene, picking, motions, ik_ms, reason, message, failed):
+    return FruitCycle(index=index, fruit=fruit, status=FruitStatus.SKIPPED, reason=reason,
+                      message=message, failed_motion=failed, start=start, scene=scene,
+                      picking=picking, motions=tuple(motions), ik_time_ms=ik_ms)
+
+
+def plan_cycle(
+    robot: RobotModel,
+    scene: Scene,
+    start,
+    fruits: Sequence,
+    *,
+    settings: PlannerSettings | None = None,
+    presets: Mapping[str, Sequence[float]] | CyclePresets | None = None,
+    order: str = "given",
+    fruit_obstacles: bool = True,
+    clamp_tol: float = 1e-6,
+) -> CycleResult:
+    """Plan the picking cycle of every fruit: picking, releasing, initialization motions.
+
+    ``scene``: the tree (metres, base frame), without the fruits. ``start``: the arm's current
+    configuration (radians; values outside a limit by at most ``clamp_tol`` rad are clamped).
+    ``fruits``: ``Fruit`` objects, ``(position, approach | None, radius)`` tuples or request
+    dicts. ``settings``: the planner's for every motion (default ``iapf_defaults()``; its
+    ``loop.seed`` also seeds the IK). ``presets``: overrides of the robot's ``initial`` and
+    ``release`` presets. ``order``: ``"given"`` or ``"shortest"``. ``fruit_obstacles``: fruits
+    still on the tree are spheres in the scene (the fruit rule of the module docstring).
+
+    Returns a ``CycleResult``; unreachable fruits and motions that do not reach are skipped
+    fruits in it, never exceptions. Raises a ``PlannerInputError`` subclass for bad input:
+    a malformed fruit (``fruits[i].…``), preset (``presets.…``) or order (``SettingsError``),
+    ``StartInCollisionError`` when ``start`` touches the tree or a fruit, and
+    ``GoalInCollisionError`` (field ``presets.<name>``) when a preset does.
+    """
+    t0 = time.perf_counter()
+    settings = settings or iapf_defaults()
+    if order not in ORDERS:
+        raise SettingsError(f"must be one of {ORDERS}, got {order!r}", field="order")
+    q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
+    fruit_list = tuple(as_fruit(f, i) for i, f in enumerate(fruits))
+    pre = cycle_presets(robot, presets)
+    n = len(fruit_list)
+    scenes = _CycleScenes(scene, fruit_list, fruit_obstacles)
+    everything = scenes.scene(range(n), [])
+    c = min_clearance(robot, everything, q_start)
+    if c <= 0.0:
+        raise StartInCollisionError(
+            f"the start configuration touches the tree or a fruit (clearance {c * 1000:.1f} mm)",
+            field="start",
+        )
+    for name in ("release", "initial"):
+        c = min_clearance(robot, everything, getattr(pre, name))
+        if c <= 0.0:
+            raise GoalInCollisionError(
+                f"the {name} preset touches the tree or a fruit (clearance {c * 1000:.1f} mm)",
+                field=f"presets.{name}",
+            )
+
+    if order == "shortest" and n > 1:
+        from_start, from_initial = _order_picks(robot, scenes, fruit_list, q_start, pre,
+                                                settings.loop.seed)
+        sequence = shortest_order(q_start, pre, from_start, from_initial)
+    else:
+        sequence = tuple(range(n))
+
+    on_tree = list(range(n))
+    gone: list[int] = []
+    current = q_start
+    outcomes: list[FruitCycle] = []
+    for i in sequence:
+        f = fruit_list[i]
+        sc = scenes.scene([k for k in on_tree if k != i], gone + [i])
+        t_ik = time.perf_counter()
+        try:
+            picking = picking_configuration(robot, sc, f.position, f.approach, start=current,
+                                            fruit_radius=f.radius, seed=settings.loop.seed)
+        except (FruitUnreachableError, GoalInCollisionError) as exc:
+            ik_ms = (time.perf_counter() - t_ik) * 1e3
+            outcomes.append(_skipped(i, f, current, sc, None, (), ik_ms, exc.reason, exc.message,
+                                     MotionKind.PICKING))
+            continue
+        ik_ms = (time.perf_counter() - t_ik) * 1e3
+        motions: list[CycleMotion] = []
+        failure = None
+        q_from = current
+        for kind, goal in ((MotionKind.PICKING, picking.goal), (MotionKind.RELEASING, pre.release),
+                           (MotionKind.INITIALIZATION, pre.initial)):
+            try:
+                res = plan(robot, sc, q_from, goal, settings, clamp_tol=clamp_tol)
+            except (StartInCollisionError, GoalInCollisionError) as exc:
+                failure = (exc.reason, f"{kind.value}: {exc.message}", kind)
+                break
+            motions.append(CycleMotion(kind, i, sc, res))
+            if not res.reached:
+                reason = res.reason.value if res.reason is not None else Reason.LOCAL_MINIMUM.value
+                failure = (reason, f"the {kind.value} motion did not reach ({reason})", kind)
+                break
+            q_from = res.waypoints[-1]
+        if failure is not None:
+            outcomes.append(_skipped(i, f, current, sc, picking, motions, ik_ms, *failure))
+            continue
+        outcomes.append(FruitCycle(index=i, fruit=f, status=FruitStatus.PICKED, reason=None,
+                                   message=None, failed_motion=None, start=current, scene=sc,
+                                   picking=picking, motions=tuple(motions), ik_time_ms=ik_ms))
+        on_tree.remove(i)
+        gone.append(i)
+        current = motions[-1].end
+    return CycleResult(
+        fruits=tuple(outcomes),
+        order=tuple(sequence),
+        order_mode=order,
+        start=q_start,
+        end=current,
+        presets=pre,
+        fruit_obstacles=fruit_obstacles,
+        wall_time_ms=(time.perf_counter() - t0) * 1e3,
+    )
+
+
+# -- request files ----------------------------------------------------------------------------
+
+_REQUEST_KEYS = {"start", "scene", "fruits", "fruit", "order", "presets", "fruit_obstacles", "planner"}
+
+
+def cycle_request_from_dict(payload: Mapping) -> CycleRequest:
+    """A ``/plan/cycle`` body (plain JSON types) as core objects.
+
+    Keys: ``start`` (6 rad), ``scene`` ``{"spheres": [{"center", "radius"}], "segments":
+    [{"start", "end", "radius"}]}`` (metres), ``fruits`` (a list of ``{"position", "approach",
+    "radius"}``; ``fruit`` for a single one), optional ``order`` (``"given"``/``"shortest"``),
+    ``presets`` (``{"initial": [...], "release": [...]}``, either optional), ``fruit_obstacles``
+    (bool) and ``planner`` (kept as given). Unknown keys raise ``ShapeError``.
+    """
+    if not isinstance(payload, Mapping):
+        raise ShapeError("a cycle request is a JSON object", field="body")
+    unknown = set(payload) - _REQUEST_KEYS
+    if unknown:
+        raise ShapeError(f"unknown field(s) {sorted(unknown)}", field="body")
+    if ("fruits" in payload) == ("fruit" in payload):
+        raise ShapeError("give exactly one of 'fruits' and 'fruit'", field="fruits")
+    raw = payload["fruits"] if "fruits" in payload else [payload["fruit"]]
+    fruits = tuple(as_fruit(f, i) for i, f in enumerate(raw))
+    spec = payload.get("scene", {}) or {}
+    if set(spec) - {"spheres", "segments"}:
+        raise ShapeError(f"unknown field(s) {sorted(set(spec) - {'spheres', 'segments'})}",
+                         field="scene")
+    try:
+        spheres = [[*s["center"], s["radius"]] for s in spec.get("spheres", [])]
+        segments = [[*g["start"], *g["end"], g["radius"]] for g in spec.get("segments", [])]
+    except (KeyError, TypeError) as exc:
+        raise ShapeError(f"malformed primitive ({exc})", field="scene") from None
+    presets = payload.get("presets")
+    if presets is not None:
+        presets = {k: np.asarray(v, dtype=float) for k, v in presets.items()}
+    if "start" not in payload:
+        raise ShapeError("a cycle request needs a start configuration", field="start")
+    start = np.asarray(payload["start"], dtype=float)
+    order = payload.get("order", "given")
+    if order not in ORDERS:
+        raise SettingsError(f"must be one of {ORDERS}, got {order!r}", field="order")
+    return CycleRequest(
+        start=start,
+        scene=Scene.from_primitives(spheres, segments),
+        fruits=fruits,
+        order=order,
+        presets=presets,
+        fruit_obstacles=bool(payload.get("fruit_obstacles", True)),
+        planner=dict(payload.get("planner", {}) or {}),
+    )
+
+
+def load_cycle_request(path: Path | str) -> CycleRequest:
+    """``cycle_request_from_dict`` of the JSON file at ``path`` (e.g.
+    ``examples/citrus_tree_cycle.json``). Raises ``OSError``, ``ValueError`` (bad JSON) or the
+    ``PlannerInputError`` of a malformed request."""
+    return cycle_request_from_dict(json.loads(Path(path).read_text(encoding="utf-8")))
+
+
+def plan_cycle_request(robot: RobotModel, request: CycleRequest,
+                       settings: PlannerSettings | None = None) -> CycleResult:
+    """``plan_cycle`` with a request's start, tree, fruits, order, presets and fruit rule."""
+    return plan_cycle(robot, request.scene, request.start, request.fruits, settings=settings,
+                      presets=request.presets, order=request.order,
+                      fruit_obstacles=request.fruit_obstacles)
+
+
+__all__ = [
+    "ORDERS", "CycleMotion", "CyclePresets", "CycleRequest", "CycleResult", "Fruit", "FruitCycle",
+    "FruitStatus", "MotionKind", "as_fruit", "cycle_presets", "cycle_request_from_dict",
+    "load_cycle_request", "plan_cycle", "plan_cycle_request", "run_joint_distance",
+    "shortest_order",
+]

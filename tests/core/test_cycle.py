@@ -1,0 +1,333 @@
+"""The picking cycle on the example tree: nine motions, the fruit rule, skips and the order.
+
+Second computations: every path is re-checked with coal sampled every 2 mrad against a scene
+the test builds itself from the rule (not the scene the cycle stored), picking motions end where
+Pinocchio's forward kinematics puts the tool on the fruit, and the "shortest" order is checked
+against every permutation.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.core.cycle import (
+    CyclePresets,
+    Fruit,
+    FruitStatus,
+    MotionKind,
+    cycle_presets,
+    cycle_request_from_dict,
+    load_cycle_request,
+    plan_cycle,
+    plan_cycle_request,
+    run_joint_distance,
+    shortest_order,
+)
+from app.core.errors import (
+    GoalInCollisionError,
+    InvalidGeometryError,
+    JointLimitError,
+    PlannerInputError,
+    SettingsError,
+    ShapeError,
+    StartInCollisionError,
+)
+from app.core.ik import picking_configuration
+from app.core.planner import plan
+from app.core.scene import Scene
+from app.core.settings import iapf_defaults, with_overrides
+from app.core.validate import CollisionChecker
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+CYCLE_FILE = EXAMPLES / "citrus_tree_cycle.json"
+PLAN_FILE = EXAMPLES / "citrus_tree.json"
+KINDS = (MotionKind.PICKING, MotionKind.RELEASING, MotionKind.INITIALIZATION)
+
+
+@pytest.fixture(scope="module")
+def request_():
+    return load_cycle_request(CYCLE_FILE)
+
+
+@pytest.fixture(scope="module")
+def cycle(robot, request_):
+    return plan_cycle_request(robot, request_)
+
+
+def rule_scene(tree: Scene, fruits, on_tree) -> Scene:
+    """The fruit rule, built independently: the tree plus the fruits in ``on_tree``."""
+    spheres = [*tree.spheres().tolist(), *[[*fruits[i].position, fruits[i].radius] for i in on_tree]]
+    return Scene.from_primitives(spheres, tree.segments())
+
+
+def dense_min_clearance(robot, scene: Scene, path, step: float = 0.002) -> float:
+    """Coal clearance sampled every ``step`` rad (joint-space norm) along a joint path."""
+    checker = CollisionChecker(robot, scene)
+    path = np.asarray(path, dtype=float)
+    lowest = checker.clearance(path[0])
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
+        for t in np.linspace(0.0, 1.0, n + 1)[1:]:
+            lowest = min(lowest, checker.clearance(a + t * (b - a)))
+    return lowest
+
+
+# -- the example tree ------------------------------------------------------------------------
+
+
+def test_example_tree_is_modelled_the_paper_way(request_):
+    tree = request_.scene
+    assert tree.n_spheres >= 10 and tree.n_segments >= 10
+    assert np.all((tree.segments()[:, 6] >= 0.005) & (tree.segments()[:, 6] <= 0.015))
+    assert len(request_.fruits) == 3
+    for f in request_.fruits:
+        assert f.radius == pytest.approx(0.04)
+        # near the top: above every sphere centre of the crown in front of the robot
+        assert f.position[2] > tree.spheres()[:, 2].max()
+    assert request_.order == "given"
+
+
+def test_the_single_plan_example_is_the_same_tree_with_citrus_2(robot, request_):
+    payload = json.loads(PLAN_FILE.read_text())
+    cyc = json.loads(CYCLE_FILE.read_text())
+    assert payload["fruit"] == cyc["fruits"][1]
+    others = [{"center": f["position"], "radius": f["radius"]} for k, f in enumerate(cyc["fruits"]) if k != 1]
+    assert payload["scene"]["spheres"] == cyc["scene"]["spheres"] + others
+    assert payload["scene"]["segments"] == cyc["scene"]["segments"]
+    scene = Scene.from_primitives([[*s["center"], s["radius"]] for s in payload["scene"]["spheres"]],
+                                  [[*g["start"], *g["end"], g["radius"]] for g in payload["scene"]["segments"]])
+    fruit = payload["fruit"]
+    sol = picking_configuration(robot, scene, fruit["position"], fruit["approach"],
+                                start=payload["start"], fruit_radius=fruit["radius"])
+    assert plan(robot, scene, payload["start"], sol.goal, iapf_defaults()).reached
+
+
+# -- the cycle on it -------------------------------------------------------------------------
+
+
+def test_all_nine_motions_reach_in_the_given_order(cycle):
+    assert cycle.order == (0, 1, 2)
+    assert cycle.picked == (0, 1, 2) and cycle.skipped == ()
+    assert [f.index for f in cycle.fruits] == [0, 1, 2]
+    for f in cycle.fruits:
+        assert f.status == FruitStatus.PICKED and f.reason is None
+        assert tuple(m.kind for m in f.motions) == KINDS
+        assert all(m.reached for m in f.motions)
+        assert f.planning_time_ms == pytest.approx(sum(m.metrics.planning_time_ms for m in f.motions))
+    assert len(cycle.motions) == 9
+    assert cycle.planning_time_ms == pytest.approx(sum(f.planning_time_ms for f in cycle.fruits))
+    assert cycle.wall_time_ms >= cycle.planning_time_ms
+
+
+def test_every_motion_starts_where_the_previous_ended(robot, cycle, request_):
+    previous = request_.start
+    for m in cycle.motions:
+        np.testing.assert_array_equal(m.start, previous)
+        np.testing.assert_array_equal(m.waypoints[0], m.start)
+        previous = m.waypoints[-1]
+    np.testing.assert_array_equal(cycle.end, previous)
+
+
+def test_picking_ends_at_the_fruit_and_the_others_on_the_presets(robot, cycle, request_):
+    presets = robot.presets
+    for f in cycle.fruits:
+        pick, release, back = f.motions
+        pose = robot.tool_pose(pick.waypoints[-1])
+        assert np.linalg.norm(pose.translation - f.fruit.position) < 1e-6
+        approach = f.fruit.approach / np.linalg.norm(f.fruit.approach)
+        assert np.dot(pose.rotation[:, 2], approach) > 1.0 - 1e-9  # the gripper moves into it
+        np.testing.assert_allclose(release.waypoints[-1], presets["release"], atol=1e-12)
+        np.testing.assert_allclose(back.waypoints[-1], presets["initial"], atol=1e-12)
+        for m in f.motions:
+            assert m.metrics.total_error_deg < 0.01  # exact finish on every goal
+            assert np.all(m.waypoints >= robot.lower) and np.all(m.waypoints <= robot.upper)
+
+
+def test_every_path_is_free_in_the_scene_the_rule_gives_that_motion(robot, cycle, request_):
+    fruits = request_.fruits
+    on_tree = [0, 1, 2]
+    for f in cycle.fruits:
+        expected = rule_scene(request_.scene, fruits, [k for k in on_tree if k != f.index])
+        for m in f.motions:
+            # the stored scene is the rule's (as a set of primitives) ...
+            assert sorted(map(tuple, m.scene.capsules.round(12))) == sorted(map(tuple, expected.capsules.round(12)))
+            # ... and an independent dense coal check finds the path free in it
+            assert dense_min_clearance(robot, expected, m.waypoints) > 0.0, (f.index, m.kind)
+        on_tree.remove(f.index)
+
+
+def test_the_straight_motions_collide(robot, cycle):
+    """The tree is dense enough that the planner has to go round: every picking and releasing
+    motion's straight joint-space line hits the tree or a fruit still on it."""
+    for f in cycle.fruits:
+        for m in f.motions[:2]:
+            line = np.array([m.start, m.goal])
+            assert dense_min_clearance(robot, m.scene, line) < -0.005, (f.index, m.kind)
+
+
+def test_without_fruit_obstacles_only_the_tree_is_in_the_scenes(robot, request_):
+    res = plan_cycle(robot, request_.scene, request_.start, request_.fruits[1:2], fruit_obstacles=False)
+    assert res.picked == (0,)
+    for m in res.motions:
+        np.testing.assert_array_equal(m.scene.capsules, request_.scene.capsules)
+
+
+def test_an_unreachable_fruit_is_skipped_and_the_others_are_planned(robot, request_):
+    far = Fruit(np.array([1.6, 0.0, 0.6]), None, 0.04)
+    fruits = [request_.fruits[0], far, request_.fruits[1]]
+    res = plan_cycle(robot, request_.scene, request_.start, fruits)
+    assert res.picked == (0, 2) and res.skipped == (1,)
+    skipped = res.fruit(1)
+    assert skipped.status == FruitStatus.SKIPPED
+    assert skipped.reason == "fruit_unreachable"
+    assert skipped.failed_motion == MotionKind.PICKING
+    assert skipped.motions == () and skipped.picking is None and skipped.message
+    # the arm stayed where it was: the next fruit starts from the same configuration
+    np.testing.assert_array_equal(res.fruit(2).start, skipped.start)
+    np.testing.assert_array_equal(res.fruit(2).motions[0].start, skipped.start)
+    # and the skipped fruit is still on the tree for the fruit after it
+    assert any(np.allclose(row[:3], far.position) for row in res.fruit(2).scene.spheres())
+    assert len(res.motions) == 6 and all(m.reached for m in res.motions)
+
+
+def test_a_motion_that_does_not_reach_skips_its_fruit_and_nothing_moves(robot, request_):
+    # releasing needs ~540 iterations of 0.01 rad (a 5.5 rad move), picking ~110: cap at 300
+    settings = with_overrides(iapf_defaults(), loop={"max_iterations": 300})
+    res = plan_cycle(robot, request_.scene, request_.start, request_.fruits[:2], settings=settings)
+    assert res.picked == ()
+    for f in res.fruits:
+        assert f.reason == "iteration_limit"
+        assert f.failed_motion == MotionKind.RELEASING
+        assert [m.kind for m in f.motions] == [MotionKind.PICKING, MotionKind.RELEASING]
+        assert f.motions[0].reached and not f.motions[1].reached
+        np.testing.assert_array_equal(f.start, request_.start)
+    np.testing.assert_array_equal(res.end, request_.start)
+    assert res.motions == ()
+    # citrus 1 was not picked, so it is still an obstacle for citrus 2
+    assert any(np.allclose(row[:3], request_.fruits[0].position) for row in res.fruit(1).scene.spheres())
+
+
+def test_presets_can_be_overridden(robot, request_):
+    release = robot.presets["release"].copy()
+    release[0] -= 0.3  # the box a little to the side
+    res = plan_cycle(robot, request_.scene, request_.start, request_.fruits[1:2],
+                     presets={"release": release})
+    assert res.presets.release.tolist() == release.tolist()
+    np.testing.assert_array_equal(res.presets.initial, robot.presets["initial"])
+    np.testing.assert_allclose(res.fruits[0].motion("releasing").waypoints[-1], release, atol=1e-12)
+
+
+# -- the shortest order ----------------------------------------------------------------------
+
+
+def _picks(robot, request_, origin):
+    """Each fruit's picking configuration from ``origin``, against the tree and the others."""
+    out = []
+    for i, f in enumerate(request_.fruits):
+        scene = rule_scene(request_.scene, request_.fruits, [k for k in range(3) if k != i])
+        out.append(picking_configuration(robot, scene, f.position, f.approach, start=origin,
+                                         fruit_radius=f.radius).goal)
+    return out
+
+
+def test_shortest_order_is_the_best_permutation_and_plans(robot, request_):
+    presets = cycle_presets(robot)
+    start = presets.initial.copy()
+    start[0] += 0.35  # the arm turned towards citrus 3 (+y)
+    from_start, from_initial = _picks(robot, request_, start), _picks(robot, request_, presets.initial)
+    order = shortest_order(start, presets, from_start, from_initial)
+    assert sorted(order) == [0, 1, 2]
+    cost = {p: run_joint_distance(start, presets, from_start, from_initial, p)
+            for p in itertools.permutations(range(3))}
+    assert cost[order] == pytest.approx(min(cost.values()), abs=1e-12)
+    assert cost[order] <= cost[(0, 1, 2)]
+    assert order[0] == 2  # turned towards citrus 3, it goes first
+    res = plan_cycle(robot, request_.scene, start, request_.fruits, order="shortest")
+    assert res.order == order and res.order_mode == "shortest"
+    assert res.picked == order
+
+
+def test_shortest_order_keeps_the_given_order_when_the_arm_starts_on_initial():
+    presets = CyclePresets(np.zeros(6), np.ones(6))
+    picks = [np.full(6, v) for v in (0.3, 0.1, 0.2)]
+    assert shortest_order(presets.initial, presets, picks, picks) == (0, 1, 2)
+    # unreachable fruits go last
+    assert shortest_order(presets.initial, presets, [None, *picks[1:]], [None, *picks[1:]]) == (1, 2, 0)
+
+
+def test_run_joint_distance_by_hand():
+    presets = CyclePresets(np.zeros(6), np.r_[1.0, np.zeros(5)])
+    start = np.r_[0.0, 2.0, np.zeros(4)]
+    pick = np.r_[0.0, 0.0, 3.0, np.zeros(3)]
+    # from start: |start - pick| = sqrt(13), |pick - release| = sqrt(10), |release - initial| = 1
+    one = math.sqrt(13) + math.sqrt(10) + 1.0
+    assert run_joint_distance(start, presets, [pick], [pick], [0]) == pytest.approx(one)
+    # a second fruit from initial: 3 + sqrt(10) + 1; an unreachable one adds nothing
+    two = one + 3.0 + math.sqrt(10) + 1.0
+    assert run_joint_distance(start, presets, [pick, None, pick], [pick, None, pick], [1, 0, 2]) == pytest.approx(two)
+
+
+# -- bad input -------------------------------------------------------------------------------
+
+
+def test_bad_input_raises_with_the_field(robot, request_):
+    tree, start, fruits = request_.scene, request_.start, request_.fruits
+    with pytest.raises(SettingsError) as exc:
+        plan_cycle(robot, tree, start, fruits, order="random")
+    assert exc.value.field == "order"
+    with pytest.raises(InvalidGeometryError) as exc:
+        plan_cycle(robot, tree, start, [fruits[0], ([0.5, 0.0, 0.6], [0, 0, 0], 0.04)])
+    assert exc.value.field == "fruits[1].approach"
+    with pytest.raises(InvalidGeometryError) as exc:
+        plan_cycle(robot, tree, start, [{"position": [0.5, 0.0, 0.6], "radius": -1.0}])
+    assert exc.value.field == "fruits[0].radius"
+    with pytest.raises(ShapeError) as exc:
+        plan_cycle(robot, tree, start, fruits, presets={"release": [0.0] * 5})
+    assert exc.value.field == "presets.release"
+    with pytest.raises(ShapeError):
+        plan_cycle(robot, tree, start, fruits, presets={"storage": [0.0] * 6})
+    with pytest.raises(JointLimitError):
+        plan_cycle(robot, tree, start, fruits, presets={"initial": [0, 0, 3.0, 0, 0, 0]})
+    # the start touching a fruit (citrus 2's picking configuration is inside citrus 2)
+    pick = _picks(robot, request_, robot.presets["initial"])[1]
+    with pytest.raises(StartInCollisionError):
+        plan_cycle(robot, tree, pick, fruits)
+    # a preset inside the tree
+    tool = robot.tool_pose(robot.presets["initial"]).translation
+    crowded = Scene.from_primitives([*tree.spheres().tolist(), [*tool, 0.05]], tree.segments())
+    with pytest.raises(GoalInCollisionError) as exc:
+        plan_cycle(robot, crowded, robot.presets["release"], fruits)
+    assert exc.value.field == "presets.initial"
+
+
+def test_a_robot_without_presets_needs_them_given(robot):
+    class Bare:
+        name, presets = "bare", {}
+        check_configuration = robot.check_configuration
+
+    with pytest.raises(PlannerInputError) as exc:
+        cycle_presets(Bare())
+    assert exc.value.field == "presets.initial"
+    given = cycle_presets(Bare(), {"initial": np.zeros(6), "release": np.zeros(6)})
+    assert not given.initial.flags.writeable
+
+
+def test_request_loader_refuses_what_it_does_not_know():
+    body = json.loads(CYCLE_FILE.read_text())
+    with pytest.raises(ShapeError):
+        cycle_request_from_dict({**body, "fruitz": []})
+    with pytest.raises(ShapeError):
+        cycle_request_from_dict({**body, "fruit": body["fruits"][0]})  # both fruit and fruits
+    single = {k: v for k, v in body.items() if k != "fruits"} | {"fruit": body["fruits"][1]}
+    req = cycle_request_from_dict(single)
+    assert len(req.fruits) == 1 and req.fruits[0].position.tolist() == body["fruits"][1]["position"]
+    with pytest.raises(ShapeError):
+        cycle_request_from_dict({**body, "fruits": [{"position": [0.5, 0, 0.6], "colour": "orange"}]})
+    req = cycle_request_from_dict({**body, "presets": {"release": [0.1] * 6}, "planner": {"method": "iapf"}})
+    assert req.presets["release"].tolist() == [0.1] * 6 and req.planner == {"method": "iapf"}
