@@ -50,6 +50,7 @@ from app.core.geometry import chain_arrays, link_capsules
 from app.core.loop import _APF_D0, _ESC_DIST, _bound, _evaluate
 from app.core.result import Status
 from app.core.robot import RobotModel
+from app.core.settings import RRTSettings
 from app.core.scene import Scene
 from app.core.validate import validate_path
 
@@ -75,78 +76,6 @@ class FallbackReason(str, Enum):
     """Both trees together hold ``max_nodes`` nodes and have not met."""
     VALIDATION_FAILED = "validation_failed"
     """The path did not pass the independent coal check (never returned)."""
-
-
-def _check(name: str, value: float, lo: float, hi: float, *, lo_open: bool = False) -> None:
-    ok = (lo < value if lo_open else lo <= value) and value <= hi and math.isfinite(value)
-    if not ok:
-        bracket = "(" if lo_open else "["
-        raise SettingsError(f"must be in {bracket}{lo}, {hi}], got {value!r}", field=f"rrt.{name}")
-
-
-@dataclass(frozen=True)
-class RRTSettings:
-    """RRT-Connect and shortcutting. Joint-space quantities in radians, clearances in metres."""
-
-    step: float = 0.5
-    """Longest edge added by one extension, radians (Euclidean norm over the joints)."""
-    connect: bool = True
-    """RRT-Connect's greedy CONNECT (extend the other tree towards the new node until it is
-    reached or trapped); False: a single extension per iteration (RRT-ExtExt)."""
-    balance: bool = True
-    """Extend the smaller tree with each sample (the trees only alternate while equal)."""
-    halvings: int = 0
-    """How many times a move that is not free is retried at half its length before the
-    extension counts as trapped (0: RRT-Connect as published)."""
-    goal_bias: float = 0.0
-    """Probability that a sample is the other tree's root instead of a uniform draw."""
-    max_nodes: int = 20_000
-    """Most nodes of both trees together; reaching it ends with reason ``node_limit``."""
-    margin: float = 0.002
-    """Clearance every node and every point of every edge keeps, metres. When the start or the
-    goal is closer than this to an obstacle (but clear of it) the margin is lowered to half of
-    that end's clearance, so the path can leave it."""
-    sample_padding: float | None = 1.5
-    """Samples are uniform in the box spanned by start and goal grown by this much per joint
-    (radians), within the joint limits; None samples the whole joint-limit box (the EC63's
-    +-2 pi wrist joints make that mostly wasted space)."""
-    max_depth: int = 24
-    """Most halvings when certifying one edge (an edge needing more is refused)."""
-    seed: int = 0
-    """Seed of the private generators of the samples and of the shortcut points."""
-    shortcut_iterations: int = 50
-    """Random shortcut attempts after a path is found (0: none)."""
-    shortcut_margin: float = 0.01
-    """Clearance a chord spliced in by a shortcut keeps, metres (at least ``margin``). Above
-    ``margin`` so that shortcuts do not pull the path tight against the foliage: the path is
-    safer to execute and cheaper to validate (measured in bench/bench_hard.py's runs: 1 cm
-    costs 1 % of path length and saves ~1 ms of coal validation against 2 mm)."""
-    check_every: int = 16
-    """Iterations between two reads of the clock inside the compiled loops."""
-    validation_reserve_s: float = 0.015
-    """Seconds of ``plan_fallback``'s budget kept for the coal validation, which is never cut
-    short: the search and the shortcuts stop that much before the budget ends (but get at
-    least half of it). Validation took 3.5 ms median, ~10 ms at worst, on issue 8's scenes."""
-
-    def __post_init__(self) -> None:
-        _check("step", self.step, 0.0, 10.0, lo_open=True)
-        _check("halvings", self.halvings, 0, 20)
-        _check("goal_bias", self.goal_bias, 0.0, 1.0)
-        _check("max_nodes", self.max_nodes, 2, 10_000_000)
-        _check("margin", self.margin, 0.0, 0.5)
-        if self.sample_padding is not None:
-            _check("sample_padding", self.sample_padding, 0.0, 100.0)
-        _check("max_depth", self.max_depth, 1, 60)
-        _check("seed", self.seed, 0, 2**63 - 1)
-        _check("shortcut_iterations", self.shortcut_iterations, 0, 1_000_000)
-        _check("shortcut_margin", self.shortcut_margin, 0.0, 0.5)
-        _check("check_every", self.check_every, 1, 1_000_000)
-        _check("validation_reserve_s", self.validation_reserve_s, 0.0, 3600.0)
-        integers = ("halvings", "max_nodes", "max_depth", "seed", "shortcut_iterations",
-                    "check_every")
-        for name in integers:
-            if not isinstance(getattr(self, name), (int, np.integer)):
-                raise SettingsError("must be an integer", field=f"rrt.{name}")
 
 
 @dataclass(frozen=True)

@@ -2,16 +2,21 @@
 
 The call checks its input, drops obstacles that cannot matter, runs the compiled field loop
 (``app.core.loop``), finishes exactly on the goal when the remaining straight move is certified
-free, and validates the path with coal (``app.core.validate``) before calling it reached.
+free, and validates the path with coal (``app.core.validate``) before calling it reached. When
+the field (IAPF) ends short of the goal, the rest of the budget goes to RRT-Connect on the same
+geometry (``app.core.fallback``), whose shortened path is validated the same way.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import asdict, replace
 
 import numpy as np
 
 from app.core.errors import GoalInCollisionError, StartInCollisionError
+from app.core.fallback import FallbackResult, plan_fallback
+from app.core.fallback import warm_up as fallback_warm_up
 from app.core.geometry import chain_arrays, clearances
 from app.core.loop import (
     NOT_REACHED,
@@ -90,6 +95,7 @@ def warm_up() -> None:
          with_overrides(PlannerSettings(), loop={"max_step": 0.1, "eta": 0.1}))
     plan(body, scene, np.zeros(2), np.array([1.0, 0.0]),
          with_overrides(PlannerSettings(method=Method.APF), loop={"max_step": 0.1, "eta": 0.1}))
+    fallback_warm_up()
 
 
 def plan(
@@ -119,6 +125,77 @@ def plan(
     q_goal = robot.check_configuration(goal, "goal", clamp_tol=clamp_tol)
     mask = relevant_obstacles(robot, scene, settings.influence)
     active = Scene(np.ascontiguousarray(scene.capsules[mask]), 0)
+    falls_back = settings.fallback and settings.method == Method.IAPF
+    share = settings.field_budget_share if falls_back else 1.0
+    field = _field_stage(robot, active, q_start, q_goal, settings, t0,
+                         settings.time_budget_s * share, trace, simplify_tolerance)
+    left = settings.time_budget_s - (time.perf_counter() - t0)
+    if field.reached or not falls_back or left <= 0.0:
+        return field
+    rrt = plan_fallback(robot, active, q_start, q_goal, settings.rrt, left,
+                        simplify_tolerance=simplify_tolerance)
+    return _combine(field, rrt, t0)
+
+
+def _combine(field: PlanResult, rrt: FallbackResult, t0: float) -> PlanResult:
+    """The field's result followed by the fallback's: one result, both stages' metrics."""
+    stages = dict(field.stages)
+    stages["rrt_connect"] = _fallback_stage_metrics(rrt)
+    fm = field.metrics
+    if not rrt.reached:
+        reason = Reason(rrt.reason.value) if rrt.reason is not None else field.reason
+        metrics = replace(fm, planning_time_ms=(time.perf_counter() - t0) * 1e3)
+        return replace(field, reason=reason, metrics=metrics, stages=stages,
+                       planner=f"{field.planner}+rrt_connect")
+    out = rrt.path
+    err = np.degrees(out[-1] - field.goal)
+    metrics = replace(
+        fm,
+        planning_time_ms=(time.perf_counter() - t0) * 1e3,
+        validation_time_ms=fm.validation_time_ms + rrt.validation_time_ms,
+        joint_error_deg=err.tolist(),
+        total_error_deg=float(np.linalg.norm(err)),
+        exact_finish=False,
+        min_clearance_m=rrt.min_clearance_m,
+        path_length_rad=rrt.path_length_rad,
+        checked_configurations=fm.checked_configurations + rrt.evaluations,
+    )
+    return replace(field, status=Status.REACHED, reason=None, waypoints=out, metrics=metrics,
+                   stages=stages, planner=f"{field.planner}+rrt_connect")
+
+
+def _fallback_stage_metrics(rrt: FallbackResult) -> dict:
+    """The fallback stage's figures as plain values (what a response shows per stage)."""
+    return {
+        "status": rrt.status.value,
+        "reason": rrt.reason.value if rrt.reason is not None else None,
+        "planning_time_ms": rrt.planning_time_ms,
+        "search_time_ms": rrt.search_time_ms,
+        "shortcut_time_ms": rrt.shortcut_time_ms,
+        "validation_time_ms": rrt.validation_time_ms,
+        "iterations": rrt.iterations,
+        "nodes": rrt.nodes,
+        "evaluations": rrt.evaluations,
+        "raw_length_rad": rrt.raw_length_rad,
+        "path_length_rad": rrt.path_length_rad,
+        "min_clearance_m": rrt.min_clearance_m,
+        "margin_m": rrt.margin_m,
+        "seed": rrt.seed,
+    }
+
+
+def _field_stage(
+    robot: RobotModel,
+    active: Scene,
+    q_start: np.ndarray,
+    q_goal: np.ndarray,
+    settings: PlannerSettings,
+    t0: float,
+    budget_s: float,
+    trace: bool,
+    simplify_tolerance: float,
+) -> PlanResult:
+    """The potential-field plan (APF or IAPF) on the relevant obstacles, validated."""
 
     # the compiled capsule kernel (tested against coal); the validator re-checks both ends
     c_start = min_clearance(robot, active, q_start)
@@ -137,7 +214,7 @@ def plan(
     ch = robot.chain
     lp = settings.loop
     packed = settings.pack()
-    packed[_BUDGET] = settings.time_budget_s - (time.perf_counter() - t0)  # what is left of it
+    packed[_BUDGET] = budget_s - (time.perf_counter() - t0)  # what is left of it
     n_buf = lp.max_iterations + 2
     path = np.empty((n_buf, robot.nq))
     tr = np.full((n_buf, _TRACE_FIXED + len(ch.cap_radius)), np.nan)
@@ -195,16 +272,22 @@ def plan(
         "escape": tr[:n_path, 3] > 0.5,
         "link_clearance": tr[:n_path, _TRACE_FIXED:].copy(),
     }
+    method = "apf" if settings.method == Method.APF else "iapf"
+    stage = {"status": final_status.value,
+             "reason": final_reason.value if final_reason is not None else None,
+             **asdict(metrics)}
     return PlanResult(
         status=final_status,
         reason=final_reason,
-        method="apf" if settings.method == Method.APF else "iapf",
+        method=method,
         start=q_start,
         goal=q_goal,
         waypoints=out,
         metrics=metrics,
         seed=lp.seed,
         trace=traces,
+        planner=method,
+        stages={method: stage},
     )
 
 

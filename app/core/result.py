@@ -22,6 +22,8 @@ class Reason(str, Enum):
     TIME_BUDGET = "time_budget"
     VALIDATION_FAILED = "validation_failed"
     """The path did not pass the independent collision check (never returned as a success)."""
+    NODE_LIMIT = "node_limit"
+    """The fallback's trees reached their node limit without connecting."""
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,12 @@ class PlanResult:
     ``escape`` (bool: the temporary force acted on the step from that iterate) and
     ``link_clearance`` (iterates x capsules, m; with ``trace=True`` over every obstacle, else
     over the near ones, inf where none is near)."""
+    planner: str = ""
+    """What produced ``waypoints``: ``"iapf"``, ``"apf"``, or ``"iapf+rrt_connect"`` when the
+    field stopped short and the fallback found the path."""
+    stages: dict[str, dict] = field(default_factory=dict)
+    """Each stage's own figures, keyed by planner (``"iapf"``, ``"rrt_connect"``): status,
+    reason and timings; the field's are its ``PlanMetrics`` fields."""
 
     @property
     def reached(self) -> bool:

@@ -107,7 +107,7 @@ def test_metrics_are_consistent(results):
 
 
 def test_time_budget_is_a_reason_not_an_exception(robot, table6):
-    s = with_overrides(iapf_defaults(), time_budget_s=1e-4)
+    s = with_overrides(iapf_defaults(), time_budget_s=1e-4)  # too short for a fallback too
     res = plan(robot, table6.scene, table6.start, table6.goal, s)
     assert res.status == Status.NOT_REACHED
     assert res.reason == Reason.TIME_BUDGET
@@ -115,7 +115,7 @@ def test_time_budget_is_a_reason_not_an_exception(robot, table6):
 
 
 def test_iteration_limit(robot, table6):
-    s = with_overrides(iapf_defaults(), loop={"max_iterations": 20})
+    s = with_overrides(iapf_defaults(), fallback=False, loop={"max_iterations": 20})
     res = plan(robot, table6.scene, table6.start, table6.goal, s)
     assert (res.status, res.reason) == (Status.NOT_REACHED, Reason.ITERATION_LIMIT)
     assert res.metrics.iterations == 20
@@ -126,7 +126,8 @@ def test_failed_validation_is_never_a_success(robot, table6, monkeypatch):
         return ValidationReport(False, path[:0], 0.0, 1, "forced")
 
     monkeypatch.setattr(planner_module, "validate_path", reject)
-    res = plan(robot, table6.scene, table6.start, table6.goal, iapf_defaults())
+    res = plan(robot, table6.scene, table6.start, table6.goal,
+               with_overrides(iapf_defaults(), fallback=False))
     assert res.status == Status.NOT_REACHED
     assert res.reason == Reason.VALIDATION_FAILED
     assert len(res.waypoints) == 0
@@ -203,3 +204,52 @@ def test_settings_are_validated():
         with_overrides(iapf_defaults(), loop={"max_stepp": 0.1})
     assert exc.value.field == "loop.max_stepp"
     assert iapf_defaults().method == Method.IAPF
+
+
+# -- the global fallback ----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def hard_case():
+    """A canopy where the straight line collides and IAPF alone stalls (bench/bench_hard.py)."""
+    from app.core.scenarios import random_canopy
+
+    for seed in range(40):
+        case = random_canopy(seed, 40, 12)
+        alone = plan(load_robot(), case.scene, case.start, case.goal,
+                     with_overrides(iapf_defaults(), fallback=False))
+        if alone.reason == Reason.LOCAL_MINIMUM:
+            return case, alone
+    pytest.fail("no canopy among 40 seeds stalls IAPF")
+
+
+def test_fallback_reaches_where_the_field_stalls(robot, hard_case):
+    case, alone = hard_case
+    assert alone.planner == "iapf" and not alone.reached
+    res = plan(robot, case.scene, case.start, case.goal, iapf_defaults())
+    assert res.status == Status.REACHED, res.reason
+    assert res.planner == "iapf+rrt_connect"
+    assert set(res.stages) == {"iapf", "rrt_connect"}
+    assert res.stages["iapf"]["reason"] == "local_minimum"
+    assert res.stages["rrt_connect"]["status"] == "reached"
+    np.testing.assert_array_equal(res.waypoints[0], case.start)
+    np.testing.assert_array_equal(res.waypoints[-1], case.goal)
+    assert np.all(res.waypoints >= robot.lower) and np.all(res.waypoints <= robot.upper)
+    assert dense_min_clearance(robot, case.scene, res.waypoints) > 0.0
+    assert res.metrics.total_error_deg == 0.0
+    assert res.metrics.planning_time_ms <= 1000.0 * iapf_defaults().time_budget_s
+
+
+def test_the_budget_bounds_field_and_fallback_together(robot, hard_case):
+    case, _ = hard_case
+    s = with_overrides(iapf_defaults(), time_budget_s=0.02, field_budget_share=0.5)
+    res = plan(robot, case.scene, case.start, case.goal, s)
+    # the coal validation may run past the search's deadline, never by much
+    assert res.metrics.planning_time_ms < 20.0 + 15.0
+    assert res.stages["iapf"]["planning_time_ms"] < 10.0 + 5.0
+
+
+def test_apf_never_falls_back(robot, hard_case):
+    case, _ = hard_case
+    res = plan(robot, case.scene, case.start, case.goal, apf_defaults())
+    assert res.planner == "apf" and set(res.stages) == {"apf"}
