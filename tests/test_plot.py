@@ -40,7 +40,7 @@ def test_plot_plan_writes_a_png(robot, tmp_path):
 def test_plot_plan_draws_a_plan_that_did_not_reach(robot, tmp_path):
     case = paper_table6()
     res = plan(robot, case.scene, case.start, case.goal,
-               with_overrides(iapf_defaults(), loop={"max_iterations": 5}))
+               with_overrides(iapf_defaults(), fallback=False, loop={"max_iterations": 5}))
     assert not res.reached and len(res.waypoints) == 0
     assert_png(plot_plan(robot, case.scene, case.start, case.goal, res.waypoints, tmp_path / "n.png"))
 

@@ -198,7 +198,7 @@ def test_an_unreachable_fruit_is_skipped_and_the_others_are_planned(robot, reque
 
 def test_a_motion_that_does_not_reach_skips_its_fruit_and_nothing_moves(robot, request_):
     # releasing needs ~540 iterations of 0.01 rad (a 5.5 rad move), picking ~110: cap at 300
-    settings = with_overrides(iapf_defaults(), loop={"max_iterations": 300})
+    settings = with_overrides(iapf_defaults(), fallback=False, loop={"max_iterations": 300})
     res = plan_cycle(robot, request_.scene, request_.start, request_.fruits[:2], settings=settings)
     assert res.picked == ()
     for f in res.fruits:
