@@ -26,6 +26,7 @@ Nothing is asserted; the figures stand beside the issue's targets.
 from __future__ import annotations
 
 import argparse
+from dataclasses import asdict
 import collections
 import os
 import platform
@@ -94,7 +95,7 @@ class Outcome:
 
 
 def run_iapf(robot, sc, budget_s) -> Outcome:
-    settings = with_overrides(iapf_defaults(), time_budget_s=budget_s)
+    settings = with_overrides(iapf_defaults(), time_budget_s=budget_s, fallback=False)
     t = time.perf_counter()
     r = plan(robot, sc.scene, sc.start, sc.goal, settings)
     ms = (time.perf_counter() - t) * 1e3
@@ -112,20 +113,13 @@ def run_rrt(robot, sc, budget_s, rrt) -> Outcome:
 
 
 def run_combined(robot, sc, budget_s, rrt) -> Outcome:
-    settings = with_overrides(iapf_defaults(), time_budget_s=budget_s)
+    """The product's default: ``plan`` with IAPF and its fallback under one budget."""
+    settings = with_overrides(iapf_defaults(), time_budget_s=budget_s, rrt=asdict(rrt))
     t = time.perf_counter()
     r = plan(robot, sc.scene, sc.start, sc.goal, settings)
-    if r.reached:
-        ms = (time.perf_counter() - t) * 1e3
-        return Outcome(True, ms, r.waypoints, "iapf")
-    left = budget_s - (time.perf_counter() - t)
-    if left <= 0.0:
-        ms = (time.perf_counter() - t) * 1e3
-        return Outcome(False, ms, r.waypoints[:0], "not_reached (budget spent by iapf)")
-    f = plan_fallback(robot, sc.scene, sc.start, sc.goal, rrt, left)
     ms = (time.perf_counter() - t) * 1e3
-    label = "iapf+rrt_connect" if f.reached else f"not_reached ({f.reason.value})"
-    return Outcome(f.reached, ms, f.path, label)
+    label = r.planner if r.reached else f"not_reached ({r.reason.value})"
+    return Outcome(r.reached, ms, r.waypoints, label)
 
 
 def main(argv=None) -> int:

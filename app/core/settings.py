@@ -142,8 +142,10 @@ class LoopSettings:
     escape_distance: float = 0.25
     """F_t stops once the steps under it add up to this much motion (rad; plane units in 2-D):
     the escape's length then does not depend on the step size."""
-    escape_gain: float = 1.0
-    """|F_t| as a multiple of |Gamma_a| (the paper: equal, 1.0)."""
+    escape_gain: float = 2.0
+    """|F_t| as a multiple of |Gamma_a|. The paper makes them equal (1.0, what the plane
+    reproduction uses); twice the attraction escapes 33 of issue 8's 50 hard canopies against
+    31 (docs/planner.md), and no variant of duration or count did better."""
     max_escapes: int = 12
     """How many times F_t may be triggered before the plan ends with ``local_minimum``."""
     exact_finish: bool = True
