@@ -14,7 +14,8 @@ from app.models import PlanRequest
 from app.models.examples import PAPER_TABLE6_EXAMPLE
 
 PLAN = {
-    "status": "reached", "reason": None, "method": "iapf", "seed": 0,
+    "status": "reached", "reason": None, "method": "iapf", "planner": "iapf", "seed": 0,
+    "stages": {"iapf": {"status": "reached", "reason": None, "planning_time_ms": 1.0}},
     "start": [0.0] * 6, "goal": [1.0] * 6, "waypoints": [[0.0] * 6, [1.0] * 6],
     "metrics": {
         "iterations": 10, "planning_time_ms": 1.0, "loop_time_ms": 0.8, "validation_time_ms": 0.1,

@@ -42,6 +42,8 @@ class PlanJob:
     """Overrides of ``app.core.settings.LoopSettings`` by field name."""
     field_overrides: dict = field(default_factory=dict)
     """Overrides of the method's field settings (``IAPFFieldSettings`` or ``APFFieldSettings``)."""
+    top: dict = field(default_factory=dict)
+    """Overrides of ``PlannerSettings``' own fields (``fallback``)."""
 
 
 def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob:
@@ -68,6 +70,7 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
     if opts.seed is not None:
         loop["seed"] = opts.seed
     field_overrides = {"d_0": opts.d_0} if opts.d_0 is not None else {}
+    top: dict = {} if opts.fallback is None else {"fallback": opts.fallback}
     fruit = None
     if request.fruit is not None:
         fruit = FruitJob(
@@ -88,6 +91,7 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
         seed=opts.seed,
         loop=loop,
         field_overrides=field_overrides,
+        top=top,
     )
 
 

@@ -54,7 +54,7 @@ def initialize(robot_name: str, *, warmup: bool = True) -> dict:
 def planner_settings(job: PlanJob, time_budget_s: float) -> PlannerSettings:
     """The core's settings for a job: the method's defaults with the job's overrides."""
     base = apf_defaults() if job.method == "apf" else iapf_defaults()
-    groups: dict = {"time_budget_s": time_budget_s}
+    groups: dict = {"time_budget_s": time_budget_s, **job.top}
     if job.loop:
         groups["loop"] = job.loop
     if job.field_overrides:
@@ -99,14 +99,14 @@ def plan_job(job: PlanJob) -> dict:
     remaining = max(job.time_budget_s - (time.perf_counter() - t0), 1e-3)
     result = plan(robot, scene, start, goal, planner_settings(job, remaining),
                   clamp_tol=job.clamp_tol)
-    metrics = dataclasses.asdict(result.metrics)
-    if not math.isfinite(metrics["min_clearance_m"]):
-        metrics["min_clearance_m"] = None  # no obstacle within reach: JSON has no infinity
+    metrics = _json_safe(dataclasses.asdict(result.metrics))
     metrics["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
     return {
         "status": result.status.value,
         "reason": result.reason.value if result.reason is not None else None,
         "method": result.method,
+        "planner": result.planner,
+        "stages": _json_safe(result.stages),
         "seed": int(result.seed),
         "start": result.start.tolist(),
         "goal": result.goal.tolist(),
@@ -114,3 +114,15 @@ def plan_job(job: PlanJob) -> dict:
         "metrics": metrics,
         "picking": picking,
     }
+
+
+def _json_safe(value):
+    """``value`` with every non-finite float replaced by None (JSON has no infinity: a
+    clearance is infinite when no obstacle is within the arm's reach)."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

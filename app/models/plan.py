@@ -139,7 +139,7 @@ class PlannerOptions(_Request):
         gt=0.0,
         le=0.5,
         allow_inf_nan=False,
-        description="Obstacle influence distance, metres, surface to surface (default 0.08).",
+        description="Obstacle influence distance, metres, surface to surface (default 0.04).",
     )
     safety_margin: float | None = Field(
         default=None,
@@ -152,6 +152,12 @@ class PlannerOptions(_Request):
         default=None,
         description="Finish exactly on the goal when the straight last move is certified free "
         "(default true).",
+    )
+    fallback: bool | None = Field(
+        default=None,
+        description="iapf only: when the field stops short of the goal, spend the rest of the "
+        "time budget on RRT-Connect on the same collision geometry (default true). false: the "
+        "field alone, as in the paper (for research). Ignored for apf, the baseline.",
     )
     seed: int | None = Field(
         default=None,
@@ -234,7 +240,19 @@ class PickingInfo(_Response):
     ik_time_ms: float = Field(description="Time of the inverse kinematics, ms.")
 
 
-Reason = Literal["local_minimum", "iteration_limit", "time_budget", "validation_failed"]
+Reason = Literal[
+    "local_minimum", "iteration_limit", "time_budget", "validation_failed", "node_limit"
+]
+
+
+class StageMetrics(_Response):
+    """One planning stage's outcome and figures (the field's, or the fallback's)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    status: Literal["reached", "not_reached"] = Field(description="Outcome of this stage.")
+    reason: Reason | None = Field(description="Why this stage did not reach; null if it did.")
+    planning_time_ms: float = Field(description="Wall time of this stage, ms.")
 
 
 class PlanResponse(_Response):
@@ -242,7 +260,16 @@ class PlanResponse(_Response):
 
     status: Literal["reached", "not_reached"] = Field(description="Outcome of the plan.")
     reason: Reason | None = Field(description="Why the goal was not reached; null when reached.")
-    method: Literal["iapf", "apf"] = Field(description="The planner that ran.")
+    method: Literal["iapf", "apf"] = Field(description="The field method requested.")
+    planner: Literal["iapf", "apf", "iapf+rrt_connect"] = Field(
+        description="What produced the path: the field alone, or the field then the "
+        "RRT-Connect fallback (when the field stopped short)."
+    )
+    stages: dict[str, StageMetrics] = Field(
+        description="Each stage's figures, keyed 'iapf'/'apf' and (when it ran) 'rrt_connect'; "
+        "the field's carry the metrics above for that stage alone, the fallback's its search, "
+        "shortcut and validation times, tree nodes and path lengths."
+    )
     seed: int = Field(description="Seed used (echo of planner.seed or the default).")
     start: list[float] = Field(description="Start planned from (after clamping), radians.")
     goal: list[float] = Field(description="The picking configuration planned to, radians.")

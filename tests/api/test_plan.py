@@ -68,10 +68,22 @@ def test_empty_scene_has_no_clearance_figure(client, paper):
 
 
 def test_iteration_limit_is_a_normal_outcome(client, paper):
-    paper["planner"] = {"max_iterations": 10}
+    paper["planner"] = {"max_iterations": 10, "fallback": False}
     body = client.post("/plan", json=paper).json()
     assert (body["status"], body["reason"]) == ("not_reached", "iteration_limit")
     assert body["waypoints"] == [] and body["metrics"]["iterations"] == 10
+    assert body["planner"] == "iapf" and list(body["stages"]) == ["iapf"]
+
+
+def test_the_fallback_takes_over_where_the_field_stops(client, paper):
+    paper["planner"] = {"max_iterations": 10}  # the field gives up after 10 iterations
+    body = client.post("/plan", json=paper).json()
+    assert body["status"] == "reached", body
+    assert body["planner"] == "iapf+rrt_connect"
+    assert body["stages"]["iapf"]["reason"] == "iteration_limit"
+    assert body["stages"]["rrt_connect"]["status"] == "reached"
+    assert body["waypoints"][0] == paper["start"]
+    assert body["waypoints"][-1] == pytest.approx(paper["goal"], abs=1e-12)
 
 
 def test_time_budget_is_passed_to_the_core(client, paper):
