@@ -1,0 +1,469 @@
+"""The straight approach into the fruit and the retreat from it.
+
+A picker's hand meets a fruit from a little way off, moving along the approach direction, and
+leaves the same way. Here (``docs/motion.md`` has the geometry and the figures):
+
+- ``approach_pose``: the pre-grasp tool pose, ``distance`` (default 8 cm) back from the fruit
+  along the approach direction, with the grasp's orientation (``ik.fruit_target``).
+- ``cartesian_line``: joint waypoints that move the tool on the straight line from where it is
+  to a target pose, orientation interpolated on SO(3) (constant for an approach). Each waypoint
+  solves the pose at its point of the line by Gauss-Newton on ``log6`` with Pinocchio's frame
+  Jacobian, started from the previous waypoint, so the solution stays on one IK branch; steps
+  shrink where the solve fails, jumps or strays. **Proof of the 2 mm:** between consecutive
+  waypoints the joints move on a straight segment; it is sampled so that the tool's motion
+  bound ``sum_j reach_j |dq_j|`` between samples is at most ``resolution``, so every point of
+  the segment is within ``resolution / 2`` of a sample and its distance to the line is at most
+  the sampled distance plus that (``path_line_deviation``). The timed motion (a spline through
+  the waypoints) is bounded the same way plus the spline's gap to its chords
+  (``trajectory_line_deviation``).
+- ``plan_approach``: for a fruit, the IK branches at the grasp (nearest the start first) and,
+  when every branch's line is blocked, approach directions tilted away from the requested one
+  (15 to 45 degrees, 8 azimuths each), until a branch has a grasp configuration, a straight line
+  and a pre-grasp configuration that are collision-free. On the straight parts the fruit being
+  picked and its stem (``allowed``) may touch the gripper and nothing else; primitives inside
+  the fruit's sphere (its calyx) are ignored, as in ``ik.picking_configuration``. The
+  pre-grasp configuration, where the transfer motion ends, must be clear of everything. Both
+  straight parts come back timed (``timing.time_parameterize``), from rest to rest; the
+  retreat is the approach played backwards, the same certified geometry.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from app.core.errors import (
+    FruitUnreachableError,
+    GoalInCollisionError,
+    PlannerInputError,
+    SettingsError,
+)
+from app.core.ik import DEFAULT_FRUIT_RADIUS, fruit_target, solve_pose
+from app.core.robot import RobotModel
+from app.core.scene import Scene
+from app.core.timing import MotionChecker, Trajectory, time_parameterize
+
+DEFAULT_APPROACH_DISTANCE = 0.08
+"""Metres from the pre-grasp tool position to the fruit's centre, along the approach."""
+
+DEFAULT_MAX_DEVIATION = 0.002
+"""Metres: the tool stays this close to the straight line on the approach and the retreat."""
+
+POSE_TOL = 1e-10
+"""Metres and radians: each waypoint of a line solves its pose at least this closely."""
+
+
+def _positive(value, name: str, hi: float, *, lo_open: bool = True) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and (v > 0.0 if lo_open else v >= 0.0) and v <= hi):
+        bracket = "(" if lo_open else "["
+        raise SettingsError(f"must be a number in {bracket}0, {hi:g}], got {value!r}", field=name)
+    return v
+
+
+def approach_pose(fruit_position, approach_dir=None,
+                  distance: float = DEFAULT_APPROACH_DISTANCE) -> pin.SE3:
+    """The pre-grasp tool pose: the grasp pose (``ik.fruit_target``) moved ``distance`` metres
+    back along the approach direction (its z axis), same orientation."""
+    d = _positive(distance, "approach_distance", 1.0, lo_open=False)
+    target = fruit_target(fruit_position, approach_dir)
+    return pin.SE3(target.rotation.copy(), target.translation - d * target.rotation[:, 2])
+
+
+# -- the line -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Line:
+    p0: np.ndarray
+    p1: np.ndarray
+    R0: np.ndarray
+    omega: np.ndarray  # R(lam) = R0 exp(lam omega)
+
+    def pose(self, lam: float) -> pin.SE3:
+        return pin.SE3(self.R0 @ pin.exp3(lam * self.omega), self.p0 + lam * (self.p1 - self.p0))
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) of each point (m, 3) from the segment p0-p1."""
+        d = self.p1 - self.p0
+        den = float(d @ d)
+        if den == 0.0:
+            return np.linalg.norm(points - self.p0, axis=1)
+        t = np.clip((points - self.p0) @ d / den, 0.0, 1.0)
+        return np.linalg.norm(points - self.p0 - t[:, None] * d, axis=1)
+
+
+def _tool_positions(robot: RobotModel, data: pin.Data, qs: np.ndarray) -> np.ndarray:
+    out = np.empty((len(qs), 3))
+    for i, q in enumerate(qs):
+        pin.framesForwardKinematics(robot.model, data, q)
+        out[i] = data.oMf[robot.tool_frame_id].translation
+    return out
+
+
+def _chord_deviation(robot, data, line: _Line, qa, qb, resolution: float) -> float:
+    """Bound (m) on the tool's distance from the line along the straight joint move qa -> qb."""
+    travel = float(robot.chain.reach @ np.abs(qb - qa))
+    m = max(1, int(math.ceil(travel / resolution)))
+    qs = qa + np.linspace(0.0, 1.0, m + 1)[:, None] * (qb - qa)
+    return float(line.distance(_tool_positions(robot, data, qs)).max()) + 0.5 * travel / m
+
+
+def path_line_deviation(robot: RobotModel, path, p0, p1, *, resolution: float = 2e-4) -> float:
+    """A bound (m) on the tool's distance from the segment p0-p1 along the joint path ``path``
+    (W, n) followed segment by segment in joint space (proof: module docstring)."""
+    path = np.asarray(path, dtype=float)
+    line = _Line(np.asarray(p0, float), np.asarray(p1, float), np.eye(3), np.zeros(3))
+    data = robot.model.createData()
+    if len(path) == 1:
+        return float(line.distance(_tool_positions(robot, data, path))[0])
+    return max(_chord_deviation(robot, data, line, a, b, resolution)
+               for a, b in zip(path[:-1], path[1:]))
+
+
+def trajectory_line_deviation(robot: RobotModel, trajectory: Trajectory, p0, p1, *,
+                              resolution: float = 2e-4) -> float:
+    """A bound (m) on the tool's distance from the segment p0-p1 along a timed motion.
+
+    The motion's path ``q(s)`` is cubic per piece; each piece is sampled so that the chords
+    between samples are within ``g_j = h^2/8 max|q_j''|`` of it and the tool's motion bound
+    along each chord is at most ``resolution``: the bound is the sampled distance plus half
+    the chord's motion bound plus ``sum_j reach_j g_j``.
+    """
+    line = _Line(np.asarray(p0, float), np.asarray(p1, float), np.eye(3), np.zeros(3))
+    data = robot.model.createData()
+    reach = robot.chain.reach
+    breaks, coef = trajectory.breaks, trajectory.coef
+    worst = float(line.distance(_tool_positions(robot, data, trajectory.waypoints[:1]))[0])
+    for p in range(len(breaks) - 1):
+        h = breaks[p + 1] - breaks[p]
+        if h <= 0.0:
+            continue
+        c = coef[:, p]
+        speed = np.abs(c[2]) + 2.0 * np.abs(c[1]) * h + 3.0 * np.abs(c[0]) * h * h  # >= |q'|
+        curv = np.maximum(np.abs(2.0 * c[1]), np.abs(6.0 * c[0] * h + 2.0 * c[1]))  # max |q''|
+        m = max(1, int(math.ceil(float(reach @ speed) * h / resolution)))
+        sig = np.linspace(0.0, h, m + 1)[:, None]
+        qs = ((c[0] * sig + c[1]) * sig + c[2]) * sig + c[3]
+        gap = float(reach @ curv) * (h / m) ** 2 / 8.0
+        chord = float(np.max(np.abs(np.diff(qs, axis=0)) @ reach))
+        worst = max(worst, float(line.distance(_tool_positions(robot, data, qs)).max())
+                    + 0.5 * chord + gap)
+    return worst
+
+
+def _solve_near(robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarray,
+                iterations: int = 30) -> tuple[np.ndarray, float]:
+    """Gauss-Newton (lightly damped) on ``log6(tool^-1 target)`` from ``q``; (q, |error|)."""
+    model, fid = robot.model, robot.tool_frame_id
+    q = q.copy()
+    eye = np.eye(6)
+    norm = math.inf
+    for _ in range(iterations):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, fid)
+        iMd = data.oMf[fid].actInv(target)
+        err = pin.log6(iMd).vector
+        norm = float(np.linalg.norm(err))
+        if norm < 1e-13:
+            break
+        J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+        q -= J.T @ np.linalg.solve(J @ J.T + (1e-12 + 1e-6 * norm * norm) * eye, err)
+    return q, norm
+
+
+def _trace(robot: RobotModel, q_start: np.ndarray, target: pin.SE3, max_deviation: float,
+           step: float, max_joint_step: float, resolution: float):
+    """(waypoints, None) along the line from the tool at ``q_start`` to ``target``, or
+    (None, reason)."""
+    data = robot.model.createData()
+    M0 = robot.tool_pose(q_start, data)
+    line = _Line(np.array(M0.translation), np.array(target.translation), np.array(M0.rotation),
+                 pin.log3(M0.rotation.T @ target.rotation))
+    length = float(np.linalg.norm(line.p1 - line.p0))
+    angle = float(np.linalg.norm(line.omega))
+    # about ``step`` metres of tool travel (or 0.05 rad of tool rotation) per waypoint
+    d_lam = min(1.0, step / length if length > 0 else 1.0, 0.05 / angle if angle > 0 else 1.0)
+    lam, q = 0.0, q_start.copy()
+    out = [q.copy()]
+    budget = 0.5 * max_deviation  # the other half is the timed motion's (spline) share
+    while lam < 1.0:
+        nxt = min(1.0, lam + d_lam)
+        q_new, err = _solve_near(robot, data, line.pose(nxt), q)
+        reason = None
+        if err > POSE_TOL:
+            reason = ("the pose does not solve near the previous waypoint"
+                      " (singular or out of reach)")
+        elif np.any(q_new < robot.lower) or np.any(q_new > robot.upper):
+            reason = "the line leaves the joint limits"
+        elif np.max(np.abs(q_new - q)) > max_joint_step:
+            reason = "a joint jumps (the line passes near a singularity)"
+        elif _chord_deviation(robot, data, line, q, q_new, resolution) > budget:
+            reason = f"the joints cannot follow the line within {max_deviation * 1e3:g} mm"
+        if reason is not None:
+            d_lam *= 0.5
+            if d_lam * max(length, angle, 1e-9) < 1e-5:
+                return None, reason
+            continue
+        lam, q = nxt, q_new
+        out.append(q.copy())
+        d_lam = min(1.5 * d_lam, step / length if length > 0 else 1.0, 1.0)
+    return np.array(out), None
+
+
+def cartesian_line(robot: RobotModel, q_pregrasp, target_pose: pin.SE3, *,
+                   max_deviation: float = DEFAULT_MAX_DEVIATION, step: float = 0.01,
+                   max_joint_step: float = 0.2, resolution: float = 2e-4) -> np.ndarray:
+    """Joint waypoints (K, n) moving the tool straight from its pose at ``q_pregrasp`` to
+    ``target_pose``, first row ``q_pregrasp``, last row solving ``target_pose`` within
+    ``POSE_TOL``.
+
+    Followed segment by segment in joint space, the tool stays within ``max_deviation / 2``
+    metres of the line (the other half is left for the timed motion's spline); waypoints are
+    about ``step`` metres apart, closer where the joints curve. Raises
+    ``FruitUnreachableError`` (field ``fruit.approach``) when the line cannot be followed on
+    this IK branch (a singularity, the joint limits).
+    """
+    q0 = robot.check_configuration(q_pregrasp, "q_pregrasp")
+    dev = _positive(max_deviation, "max_deviation", 0.1)
+    path, reason = _trace(robot, q0, target_pose, dev, _positive(step, "step", 1.0),
+                          _positive(max_joint_step, "max_joint_step", 3.2),
+                          _positive(resolution, "resolution", 0.01))
+    if path is None:
+        raise FruitUnreachableError(f"the straight line cannot be followed: {reason}",
+                                    field="fruit.approach")
+    return path
+
+
+# -- the plan -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ApproachPlan:
+    """How the gripper meets one fruit and leaves it. Arrays are read-only."""
+
+    fruit: np.ndarray
+    """(3,) the fruit's centre, metres."""
+    direction: np.ndarray
+    """(3,) unit approach direction used (the tool z axis at the grasp)."""
+    requested_direction: np.ndarray
+    """(3,) the direction asked for (the default one when none was)."""
+    distance: float
+    """Metres from the pre-grasp tool position to the fruit's centre."""
+    grasp_pose: pin.SE3
+    pregrasp_pose: pin.SE3
+    q_grasp: np.ndarray
+    q_pregrasp: np.ndarray
+    """Where the transfer motion ends: clear of every obstacle (the fruit and stem included)."""
+    approach_path: np.ndarray
+    """(K, n) joint waypoints from ``q_pregrasp`` to ``q_grasp`` along the straight line."""
+    retreat_path: np.ndarray
+    """``approach_path`` reversed."""
+    approach: Trajectory
+    """The approach timed from rest to rest (``times`` one per row of ``approach_path``)."""
+    retreat: Trajectory
+    """The retreat timed from rest to rest: the approach backwards in time (``reversed``)."""
+    line_deviation: float
+    """Metres: bound on the tool's distance from the line over both timed motions."""
+    min_clearance: float
+    """Metres: smallest coal clearance evaluated on the straight parts (allowed contacts
+    excluded)."""
+    branch: int
+    """Index of the grasp configuration among ``ik.solve_pose``'s solutions (sorted by joint
+    distance to the start)."""
+    candidates_tried: int
+    rejected: tuple[str, ...]
+    """Why each candidate before the chosen one was rejected."""
+
+
+def _directions(requested: np.ndarray, tilts_deg, azimuths: int) -> list[np.ndarray]:
+    """The requested direction, then directions tilted from it by each angle in ``tilts_deg``
+    at ``azimuths`` evenly spaced azimuths (starting from the one that tilts towards world
+    up, i.e. coming more from below)."""
+    z = requested / np.linalg.norm(requested)
+    ref = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = ref - (ref @ z) * z
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(z, e1)
+    out = [z]
+    for tilt in tilts_deg:
+        t = math.radians(tilt)
+        for k in range(azimuths):
+            phi = 2.0 * math.pi * k / azimuths
+            out.append(math.cos(t) * z + math.sin(t) * (math.cos(phi) * e1 + math.sin(phi) * e2))
+    return out
+
+
+def _inside_sphere(scene: Scene, centre: np.ndarray, radius: float) -> list[int]:
+    if len(scene) == 0:
+        return []
+    caps = scene.capsules
+    far = np.maximum(np.linalg.norm(caps[:, 0:3] - centre, axis=1),
+                     np.linalg.norm(caps[:, 3:6] - centre, axis=1))
+    return np.flatnonzero(far + caps[:, 6] <= radius + 1e-9).tolist()
+
+
+def plan_approach(
+    robot: RobotModel,
+    scene: Scene,
+    fruit,
+    approach=None,
+    start=None,
+    *,
+    allowed=(),
+    distance: float = DEFAULT_APPROACH_DISTANCE,
+    fruit_radius: float = DEFAULT_FRUIT_RADIUS,
+    max_deviation: float = DEFAULT_MAX_DEVIATION,
+    min_clearance: float = 0.0,
+    alternative_tilts_deg=(15.0, 30.0, 45.0),
+    alternative_azimuths: int = 8,
+    velocity_scale: float = 1.0,
+    acceleration_scale: float = 1.0,
+) -> ApproachPlan:
+    """The straight approach into the fruit at ``fruit`` (3,) m and the retreat from it.
+
+    ``approach``: the direction the gripper moves into the fruit (default and roll convention:
+    ``ik.fruit_target``). ``start``: the arm's configuration before the transfer (default all
+    zeros); IK branches nearer to it are tried first. ``allowed``: indices of scene primitives
+    (the fruit, if the scene has it, and its stem) that may touch the gripper on the straight
+    parts. Candidates are tried in order: every collision-free IK branch at the requested
+    direction, then the same at each alternative direction (``alternative_tilts_deg`` from the
+    requested one, ``alternative_azimuths`` around it; ``()`` for none). A candidate is taken
+    when its grasp configuration, its straight line (every segment certified with coal to keep
+    ``min_clearance``) and its pre-grasp configuration are free, the line can be followed within
+    ``max_deviation`` m and the timed motions stay within it too.
+
+    Raises ``FruitUnreachableError`` (field ``fruit.position``) when no direction has an IK
+    solution within the joint limits, ``GoalInCollisionError`` (field ``fruit.position``) when
+    solutions exist but every candidate is blocked, and the input errors of
+    ``ik.fruit_target``, ``MotionChecker`` (field ``allowed_contacts``) and the settings.
+    """
+    requested = fruit_target(fruit, approach)
+    centre = np.array(requested.translation)
+    z_req = np.array(requested.rotation[:, 2])
+    d = _positive(distance, "approach_distance", 1.0)
+    radius = _positive(fruit_radius, "fruit.radius", 1.0)
+    dev = _positive(max_deviation, "max_deviation", 0.1)
+    clear_min = _positive(min_clearance, "min_clearance", 1.0, lo_open=False)
+    _positive(velocity_scale, "velocity_scale", 1.0)
+    _positive(acceleration_scale, "acceleration_scale", 1.0)
+    if int(alternative_azimuths) < 1:
+        raise SettingsError("must be at least 1", field="alternative_azimuths")
+    for t in alternative_tilts_deg:
+        _positive(t, "alternative_tilts_deg", 90.0)
+    q_start = np.zeros(robot.nq) if start is None else robot.check_configuration(start, "start")
+    calyx = _inside_sphere(scene, centre, radius)
+    touching = MotionChecker(robot, scene, allowed=allowed, ignored=calyx,
+                             influence=clear_min + 0.05)
+    strict = MotionChecker(robot, scene, ignored=calyx, influence=0.05)
+
+    directions = _directions(z_req, alternative_tilts_deg, int(alternative_azimuths))
+    rejected: list[str] = []
+    any_solution = False
+    unreachable_reason = ""
+    tried = 0
+    for direction in directions:
+        target = fruit_target(centre, direction)
+        pre = pin.SE3(target.rotation.copy(), target.translation - d * target.rotation[:, 2])
+        label = f"approach ({direction[0]:.3f}, {direction[1]:.3f}, {direction[2]:.3f})"
+        try:
+            configs = solve_pose(robot, target, start=q_start)
+        except FruitUnreachableError as exc:
+            unreachable_reason = exc.message
+            rejected.append(f"{label}: no IK solution ({exc.message})")
+            continue
+        any_solution = True
+        for branch, q_grasp in enumerate(configs):
+            tried += 1
+            where = f"{label}, branch {branch}"
+            if touching.clearance(q_grasp) <= clear_min:
+                rejected.append(f"{where}: the grasp configuration touches an obstacle")
+                continue
+            back, reason = _trace(robot, q_grasp, pre, dev, 0.01, 0.2, 2e-4)
+            if back is None:
+                rejected.append(f"{where}: {reason}")
+                continue
+            q_pre = back[-1]
+            c_pre = strict.clearance(q_pre)
+            if c_pre <= clear_min:
+                rejected.append(f"{where}: the pre-grasp configuration touches an obstacle")
+                continue
+            path = back[::-1].copy()
+            clear = [touching.clearance(q) for q in path]
+            if any(touching.certify(a, b, clear_min, ca=ca, cb=cb) is None
+                   for a, b, ca, cb in zip(path[:-1], path[1:], clear[:-1], clear[1:])):
+                rejected.append(f"{where}: the straight line is blocked")
+                continue
+            timed = _time_line(robot, path, touching, pre.translation, target.translation, dev,
+                               clear_min, velocity_scale, acceleration_scale)
+            if timed is None:
+                rejected.append(f"{where}: the timed motion leaves the line or its clearance")
+                continue
+            forward, backward, line_dev = timed
+            path.setflags(write=False)
+            retreat_path = path[::-1]
+            return ApproachPlan(
+                fruit=_frozen(centre), direction=_frozen(direction),
+                requested_direction=_frozen(z_req), distance=d, grasp_pose=target,
+                pregrasp_pose=pre, q_grasp=_frozen(path[-1]), q_pregrasp=_frozen(path[0]),
+                approach_path=path, retreat_path=retreat_path, approach=forward,
+                retreat=backward, line_deviation=line_dev,
+                min_clearance=float(min(min(clear), forward.min_clearance,
+                                        backward.min_clearance)),
+                branch=branch, candidates_tried=tried, rejected=tuple(rejected),
+            )
+    p = centre
+    where = f"fruit at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m"
+    if not any_solution:
+        raise FruitUnreachableError(
+            f"{where}: no approach direction tried has an IK solution ({unreachable_reason})",
+            field="fruit.position")
+    raise GoalInCollisionError(
+        f"{where}: every one of the {tried} grasp configurations over {len(directions)}"
+        f" approach directions is blocked; first: {rejected[0] if rejected else '-'}",
+        field="fruit.position")
+
+
+def _frozen(a) -> np.ndarray:
+    out = np.array(a, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+def _time_line(robot, path, checker, p0, p1, max_deviation, min_clearance, vs, acs):
+    """The approach timed and the retreat as its time reversal (the same geometry, so the
+    same checks), with the tool's line deviation proven on the timed motion; None when the
+    spline cannot be brought within ``max_deviation``."""
+    joint_dev = 1e-3
+    for _ in range(4):
+        try:
+            forward = time_parameterize(robot, path, velocity_scale=vs, acceleration_scale=acs,
+                                        checker=checker, max_deviation=joint_dev,
+                                        min_clearance=min_clearance)
+        except PlannerInputError as exc:
+            if isinstance(exc, SettingsError):
+                raise
+            return None
+        worst = trajectory_line_deviation(robot, forward, p0, p1)
+        if worst <= max_deviation:
+            return forward, forward.reversed(), worst
+        joint_dev *= 0.25
+    return None
+
+
+__all__ = [
+    "ApproachPlan",
+    "DEFAULT_APPROACH_DISTANCE",
+    "DEFAULT_MAX_DEVIATION",
+    "approach_pose",
+    "cartesian_line",
+    "path_line_deviation",
+    "plan_approach",
+    "trajectory_line_deviation",
+]

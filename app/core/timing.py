@@ -1,0 +1,835 @@
+"""Timed trajectories: when the arm is where, within its joint velocity and acceleration limits.
+
+A planned path is a list of joint waypoints; a controller needs a motion: positions,
+velocities and accelerations against time, starting and ending at rest. This module makes one
+and proves three things about it (``docs/motion.md`` has the measurements):
+
+**1. Limits, exactly.** The geometric path is a cubic spline ``q(s)`` through the waypoints
+(chord-length parameter ``s``, radians of joint travel, natural end conditions). TOPP-RA
+(``toppra``, Pham & Pham 2018) finds the fastest path speed ``s_dot`` on a grid under the
+velocity limits (the URDF's) and acceleration limits (``robots/<name>.toml``), each times its
+scale. Between grid points the path acceleration ``u = s_ddot`` is constant (toppra's
+``ParametrizeConstAccel``; we keep the profile, not toppra's re-fitted time spline, which
+overshoots the acceleration limit by 5 to 24 % on our paths). On one grid interval, with
+``x = s_dot^2`` linear in ``s``,
+
+    qdd(s) = q''(s) x(s) + q'(s) u        a quadratic in s (q'' linear, q' quadratic)
+    d|qd|^2/dt = 2 qd . qdd               so |qd_j| peaks at an end or where qdd_j = 0,
+
+so the largest ``|qd_j|`` and ``|qdd_j|`` of every interval are computed in closed form, not
+sampled (``_peaks``). TOPP-RA enforces the limits at grid points only; where an interval's
+interior exceeds a limit the whole motion is slowed by the exact factor ``k`` (times ``k``,
+velocities ``1/k``, accelerations ``1/k^2``). ``Trajectory.peak_*_ratio`` report the result,
+never above 1.
+
+**2. Bounded deviation, re-checked for collision.** A spline through the waypoints leaves the
+certified straight segments between them. Per spline piece of length ``h``, linear
+interpolation theory bounds the gap to the chord: ``|q_j(s) - chord_j(s)| <= h^2/8 max|q_j''|``
+(``q''`` is linear on a piece, so its maximum is at an end). Knots are inserted along the
+waypoint segments (``knot_spacing``) and wherever that bound exceeds ``max_deviation`` (rad),
+so the motion stays within ``max_deviation`` of the polyline. With a scene, the spline is then
+certified collision-free with coal: each piece is sampled so finely that the spline is within
+``gap`` metres of the chords between samples (motion bound ``sum_j reach_j |dq_j|``), and each
+chord is certified to keep ``min_clearance + gap`` by bisection on the motion bound (the
+validator's method). A piece that fails is split and the spline refitted; after
+``max_refinements`` rounds the motion falls back to stopping at every waypoint (straight
+segments, each a synchronised trapezoid: exact, always as safe as the path itself).
+
+**3. Rest at both ends, one time per waypoint.** TOPP-RA runs from and to ``s_dot = 0``; every
+waypoint is a knot and a grid point, so the motion passes through it exactly at ``times[i]``.
+
+``smooth_path`` shortcuts an IAPF path before it is timed: the field's small zig-zags (up to
+370 waypoints in a dense canopy) cost up to 30 s of motion when followed, ~2 s after
+shortcutting (``bench/bench_timing.py``). Each shortcut is a straight joint move certified
+with coal to keep ``clearance`` (default 5 mm, the planner's safety margin).
+
+``MotionChecker`` is the coal clearance both use: the arm against the obstacles, where
+obstacles listed as ``allowed`` (the fruit being picked, its stem) may touch the tool's body and
+nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import coal
+import numpy as np
+import pinocchio as pin
+import toppra
+import toppra.algorithm
+import toppra.constraint
+
+from app.core.errors import InvalidGeometryError, PlannerInputError, SettingsError, ShapeError
+from app.core.geometry import chain_arrays
+from app.core.loop import certify_segment
+from app.core.planner import relevant_obstacles
+from app.core.robot import RobotModel
+from app.core.scene import Scene
+
+STOP_AND_GO = "stop_and_go"
+"""``Trajectory.method`` when the motion stops at every waypoint (straight segments)."""
+TOPPRA_SPLINE = "toppra_spline"
+"""``Trajectory.method`` for TOPP-RA on a cubic spline through the waypoints."""
+
+_DUPLICATE = 1e-12  # rad: consecutive waypoints closer than this are one
+_SCALE_SLACK = 1e-9  # relative: the time scale applied on top of the exact overshoot factor
+_ROUNDING = 1e-12  # relative: an overshoot this small is the arithmetic's, not the profile's
+_GRID_TOLERANCE = 1e-3  # relative overshoot of an interval's interior that makes it split
+_RESOLVE_ABOVE = 1.01  # time scale above which the grid is refined and TOPP-RA solved again
+
+
+# -- collision checks with allowed contacts -------------------------------------------------------
+
+
+def _coal_object(index: int, row: np.ndarray) -> pin.GeometryObject:
+    """A scene primitive as a Pinocchio geometry object on the universe (a coal shape)."""
+    a, b, r = row[0:3], row[3:6], float(row[6])
+    length = float(np.linalg.norm(b - a))
+    if length < 1e-12:
+        return pin.GeometryObject(f"obstacle_{index}", 0, pin.SE3(np.eye(3), a.copy()),
+                                  coal.Sphere(r))
+    rot = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), (b - a) / length).matrix()
+    return pin.GeometryObject(f"obstacle_{index}", 0, pin.SE3(rot, 0.5 * (a + b)),
+                              coal.Capsule(r, length))
+
+
+class MotionChecker:
+    """Coal clearance between the arm and a scene, and certification of straight joint moves.
+
+    ``allowed``: indices of scene primitives (the fruit being picked, its stem) that may touch
+    the tool's body (the collision geometry on the link that carries the tool frame: the
+    gripper) and must keep clear of every other link. Every other primitive must keep clear of
+    every link. Obstacles that no configuration can bring within ``influence`` metres of the arm
+    are dropped (``planner.relevant_obstacles``). Built per request from a copy of the robot's
+    collision model; the shared one is never touched.
+    """
+
+    def __init__(self, robot: RobotModel, scene: Scene, *, allowed=(), ignored=(),
+                 influence: float = 0.05):
+        self.robot = robot
+        self.reach = robot.chain.reach
+        allowed_set = self._indices(scene, allowed, "allowed_contacts")
+        ignored_set = self._indices(scene, ignored, "ignored")
+        self.allowed = tuple(sorted(allowed_set - ignored_set))
+        keep = relevant_obstacles(robot, scene, influence) if len(scene) else np.zeros(0, bool)
+        keep[list(ignored_set)] = False
+        rows = np.flatnonzero(keep)
+        self.geom = robot.geom.copy()
+        n_robot = robot.geom.ngeoms
+        for k, i in enumerate(rows):
+            self.geom.addGeometryObject(_coal_object(int(i), scene.capsules[i]))
+        tool_joint = robot.model.frames[robot.tool_frame_id].parentJoint
+        tool_body = [g for g, obj in enumerate(robot.geom.geometryObjects)
+                     if obj.parentJoint == tool_joint]
+        pairs = np.zeros((self.geom.ngeoms, self.geom.ngeoms), dtype=bool)
+        pairs[:n_robot, n_robot:] = True
+        for k, i in enumerate(rows):
+            if int(i) in allowed_set:
+                pairs[tool_body, n_robot + k] = False
+        self.geom.setCollisionPairs(pairs)
+        self.n_pairs = int(pairs.sum())
+        self.data = robot.model.createData()
+        self.gdata = self.geom.createData()
+        self.evaluations = 0
+
+    @staticmethod
+    def _indices(scene: Scene, values, name: str) -> set[int]:
+        out = set()
+        for i in values:
+            try:
+                out.add(range(len(scene))[int(i)])
+            except (IndexError, TypeError, ValueError):
+                raise InvalidGeometryError(
+                    f"{i!r} is not the index of a scene primitive (0..{len(scene) - 1})",
+                    field=name,
+                ) from None
+        return out
+
+    def clearance(self, q: np.ndarray) -> float:
+        """Smallest coal distance (m) over the checked link-obstacle pairs at ``q`` (inf when
+        there are none)."""
+        self.evaluations += 1
+        if self.n_pairs == 0:
+            return math.inf
+        k = pin.computeDistances(self.robot.model, self.data, self.geom, self.gdata,
+                                 np.asarray(q, dtype=float))
+        return float(self.gdata.distanceResults[k].min_distance)
+
+    def certify(self, qa: np.ndarray, qb: np.ndarray, margin: float = 0.0, *,
+                ca: float | None = None, cb: float | None = None,
+                max_depth: int = 24) -> float | None:
+        """A certified lower bound (> ``margin``) on the clearance along the straight move
+        ``qa -> qb``, or None when there is none (contact, or ``max_depth`` halvings).
+
+        Bisection on the motion bound: a piece whose end clearances ``c_a, c_b`` satisfy
+        ``(c_a + c_b - sum_j reach_j |dq_j|) / 2 > margin`` keeps more than that everywhere.
+        ``ca``/``cb``: the end clearances when already known.
+        """
+        ca = self.clearance(qa) if ca is None else ca
+        cb = self.clearance(qb) if cb is None else cb
+        if ca <= margin or cb <= margin:
+            return None
+        if math.isinf(ca) and math.isinf(cb):
+            return math.inf
+        lowest = math.inf
+        stack = [(qa, ca, qb, cb, 0)]
+        while stack:
+            qa, ca, qb, cb, depth = stack.pop()
+            lb = 0.5 * (ca + cb - float(self.reach @ np.abs(qb - qa)))
+            if lb > margin:
+                lowest = min(lowest, lb)
+                continue
+            if depth >= max_depth:
+                return None
+            qm = 0.5 * (qa + qb)
+            cm = self.clearance(qm)
+            if cm <= margin:
+                return None
+            stack.append((qm, cm, qb, cb, depth + 1))
+            stack.append((qa, ca, qm, cm, depth + 1))
+        return lowest
+
+
+# -- input checks ---------------------------------------------------------------------------------
+
+
+def _number(value, name: str, lo: float, hi: float, *, lo_open: bool = True) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    ok = math.isfinite(v) and (lo < v if lo_open else lo <= v) and v <= hi
+    if not ok:
+        bracket = "(" if lo_open else "["
+        raise SettingsError(f"must be a number in {bracket}{lo:g}, {hi:g}], got {value!r}",
+                            field=name)
+    return v
+
+
+def _path_array(robot: RobotModel, waypoints, field_name: str = "waypoints") -> np.ndarray:
+    try:
+        path = np.array(waypoints, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"must be rows of {robot.nq} joint values ({exc})",
+                         field=field_name) from None
+    if path.ndim != 2 or path.shape[1] != robot.nq or len(path) == 0:
+        raise ShapeError(f"must be (W >= 1, {robot.nq}) joint values, got shape {path.shape}",
+                         field=field_name)
+    for i, q in enumerate(path):
+        path[i] = robot.check_configuration(q, f"{field_name}[{i}]", clamp_tol=1e-9)
+    return path
+
+
+def _limits(robot: RobotModel, velocity_scale,
+            acceleration_scale) -> tuple[np.ndarray, np.ndarray]:
+    vs = _number(velocity_scale, "velocity_scale", 0.0, 1.0)
+    acs = _number(acceleration_scale, "acceleration_scale", 0.0, 1.0)
+    if robot.acceleration_limit is None:
+        raise ValueError(f"{robot.name} has no acceleration limits (robots/{robot.name}.toml)")
+    vlim = np.asarray(robot.velocity_limit, dtype=float)
+    if not (np.all(np.isfinite(vlim)) and np.all(vlim > 0)):
+        raise ValueError(f"{robot.name}: the URDF's velocity limits must be positive")
+    return vs * vlim, acs * np.asarray(robot.acceleration_limit, dtype=float)
+
+
+# -- smoothing ------------------------------------------------------------------------------------
+
+
+class _KernelCertifier:
+    """The planning loop's compiled certification (``loop.certify_segment``, the capsule kernel
+    tested against coal) against the obstacles grown by ``margin``: a move it certifies keeps
+    more than ``margin`` metres from every real obstacle at every point."""
+
+    def __init__(self, robot: RobotModel, scene: Scene, margin: float):
+        ch = robot.chain
+        keep = relevant_obstacles(robot, scene, margin) if len(scene) else np.zeros(0, bool)
+        grown = np.array(scene.capsules[keep], dtype=float)
+        grown[:, 6] += margin
+        self.obstacles = np.ascontiguousarray(grown)
+        self.args = (chain_arrays(ch), ch.cap_radius, ch.reach, self.obstacles)
+        n, k = robot.nq, len(ch.cap_radius)
+        self.buffers = (
+            np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((k, 3)), np.empty((k, 3)),
+            np.empty(3), np.empty(3), np.empty(3), np.zeros(n), np.empty(k),
+            np.empty(max(len(grown), 1), dtype=np.int64),
+        )
+
+    def free(self, qa: np.ndarray, qb: np.ndarray) -> bool:
+        if len(self.obstacles) == 0:
+            return True
+        return bool(certify_segment(*self.args, qa, qb, 1e-9, 24, *self.buffers))
+
+
+def smooth_path(robot: RobotModel, scene: Scene | None, waypoints, *,
+                clearance: float = 0.005) -> np.ndarray:
+    """A shorter path through a subset of ``waypoints``, every new segment certified free.
+
+    Greedy shortcutting: from the current waypoint, the farthest later one that a straight
+    joint move reaches while keeping more than ``clearance`` metres from every obstacle becomes
+    the next, found by doubling then bisecting the index (the straight move to the goal is
+    tried first). The check is the planning loop's compiled certification against obstacles
+    grown by ``clearance`` (``_KernelCertifier``); ``time_parameterize`` re-checks the timed
+    motion with coal. Segments that are kept are the input's own (certified by the planner's
+    validator). Returns a (W', n) array, W' <= W, first and last waypoints unchanged; without
+    a scene the path is the straight move start-goal.
+    """
+    path = _path_array(robot, waypoints)
+    margin = _number(clearance, "clearance", 0.0, 1.0, lo_open=False)
+    if len(path) <= 2:
+        return path
+    if scene is None:
+        return path[[0, -1]].copy()
+    cert = _KernelCertifier(robot, scene, margin)
+    n = len(path)
+
+    def free(i: int, j: int) -> bool:
+        return j == i + 1 or cert.free(path[i], path[j])
+
+    keep = [0]
+    i = 0
+    while i < n - 1:
+        if free(i, n - 1):
+            keep.append(n - 1)
+            break
+        good, step, bad = i + 1, 1, None
+        while True:  # doubling
+            j = min(i + 2 * step, n - 1)
+            if j == good:
+                break
+            if not free(i, j):
+                bad = j
+                break
+            good, step = j, 2 * step
+        if bad is not None:  # bisection between the last free and the first blocked index
+            lo, hi = good, bad
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if free(i, mid):
+                    lo = mid
+                else:
+                    hi = mid
+            good = lo
+        keep.append(good)
+        i = good
+    return path[keep].copy()
+
+
+# -- the trajectory -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A timed joint motion from rest to rest through ``waypoints``.
+
+    Arrays are read-only. The path is ``q(s)``: cubic pieces ``coef[:, p]`` on
+    ``[breaks[p], breaks[p + 1]]`` (``s`` in radians of joint travel); the timing is the path
+    speed on ``grid_s``: ``sd^2 = grid_x`` at the grid points and constant path acceleration
+    ``grid_u`` between them, reached at ``grid_t`` seconds.
+    """
+
+    waypoints: np.ndarray
+    """(W, n) rad: the path's vertices, passed through exactly at ``times``."""
+    times: np.ndarray
+    """(W,) s from the start of the motion, non-decreasing, ``times[0] = 0``,
+    ``times[-1] = duration``."""
+    duration: float
+    """Seconds from rest to rest."""
+    velocity_limit: np.ndarray
+    """(n,) rad/s the motion respects: the URDF's limits times ``velocity_scale``."""
+    acceleration_limit: np.ndarray
+    """(n,) rad/s^2: robots/<name>.toml's limits times ``acceleration_scale``."""
+    peak_velocity_ratio: float
+    """max over time and joints of |qd_j| / velocity_limit_j, computed in closed form (<= 1)."""
+    peak_acceleration_ratio: float
+    """max over time and joints of |qdd_j| / acceleration_limit_j, closed form (<= 1)."""
+    time_scale: float
+    """The factor applied to TOPP-RA's times to bring interval interiors within the limits
+    (1.0 when none exceeded them)."""
+    deviation_bound: float
+    """rad: no configuration of the motion is farther (joint-space Euclidean) from the polyline
+    through ``waypoints`` than this (0 for ``stop_and_go``)."""
+    min_clearance: float
+    """m: the smallest coal clearance among the configurations the collision check evaluated
+    (inf without a scene); the check certifies more than ``time_parameterize``'s
+    ``min_clearance`` everywhere along the motion."""
+    method: str
+    """``toppra_spline`` or ``stop_and_go`` (the fallback: straight segments, rest at each
+    waypoint)."""
+    refinements: int
+    """Rounds of knot insertion the deviation and collision checks needed."""
+    parameterization_ms: float
+    """Wall time of ``time_parameterize``, milliseconds."""
+    breaks: np.ndarray = field(repr=False)
+    coef: np.ndarray = field(repr=False)
+    grid_s: np.ndarray = field(repr=False)
+    grid_t: np.ndarray = field(repr=False)
+    grid_x: np.ndarray = field(repr=False)
+    grid_u: np.ndarray = field(repr=False)
+    grid_piece: np.ndarray = field(repr=False)
+
+    def sample(self, t):
+        """``(q, qd, qdd)`` at time(s) ``t`` (s): shapes (n,) for a scalar, (m, n) for m times.
+
+        Before 0 and after ``duration`` the arm is at rest at its first or last waypoint.
+        """
+        scalar = np.ndim(t) == 0
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        inside = (ts >= 0.0) & (ts <= self.duration)
+        tc = np.clip(ts, 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.grid_t, tc, side="right") - 1, 0, len(self.grid_u) - 1)
+        dt = tc - self.grid_t[i]
+        sd0 = np.sqrt(self.grid_x[i])
+        u = self.grid_u[i]
+        s = np.clip(self.grid_s[i] + sd0 * dt + 0.5 * u * dt * dt, self.grid_s[i],
+                    self.grid_s[i + 1])
+        sd = np.maximum(sd0 + u * dt, 0.0)
+        p = self.grid_piece[i]
+        sig = (s - self.breaks[p])[:, None]
+        c0, c1, c2, c3 = (self.coef[k][p] for k in range(4))
+        q = ((c0 * sig + c1) * sig + c2) * sig + c3
+        d1 = (3.0 * c0 * sig + 2.0 * c1) * sig + c2
+        d2 = 6.0 * c0 * sig + 2.0 * c1
+        qd = d1 * sd[:, None]
+        qdd = d2 * (sd * sd)[:, None] + d1 * u[:, None]
+        qd[~inside] = 0.0
+        qdd[~inside] = 0.0
+        if scalar:
+            return q[0], qd[0], qdd[0]
+        return q, qd, qdd
+
+    def reversed(self) -> "Trajectory":
+        """The same motion backwards in time: ``q_r(t) = q(duration - t)``, through the
+        waypoints in reverse order. It respects the same limits (velocities change sign,
+        accelerations do not) and, for these sign-symmetric limits, is as fast as TOPP-RA on
+        the reversed path; the geometry, and so every check made on it, is the same."""
+        S = float(self.breaks[-1])
+        h = np.diff(self.breaks)[::-1]
+        c0, c1, c2, c3 = (self.coef[k][::-1] for k in range(4))
+        hc = h[:, None]
+        coef = np.stack([  # q(sigma) with sigma = h - sigma', expanded in sigma'
+            -c0,
+            3.0 * hc * c0 + c1,
+            -(3.0 * hc * hc * c0 + 2.0 * hc * c1 + c2),
+            ((c0 * hc + c1) * hc + c2) * hc + c3,
+        ])
+        T = self.duration
+        out = Trajectory(
+            waypoints=self.waypoints[::-1].copy(), times=T - self.times[::-1],
+            duration=T, velocity_limit=self.velocity_limit,
+            acceleration_limit=self.acceleration_limit,
+            peak_velocity_ratio=self.peak_velocity_ratio,
+            peak_acceleration_ratio=self.peak_acceleration_ratio, time_scale=self.time_scale,
+            deviation_bound=self.deviation_bound, min_clearance=self.min_clearance,
+            method=self.method, refinements=self.refinements, parameterization_ms=0.0,
+            breaks=S - self.breaks[::-1], coef=np.ascontiguousarray(coef),
+            grid_s=S - self.grid_s[::-1], grid_t=T - self.grid_t[::-1],
+            grid_x=self.grid_x[::-1].copy(), grid_u=-self.grid_u[::-1],
+            grid_piece=len(h) - 1 - self.grid_piece[::-1],
+        )
+        _readonly(out.waypoints, out.times, out.breaks, out.coef, out.grid_s, out.grid_t,
+                  out.grid_x, out.grid_u, out.grid_piece)
+        return out
+
+    def sample_dense(self, dt: float):
+        """``(t, q, qd, qdd)`` every ``dt`` seconds from 0, the last sample at ``duration``."""
+        step = _number(dt, "dt", 0.0, 10.0)
+        t = np.arange(0.0, self.duration, step)
+        if len(t) == 0 or t[-1] < self.duration:
+            t = np.append(t, self.duration)
+        return (t, *self.sample(t))
+
+
+def _readonly(*arrays):
+    for a in arrays:
+        a.setflags(write=False)
+
+
+# -- exact peaks on one profile -------------------------------------------------------------------
+
+
+def _peaks(breaks, coef, piece, grid, x, u):
+    """Largest |qd_j| and |qdd_j| on every grid interval, (N, n) each, in closed form.
+
+    On grid interval i (inside spline piece p), with tau = s - grid[i] in [0, D]:
+    qdd(tau) = al + be tau + ga tau^2 and qd(tau) = q'(tau) sqrt(x_i + 2 u tau). |qdd| peaks
+    at an end or the quadratic's vertex; |qd| at an end or a root of qdd (d|qd|^2/dt = 2 qd qdd).
+    """
+    c = coef[:, piece, :]
+    c0, c1, c2 = c[0], c[1], c[2]
+    sig = (grid[:-1] - breaks[piece])[:, None]
+    D = np.diff(grid)[:, None]
+    xi = x[:-1][:, None]
+    uu = u[:, None]
+    A = 6.0 * c0 * sig + 2.0 * c1  # q'' at the interval's start
+    C = (3.0 * c0 * sig + 2.0 * c1) * sig + c2  # q' at the interval's start
+    al = A * xi + uu * C
+    be = 3.0 * uu * A + 6.0 * c0 * xi
+    ga = 15.0 * c0 * uu
+
+    def qdd(t):
+        return al + (be + ga * t) * t
+
+    def qd(t):
+        return (C + (A + 3.0 * c0 * t) * t) * np.sqrt(np.maximum(xi + 2.0 * uu * t, 0.0))
+
+    def valid(t):
+        return np.where(np.isfinite(t) & (t > 0.0) & (t < D), t, 0.0)
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = valid(-be / (2.0 * ga))
+        disc = be * be - 4.0 * al * ga
+        root = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
+        qq = -0.5 * (be + np.where(be >= 0.0, root, -root))
+        r1 = valid(qq / ga)
+        r2 = valid(al / qq)
+        r3 = valid(-al / be)  # the linear case (ga = 0)
+    zero = np.zeros_like(D)
+    acc = np.maximum.reduce([np.abs(qdd(zero)), np.abs(qdd(D)), np.abs(qdd(vertex))])
+    vel = np.maximum.reduce([np.abs(qd(zero)), np.abs(qd(D)), np.abs(qd(r1)), np.abs(qd(r2)),
+                             np.abs(qd(r3))])
+    return vel, acc
+
+
+def _overshoot(vel, acc, vlim, alim) -> np.ndarray:
+    """(N,) time factor each interval needs to be within the limits (<= 1: within them)."""
+    return np.maximum((vel / vlim).max(axis=1), np.sqrt((acc / alim).max(axis=1)))
+
+
+# -- geometry: knots, spline, checks --------------------------------------------------------------
+
+
+def _densify(path: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Knots on the polyline at most ``spacing`` apart; returns (knots, index of each vertex)."""
+    knots = [path[0]]
+    vertex = [0]
+    for a, b in zip(path[:-1], path[1:]):
+        m = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / spacing)))
+        for k in range(1, m + 1):
+            knots.append(a + (k / m) * (b - a) if k < m else b)
+        vertex.append(len(knots) - 1)
+    return np.array(knots), np.array(vertex)
+
+
+def _chord_params(knots: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))])
+
+
+def _second_derivative_bound(coef: np.ndarray, breaks: np.ndarray) -> np.ndarray:
+    """(K, n) max |q_j''| on each piece (q'' is linear: the larger end)."""
+    h = np.diff(breaks)[:, None]
+    return np.maximum(np.abs(2.0 * coef[1]), np.abs(6.0 * coef[0] * h + 2.0 * coef[1]))
+
+
+def _position_violations(coef, breaks, lower, upper) -> np.ndarray:
+    """Pieces (indices) on which some joint leaves its position limits."""
+    h = np.diff(breaks)[:, None]
+    c0, c1, c2, c3 = coef
+    cands = [np.zeros_like(h) + 0.0, h]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = 4.0 * c1 * c1 - 12.0 * c0 * c2
+        root = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
+        for sgn in (1.0, -1.0):
+            cands.append((-2.0 * c1 + sgn * root) / (6.0 * c0))
+        cands.append(-c2 / (2.0 * c1))
+    bad = np.zeros(len(h), dtype=bool)
+    for t in cands:
+        t = np.where(np.isfinite(t) & (t >= 0.0) & (t <= h), t, 0.0)
+        q = ((c0 * t + c1) * t + c2) * t + c3
+        bad |= ((q < lower - 1e-9) | (q > upper + 1e-9)).any(axis=1)
+    return np.flatnonzero(bad)
+
+
+def _collision_failures(checker: MotionChecker, coef, breaks, min_clearance, gap):
+    """Pieces that cannot be certified free, and the smallest coal clearance evaluated.
+
+    Piece p is sampled at m points so that the spline is within ``gap`` metres of arm motion of
+    the chords between samples (``sum_j reach_j h^2/8 max|q_j''|``); each chord must keep
+    ``min_clearance + gap``, so the spline keeps ``min_clearance``.
+    """
+    reach = checker.reach
+    M = _second_derivative_bound(coef, breaks)
+    lengths = np.diff(breaks)
+    failed = []
+    lowest = math.inf
+    c_prev = None
+    for p in range(len(lengths)):
+        G = float(reach @ M[p])
+        m = 1 if G <= 0.0 else max(1, int(math.ceil(lengths[p] / math.sqrt(8.0 * gap / G))))
+        g = G * (lengths[p] / m) ** 2 / 8.0
+        sig = np.linspace(0.0, lengths[p], m + 1)[:, None]
+        qs = ((coef[0][p] * sig + coef[1][p]) * sig + coef[2][p]) * sig + coef[3][p]
+        clear = [c_prev if c_prev is not None else checker.clearance(qs[0])]
+        clear += [checker.clearance(q) for q in qs[1:]]
+        c_prev = clear[-1]
+        lowest = min(lowest, min(clear))
+        ok = True
+        for k in range(m):
+            lb = checker.certify(qs[k], qs[k + 1], min_clearance + g, ca=clear[k], cb=clear[k + 1])
+            if lb is None:
+                ok = False
+                break
+        if not ok:
+            failed.append(p)
+    return failed, lowest
+
+
+# -- timing ---------------------------------------------------------------------------------------
+
+
+def _grid(breaks: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grid points (every knot among them), the piece of each interval, the grid index of
+    each knot."""
+    pts = [breaks[:1]]
+    piece = []
+    knot_at = [0]
+    for p in range(len(breaks) - 1):
+        m = max(1, int(math.ceil((breaks[p + 1] - breaks[p]) / step)))
+        pts.append(np.linspace(breaks[p], breaks[p + 1], m + 1)[1:])
+        piece.append(np.full(m, p))
+        knot_at.append(knot_at[-1] + m)
+    return np.concatenate(pts), np.concatenate(piece), np.array(knot_at)
+
+
+def _toppra_profile(spline, grid, vlim, alim) -> np.ndarray | None:
+    """x = sd^2 at the grid points from TOPP-RA, or None when toppra fails."""
+    constraints = [
+        toppra.constraint.JointVelocityConstraint(np.column_stack([-vlim, vlim])),
+        toppra.constraint.JointAccelerationConstraint(np.column_stack([-alim, alim])),
+    ]
+    algo = toppra.algorithm.TOPPRA(constraints, spline, gridpoints=grid,
+                                   parametrizer="ParametrizeConstAccel")
+    _, sd, _ = algo.compute_parameterization(0.0, 0.0)
+    if sd is None or not np.all(np.isfinite(sd)):
+        return None
+    x = np.maximum(np.asarray(sd, dtype=float), 0.0) ** 2
+    x[0] = x[-1] = 0.0
+    if np.any(x[1:-1] <= 0.0):
+        return None  # an interior stop: the path is not followable at speed here
+    return x
+
+
+def _times_of(grid, x):
+    sd = np.sqrt(x)
+    dt = 2.0 * np.diff(grid) / (sd[:-1] + sd[1:])
+    u = np.diff(x) / (2.0 * np.diff(grid))
+    return np.concatenate([[0.0], np.cumsum(dt)]), u
+
+
+def _stop_and_go(path: np.ndarray, vlim: np.ndarray, alim: np.ndarray):
+    """Straight segments, each a synchronised trapezoid (or triangle) from rest to rest.
+
+    Along segment e = (b - a)/|b - a| (per radian of s), joint j moves at e_j sd: the fastest
+    path speed is min_j vlim_j / |e_j|, the largest path acceleration min_j alim_j / |e_j|.
+    Returns (breaks, coef, grid, piece, knot grid index, x, u, t).
+    """
+    s = _chord_params(path)
+    K = len(path) - 1
+    coef = np.zeros((4, K, path.shape[1]))
+    grid, piece, x, knot_at = [0.0], [], [0.0], [0]
+    for p in range(K):
+        L = s[p + 1] - s[p]
+        e = (path[p + 1] - path[p]) / L
+        coef[2, p] = e
+        coef[3, p] = path[p]
+        with np.errstate(divide="ignore"):
+            v = float(np.min(vlim / np.abs(e)))
+            a = float(np.min(alim / np.abs(e)))
+        ramp = v * v / a  # distance to reach v and stop again
+        if L <= ramp:
+            pts, xs = [s[p] + 0.5 * L, s[p + 1]], [a * L, 0.0]
+        else:
+            pts, xs = [s[p] + 0.5 * ramp, s[p + 1] - 0.5 * ramp, s[p + 1]], [v * v, v * v, 0.0]
+        grid += pts
+        x += xs
+        piece += [p] * len(pts)
+        knot_at.append(len(grid) - 1)
+    grid, x = np.array(grid), np.array(x)
+    t, u = _times_of(grid, x)
+    return s, coef, grid, np.array(piece), np.array(knot_at), x, u, t
+
+
+def time_parameterize(
+    robot: RobotModel,
+    waypoints,
+    *,
+    velocity_scale: float = 1.0,
+    acceleration_scale: float = 1.0,
+    scene: Scene | None = None,
+    checker: MotionChecker | None = None,
+    max_deviation: float = 0.05,
+    knot_spacing: float = 0.25,
+    grid_step: float = 0.01,
+    min_clearance: float = 0.0,
+    gap: float = 0.001,
+    max_refinements: int = 8,
+    grid_rounds: int = 2,
+    method: str = TOPPRA_SPLINE,
+) -> Trajectory:
+    """The fastest motion (TOPP-RA) from rest to rest through ``waypoints`` (W, n) rad.
+
+    Velocity and acceleration stay within the robot's limits times ``velocity_scale`` and
+    ``acceleration_scale`` (each in (0, 1], else ``SettingsError`` naming the field), checked
+    in closed form on every grid interval (see the module docstring). The geometric path is a
+    natural cubic spline through the waypoints and knots inserted at most ``knot_spacing`` rad
+    apart along them, refined until it is within ``max_deviation`` rad of the polyline and
+    inside the joint limits; with ``scene`` (or a prepared ``checker``, e.g. one that allows the
+    fruit to touch the gripper) it is also certified with coal to keep ``min_clearance`` m
+    (chords between samples keep ``min_clearance + gap``). When ``max_refinements`` rounds do not
+    suffice, or toppra fails, the motion stops at every waypoint instead (``method``
+    ``stop_and_go``; ask for it with ``method="stop_and_go"``: the path followed exactly).
+    ``grid_step`` (rad of s) is TOPP-RA's grid spacing; when an interval's interior exceeds a
+    limit by more than 1 %, every interval over 0.1 % is halved and TOPP-RA solved again,
+    ``grid_rounds`` times at most, before the exact time scale removes what is left.
+
+    Raises ``ShapeError``/``NonFiniteError``/``JointLimitError`` for bad waypoints (field
+    ``waypoints[i]``), ``SettingsError`` for bad options, and ``PlannerInputError`` (field
+    ``waypoints``) when the polyline itself is not collision-free in ``scene``.
+    """
+    t0 = time.perf_counter()
+    vlim, alim = _limits(robot, velocity_scale, acceleration_scale)
+    max_dev = _number(max_deviation, "max_deviation", 0.0, 10.0)
+    spacing = _number(knot_spacing, "knot_spacing", 0.0, 100.0)
+    step = _number(grid_step, "grid_step", 0.0, 1.0)
+    clear_min = _number(min_clearance, "min_clearance", 0.0, 1.0, lo_open=False)
+    gap_m = _number(gap, "gap", 0.0, 0.1)
+    rounds = int(_number(max_refinements, "max_refinements", 0, 30, lo_open=False))
+    grid_rounds = int(_number(grid_rounds, "grid_rounds", 0, 20, lo_open=False))
+    if method not in (TOPPRA_SPLINE, STOP_AND_GO):
+        raise SettingsError(f"must be {TOPPRA_SPLINE!r} or {STOP_AND_GO!r}, got {method!r}",
+                            field="method")
+    given = _path_array(robot, waypoints)
+    if checker is None and scene is not None:
+        checker = MotionChecker(robot, scene, influence=clear_min + gap_m + 0.05)
+
+    # distinct consecutive waypoints; each input waypoint maps onto one of them
+    moved = np.concatenate([[True], np.linalg.norm(np.diff(given, axis=0), axis=1) > _DUPLICATE])
+    path = given[moved]
+    owner = np.cumsum(moved) - 1
+    if len(path) == 1:
+        zero = np.zeros((4, 1, robot.nq))
+        zero[3, 0] = path[0]
+        traj = Trajectory(
+            waypoints=given, times=np.zeros(len(given)), duration=0.0, velocity_limit=vlim,
+            acceleration_limit=alim, peak_velocity_ratio=0.0, peak_acceleration_ratio=0.0,
+            time_scale=1.0, deviation_bound=0.0,
+            min_clearance=checker.clearance(path[0]) if checker else math.inf,
+            method=TOPPRA_SPLINE, refinements=0,
+            parameterization_ms=(time.perf_counter() - t0) * 1e3,
+            breaks=np.array([0.0, 1.0]), coef=zero, grid_s=np.array([0.0, 1.0]),
+            grid_t=np.array([0.0, 0.0]), grid_x=np.zeros(2), grid_u=np.zeros(1),
+            grid_piece=np.zeros(1, dtype=np.int64),
+        )
+        _readonly(traj.waypoints, traj.times, traj.velocity_limit, traj.acceleration_limit)
+        return traj
+
+    knots, vertex = _densify(path, spacing)
+    result = None
+    refinements = 0
+    clearance = math.inf
+    for refinements in range(rounds + 1 if method == TOPPRA_SPLINE else 0):
+        breaks = _chord_params(knots)
+        spline = toppra.SplineInterpolator(breaks, knots, bc_type="natural")
+        coef = np.asarray(spline.cspl.c)
+        h = np.diff(breaks)
+        gap_rad = h[:, None] ** 2 / 8.0 * _second_derivative_bound(coef, breaks)
+        dev = np.linalg.norm(gap_rad, axis=1)
+        bad = set(np.flatnonzero(dev > max_dev).tolist())
+        bad |= set(_position_violations(coef, breaks, robot.lower, robot.upper).tolist())
+        if not bad and checker is not None:
+            failed, clearance = _collision_failures(checker, coef, breaks, clear_min, gap_m)
+            bad = set(failed)
+        if not bad:
+            result = (breaks, spline, coef, float(dev.max()))
+            break
+        # split every failing piece at its middle (a point of the polyline: consecutive knots
+        # lie on one waypoint segment)
+        mids = {p: 0.5 * (knots[p] + knots[p + 1]) for p in bad}
+        new_knots, new_vertex, v = [], [], 0
+        for k in range(len(knots)):
+            if v < len(vertex) and vertex[v] == k:
+                new_vertex.append(len(new_knots))
+                v += 1
+            new_knots.append(knots[k])
+            if k in mids:
+                new_knots.append(mids[k])
+        knots, vertex = np.array(new_knots), np.array(new_vertex)
+
+    x = None
+    if result is not None:
+        breaks, spline, coef, dev_bound = result
+        grid, piece, _ = _grid(breaks, step)
+        for round_ in range(grid_rounds + 1):
+            x = _toppra_profile(spline, grid, vlim, alim)
+            if x is None:
+                break
+            t, u = _times_of(grid, x)
+            vel, acc = _peaks(breaks, coef, piece, grid, x, u)
+            ratio = _overshoot(vel, acc, vlim, alim)
+            if ratio.max() <= _RESOLVE_ABOVE or round_ == grid_rounds:
+                break
+            over = np.flatnonzero(ratio > 1.0 + _GRID_TOLERANCE)
+            # TOPP-RA holds the limits at grid points only: where an interior exceeds them by
+            # more than 1 %, halve the intervals over 0.1 % and solve again (what is left is
+            # removed by the exact time scale below)
+            grid = np.insert(grid, over + 1, 0.5 * (grid[over] + grid[over + 1]))
+            piece = np.insert(piece, over + 1, piece[over])
+    if x is not None:
+        method = TOPPRA_SPLINE
+        times = t[np.searchsorted(grid, breaks)[vertex]]
+    else:
+        if checker is not None:
+            clearance = math.inf
+            for a, b in zip(path[:-1], path[1:]):
+                ca, cb = checker.clearance(a), checker.clearance(b)
+                if checker.certify(a, b, clear_min, ca=ca, cb=cb) is None:
+                    raise PlannerInputError(
+                        "the path's own segments are not collision-free in the scene",
+                        field="waypoints")
+                clearance = min(clearance, ca, cb)
+        breaks, coef, grid, piece, knot_at, x, u, t = _stop_and_go(path, vlim, alim)
+        method, dev_bound = STOP_AND_GO, 0.0
+        times = t[knot_at]
+        vel, acc = _peaks(breaks, coef, piece, grid, x, u)
+
+    k = float(_overshoot(vel, acc, vlim, alim).max())
+    if k > 1.0 + _ROUNDING:
+        k *= 1.0 + _SCALE_SLACK
+        t, times, x, u = t * k, times * k, x / (k * k), u / (k * k)
+        vel, acc = vel / k, acc / (k * k)
+    else:
+        k = 1.0
+    vel, acc = vel.max(axis=0), acc.max(axis=0)
+    times = times[owner]
+    times[-1] = t[-1]
+    traj = Trajectory(
+        waypoints=given,
+        times=times,
+        duration=float(t[-1]),
+        velocity_limit=vlim,
+        acceleration_limit=alim,
+        peak_velocity_ratio=float(np.max(vel / vlim)),
+        peak_acceleration_ratio=float(np.max(acc / alim)),
+        time_scale=k,
+        deviation_bound=dev_bound,
+        min_clearance=clearance,
+        method=method,
+        refinements=refinements,
+        parameterization_ms=(time.perf_counter() - t0) * 1e3,
+        breaks=np.ascontiguousarray(breaks),
+        coef=np.ascontiguousarray(coef),
+        grid_s=grid,
+        grid_t=t,
+        grid_x=x,
+        grid_u=u,
+        grid_piece=np.asarray(piece, dtype=np.int64),
+    )
+    _readonly(traj.waypoints, traj.times, traj.velocity_limit, traj.acceleration_limit,
+              traj.breaks, traj.coef, traj.grid_s, traj.grid_t, traj.grid_x, traj.grid_u,
+              traj.grid_piece)
+    return traj
+
+
+__all__ = ["MotionChecker", "Trajectory", "smooth_path", "time_parameterize",
+           "STOP_AND_GO", "TOPPRA_SPLINE"]
