@@ -134,7 +134,7 @@ def _print_json(data: Any, out: TextIO, compact: bool) -> None:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     try:
-        _, response = plan_file(Path(args.request), args.url, args.timeout)
+        request, response = plan_file(Path(args.request), args.url, args.timeout)
     except RequestRefused as exc:
         _print_json(exc.body, sys.stdout, args.compact)
         return EXIT_REFUSED
@@ -142,6 +142,15 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         print(f"citrus-planner plan: cannot read {args.request}: {exc}", file=sys.stderr)
         return EXIT_USAGE
     _print_json(response, sys.stdout, args.compact)
+    if args.plot:
+        from app.plot import plot_plan_response  # matplotlib only when a picture is asked for
+
+        try:
+            written = plot_plan_response(request, response, Path(args.plot))
+        except OSError as exc:
+            print(f"citrus-planner plan: cannot write {args.plot}: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        print(f"citrus-planner plan: wrote {written}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -188,6 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="plan through a running service at URL instead of in this process")
     p.add_argument("--timeout", type=float, default=30.0, help="HTTP timeout with --url, seconds")
     p.add_argument("--compact", action="store_true", help="print the JSON on one line")
+    p.add_argument("--plot", default=None, metavar="PNG",
+                   help="also draw the scene, the arm at start and goal, the tool's path and "
+                   "the joint curves into this PNG")
 
     p = sub.add_parser("reproduce", help="reproduce the paper's figures and tables")
     p.add_argument("--out", required=True, help="output directory")

@@ -35,6 +35,21 @@ def test_plan_of_the_small_tree_reaches_the_fruit(capsys):
     np.testing.assert_allclose(body["waypoints"][-1], body["goal"], atol=1e-9)
 
 
+def test_plan_with_plot_writes_a_picture_of_the_plan(tmp_path, capsys):
+    out = tmp_path / "pictures" / "tree.png"
+    assert cli.main(["plan", str(EXAMPLES / "small_tree.json"), "--compact", "--plot", str(out)]) == 0
+    assert json.loads(capsys.readouterr().out)["status"] == "reached"
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_plan_with_plot_into_an_unwritable_place_exits_2(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert cli.main(["plan", str(EXAMPLES / "paper_table6.json"), "--plot", str(blocker / "x.png")]) == 2
+    assert "cannot write" in capsys.readouterr().err
+
+
 def test_plan_file_returns_request_and_response():
     request, response = cli.plan_file(EXAMPLES / "paper_table6.json")
     assert request["goal"] == response["goal"] and response["status"] == "reached"

@@ -91,10 +91,12 @@ def warm_up() -> None:
     _compiled = True
     body = point_robot_2d()
     scene = Scene.from_primitives([[0.5, 0.3, 0.0, 0.1]])
+    # 0.02-unit steps over 1 unit: more than 32 iterations, so the loop's in-kernel clock
+    # (numba objmode, ~30 ms on its first use in a process) is paid here too
+    loop = {"max_step": 0.02, "eta": 0.1}
+    plan(body, scene, np.zeros(2), np.array([1.0, 0.0]), with_overrides(PlannerSettings(), loop=loop))
     plan(body, scene, np.zeros(2), np.array([1.0, 0.0]),
-         with_overrides(PlannerSettings(), loop={"max_step": 0.1, "eta": 0.1}))
-    plan(body, scene, np.zeros(2), np.array([1.0, 0.0]),
-         with_overrides(PlannerSettings(method=Method.APF), loop={"max_step": 0.1, "eta": 0.1}))
+         with_overrides(PlannerSettings(method=Method.APF), loop=loop))
     fallback_warm_up()
 
 
