@@ -244,7 +244,7 @@ def cartesian_line(robot: RobotModel, q_pregrasp, target_pose: pin.SE3, *,
 # -- the plan -------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ApproachPlan:
     """How the gripper meets one fruit and leaves it. Arrays are read-only."""
 

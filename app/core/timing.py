@@ -319,7 +319,7 @@ def smooth_path(robot: RobotModel, scene: Scene | None, waypoints, *,
 # -- the trajectory -------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Trajectory:
     """A timed joint motion from rest to rest through ``waypoints``.
 

@@ -344,6 +344,18 @@ def test_bad_waypoints_are_rejected(robot):
     assert err.value.field == "method"
 
 
+def test_when_toppra_fails_the_motion_stops_at_every_waypoint(robot, monkeypatch):
+    from app.core import timing
+
+    monkeypatch.setattr(timing, "_toppra_profile", lambda *args: None)
+    sc = paper_table6()
+    wp = plan(robot, sc.scene, sc.start, sc.goal).waypoints
+    traj = time_parameterize(robot, wp, scene=sc.scene)
+    assert traj.method == STOP_AND_GO and traj.deviation_bound == 0.0
+    check_motion(robot, traj, wp)
+    assert dense_clearance(robot, sc.scene, traj) > 0.0
+
+
 def test_a_path_through_an_obstacle_is_refused(robot):
     """The re-check is real: a polyline through a sphere is not timed as if it were free."""
     sc = paper_table6()
