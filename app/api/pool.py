@@ -199,6 +199,11 @@ class WorkerPool:
         """Most requests admitted at once: one per worker plus the queue."""
         return self.size + self.queue_size
 
+    @property
+    def full(self) -> bool:
+        """``capacity`` requests are admitted: the next one would be refused (``PoolBusy``)."""
+        return self._in_flight >= self.capacity
+
     async def start(self, timeout_s: float = 300.0) -> None:
         """Start every worker and wait until each has loaded the robot and warmed up.
 
@@ -364,31 +369,48 @@ class WorkerPool:
 
     # -- running jobs ---------------------------------------------------------------------------
 
+    def admit(self) -> "Admission":
+        """Take one of the ``capacity`` admission slots now (the service does it as soon as a
+        planning request's body has arrived, before parsing it), or raise ``PoolBusy`` /
+        ``PoolUnavailable``. Pass it to ``run``; ``release()`` it if ``run`` is never called."""
+        if not self._running:
+            raise PoolUnavailable("the planning workers are not running", self.retry_after_s)
+        if self.full:
+            raise PoolBusy(self.retry_after_s)
+        self._in_flight += 1
+        return Admission(self)
+
     async def run(
         self,
         fn: Callable[..., Any],
         *args: Any,
         timeout_s: float,
         queue_timeout_s: float = 10.0,
+        admission: "Admission | None" = None,
     ) -> Any:
         """Run ``fn(*args)`` in a worker and return its result.
 
-        Raises ``PoolBusy`` when ``capacity`` requests are already admitted, ``QueueTimeout``
-        after ``queue_timeout_s`` without a free worker, ``WorkerTimeout`` when the job runs
-        past ``timeout_s`` (its worker is killed and replaced), ``WorkerDied``, ``WorkerError``,
-        ``PoolUnavailable``, and re-raises the planner's ``PlannerInputError`` from the worker.
+        ``admission``: a slot taken earlier with ``admit()`` (``run`` takes one itself
+        otherwise) and released when the job ends. Raises ``PoolBusy`` when ``capacity``
+        requests are already admitted, ``QueueTimeout`` after ``queue_timeout_s`` without a
+        free worker, ``WorkerTimeout`` when the job runs past ``timeout_s`` (its worker is
+        killed and replaced), ``WorkerDied``, ``WorkerError``, ``PoolUnavailable``, and
+        re-raises the planner's ``PlannerInputError`` from the worker.
         """
-        if not self._running:
+        if admission is None or not admission.held:
+            admission = self.admit()
+        elif not self._running:
+            admission.release()
             raise PoolUnavailable("the planning workers are not running", self.retry_after_s)
-        if self._in_flight >= self.capacity:
-            raise PoolBusy(self.retry_after_s)
-        self._in_flight += 1
+        admission.owned_by_pool = True
+        handed_over = False
         try:
             worker = await self._acquire(queue_timeout_s)
             job = self._loop.create_future()
             job.add_done_callback(_silence)
             worker.job = job
             worker.state = "busy"
+            deadline = self._loop.time() + timeout_s
             try:
                 worker.conn.send((fn, args))
             except OSError:
@@ -398,14 +420,43 @@ class WorkerPool:
             except asyncio.TimeoutError:
                 if job.done() and not job.cancelled():
                     return job.result()  # the reply landed as the timeout fired
-                if worker.job is job:
-                    log.error("job past its %.3g s timeout in worker %s: killing it",
-                              timeout_s, worker.pid)
-                    job.cancel()
-                    worker.process.kill()  # EOF follows: the worker is buried and replaced
+                self._kill_if_still_on(worker, job, timeout_s)
                 raise WorkerTimeout(timeout_s) from None
+            except asyncio.CancelledError:
+                # the caller left (its client disconnected): the job keeps its worker, and its
+                # admission slot, until it ends, and the hard timeout still guards it
+                if not job.done():
+                    handed_over = True
+                    self._watch(worker, job, deadline, timeout_s, admission)
+                raise
         finally:
-            self._in_flight -= 1
+            if not handed_over:
+                admission.release()
+
+    def _kill_if_still_on(self, worker: _Worker, job: asyncio.Future, timeout_s: float) -> None:
+        if worker.job is job:
+            log.error("job past its %.3g s timeout in worker %s: killing it", timeout_s, worker.pid)
+            job.cancel()
+            worker.process.kill()  # EOF follows: the worker is buried and replaced
+
+    def _watch(self, worker: _Worker, job: asyncio.Future, deadline: float, timeout_s: float,
+               admission: "Admission") -> None:
+        """Keep the hard timeout of a job nobody waits for any more; free its slot when it ends."""
+
+        async def watch() -> None:
+            try:
+                await asyncio.wait_for(asyncio.shield(job), max(deadline - self._loop.time(), 0.0))
+            except asyncio.TimeoutError:
+                if not job.done():
+                    self._kill_if_still_on(worker, job, timeout_s)
+            except Exception:
+                pass  # its outcome (an input error, the worker's death) has nobody to go to
+            finally:
+                admission.release()
+
+        task = self._loop.create_task(watch())
+        self._background.add(task)
+        task.add_done_callback(self._background.discard)
 
     async def _acquire(self, queue_timeout_s: float) -> _Worker:
         self._waiting += 1
@@ -447,6 +498,26 @@ class WorkerPool:
     def busy_pids(self) -> list[int]:
         """PIDs of the workers running a job right now."""
         return [w.pid for w in self._workers.values() if w.state == "busy"]
+
+
+class Admission:
+    """One admission slot of a ``WorkerPool``, from ``admit()`` until ``release()`` (idempotent).
+
+    Once handed to ``run`` (``owned_by_pool``) the pool releases it when the job ends, also
+    when the caller has gone away by then; until then, whoever took it releases it.
+    """
+
+    __slots__ = ("_pool", "held", "owned_by_pool")
+
+    def __init__(self, pool: WorkerPool) -> None:
+        self._pool = pool
+        self.held = True
+        self.owned_by_pool = False
+
+    def release(self) -> None:
+        if self.held:
+            self.held = False
+            self._pool._in_flight -= 1
 
 
 def _stop_process(process: multiprocessing.process.BaseProcess, timeout_s: float) -> None:
