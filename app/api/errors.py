@@ -26,6 +26,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.pool import (
+    Admission,
     PoolBusy,
     PoolUnavailable,
     QueueTimeout,
@@ -33,9 +34,18 @@ from app.api.pool import (
     WorkerError,
     WorkerTimeout,
 )
+from app.api.logs import REQUEST_ID_HEADER, note, note_scope, request_id
 from app.core.errors import PlannerInputError, SettingsError
 
 log = logging.getLogger("citrus_planner.api")
+
+CLIENT_CLOSED_REQUEST = 499
+"""Status logged for a request whose client left before the answer (nginx's convention); the
+client never sees it."""
+
+
+class ClientDisconnected(Exception):
+    """The client closed the connection before its answer was ready."""
 
 
 def error_body(items: list[dict]) -> dict:
@@ -128,7 +138,9 @@ def core_error_body(exc: PlannerInputError) -> dict:
 # -- handlers -----------------------------------------------------------------------------------
 
 
-def _json(status: int, body: dict, headers: dict[str, str] | None = None) -> JSONResponse:
+def _json(request: Request, status: int, body: dict,
+          headers: dict[str, str] | None = None) -> JSONResponse:
+    note(request, reason=body.get("reason"))
     return JSONResponse(status_code=status, content=body, headers=headers)
 
 
@@ -137,48 +149,66 @@ def _retry(seconds: int) -> dict[str, str]:
 
 
 async def _on_validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-    return _json(422, validation_error_body(exc))
+    return _json(request, 422, validation_error_body(exc))
 
 
 async def _on_input(request: Request, exc: PlannerInputError) -> JSONResponse:
-    return _json(422, core_error_body(exc))
+    return _json(request, 422, core_error_body(exc))
 
 
 async def _on_busy(request: Request, exc: PoolBusy) -> JSONResponse:
     reason = "queue_timeout" if isinstance(exc, QueueTimeout) else "queue_full"
     body = error_body([error_item([], str(exc), reason)])
-    return _json(503, body, _retry(exc.retry_after_s))
+    return _json(request, 503, body, _retry(exc.retry_after_s))
 
 
 async def _on_unavailable(request: Request, exc: PoolUnavailable) -> JSONResponse:
     body = error_body([error_item([], str(exc), "unavailable")])
-    return _json(503, body, _retry(exc.retry_after_s))
+    return _json(request, 503, body, _retry(exc.retry_after_s))
 
 
 async def _on_died(request: Request, exc: WorkerDied) -> JSONResponse:
     msg = f"{exc}; it is being replaced, other requests are unaffected"
-    return _json(500, error_body([error_item([], msg, "worker_died")]))
+    return _json(request, 500, error_body([error_item([], msg, "worker_died")]))
 
 
 async def _on_timeout(request: Request, exc: WorkerTimeout) -> JSONResponse:
-    return _json(504, error_body([error_item([], str(exc), "worker_timeout")]))
+    return _json(request, 504, error_body([error_item([], str(exc), "worker_timeout")]))
 
 
 async def _on_worker_error(request: Request, exc: WorkerError) -> JSONResponse:
     msg = f"unexpected error in the planner ({exc.type_name}); see the service log"
-    return _json(500, error_body([error_item([], msg, "internal_error")]))
+    return _json(request, 500, error_body([error_item([], msg, "internal_error")]))
+
+
+_UNPARSABLE = (UnicodeDecodeError, RecursionError, ValueError)
+"""What FastAPI's body parser raises besides JSONDecodeError: bytes that are not UTF-8, arrays
+nested past the recursion limit, an integer of more than 4300 digits. FastAPI turns them into
+a bare 400; they are malformed JSON like any other, so they get its 422."""
 
 
 async def _on_http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    if exc.status_code == 400 and isinstance(exc.__cause__, _UNPARSABLE):
+        msg = f"the body is not valid JSON ({type(exc.__cause__).__name__})"
+        return _json(request, 422, error_body([
+            error_item(["body"], msg, "invalid_request", "json_invalid")]))
     reason = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
-    return _json(exc.status_code, error_body([error_item([], str(exc.detail), reason)]),
+    return _json(request, exc.status_code, error_body([error_item([], str(exc.detail), reason)]),
                  getattr(exc, "headers", None))
 
 
+async def _on_disconnected(request: Request, exc: ClientDisconnected) -> JSONResponse:
+    body = error_body([error_item([], "the client closed the connection", "client_disconnected")])
+    return _json(request, CLIENT_CLOSED_REQUEST, body)
+
+
 async def _on_unexpected(request: Request, exc: Exception) -> JSONResponse:
-    log.exception("unhandled error on %s %s", request.method, request.url.path)
+    rid = request_id(request)
+    log.exception("unhandled error on %s %s (request %s)", request.method, request.url.path, rid)
     msg = f"unexpected error in the service ({type(exc).__name__}); see the service log"
-    return _json(500, error_body([error_item([], msg, "internal_error")]))
+    # this handler answers from outside the middleware, so it sets the request id itself
+    headers = {REQUEST_ID_HEADER: rid} if rid else None
+    return _json(request, 500, error_body([error_item([], msg, "internal_error")]), headers)
 
 
 def install_handlers(app: FastAPI) -> None:
@@ -191,6 +221,7 @@ def install_handlers(app: FastAPI) -> None:
     app.add_exception_handler(WorkerTimeout, _on_timeout)
     app.add_exception_handler(WorkerError, _on_worker_error)
     app.add_exception_handler(StarletteHTTPException, _on_http)
+    app.add_exception_handler(ClientDisconnected, _on_disconnected)
     app.add_exception_handler(Exception, _on_unexpected)
 
 
@@ -244,6 +275,7 @@ class BodySizeLimit:
         await self.app(scope, replay, send)
 
     async def _refuse(self, scope: Scope, receive: Receive, send: Send) -> None:
+        note_scope(scope, reason="body_too_large")
         response = JSONResponse(
             status_code=413,
             content=body_too_large_body(self.max_bytes),
@@ -255,3 +287,58 @@ class BodySizeLimit:
 def body_too_large_body(max_bytes: int) -> dict[str, Any]:
     msg = f"request body exceeds {max_bytes} bytes (CITRUS_MAX_BODY_BYTES)"
     return error_body([error_item(["body"], msg, "body_too_large")])
+
+
+# -- shedding load before the body is read --------------------------------------------------------
+
+
+class AdmissionGate:
+    """ASGI middleware: every POST (every planning route) takes its pool admission slot as soon
+    as its body has been read (``BodySizeLimit`` sits outside), before it is parsed or
+    validated; at capacity it gets 503 ``queue_full`` with ``Retry-After`` at once. A burst
+    of requests is then shed for the cost of reading their bodies, and the admitted ones keep
+    their latency. The route hands the slot to ``WorkerPool.run`` (``admission_of``); a
+    request refused before that (422, 413) gives it back here when it ends.
+
+    The slot is taken after the body is complete, so a client that trickles its body in slowly
+    cannot hold one.
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        pool = None
+        if scope["type"] == "http" and scope.get("method") == "POST" and "app" in scope:
+            pool = getattr(scope["app"].state, "pool", None)
+        if pool is None:
+            await self.app(scope, receive, send)
+            return
+        try:
+            admission = pool.admit()
+        except PoolBusy as exc:
+            note_scope(scope, reason="queue_full")
+            body = error_body([error_item([], str(exc), "queue_full")])
+            await JSONResponse(status_code=503, content=body,
+                               headers=_retry(exc.retry_after_s))(scope, receive, send)
+            return
+        except PoolUnavailable as exc:
+            note_scope(scope, reason="unavailable")
+            body = error_body([error_item([], str(exc), "unavailable")])
+            await JSONResponse(status_code=503, content=body,
+                               headers=_retry(exc.retry_after_s))(scope, receive, send)
+            return
+        scope.setdefault("state", {})[_ADMISSION_KEY] = admission
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            if not admission.owned_by_pool:
+                admission.release()
+
+
+_ADMISSION_KEY = "citrus_admission"
+
+
+def admission_of(request: Request) -> Admission | None:
+    """The slot ``AdmissionGate`` took for this request (None without the gate)."""
+    return request.scope.get("state", {}).get(_ADMISSION_KEY)

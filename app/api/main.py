@@ -9,11 +9,14 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
 
 from app import __version__
-from app.api.errors import BodySizeLimit, install_handlers
+from app.api.access import OPEN_PATHS, BearerAuth, document_security, install_cors
+from app.api.errors import AdmissionGate, BodySizeLimit, install_handlers
+from app.api.logs import RequestLog, document_request_id, install_access_log
 from app.api.pool import WorkerPool
 from app.api.routes import router
 from app.api.settings import ServiceSettings, get_settings
@@ -38,6 +41,9 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     the first request pays no compilation.
     """
     settings = _settings_of(app)
+    # again here: a server's logging setup (uvicorn's dictConfig) runs after create_app and
+    # strips the handlers of every logger below the ones it configures
+    install_access_log(settings.access_log)
     pool = WorkerPool(
         settings.workers,
         settings.queue_size,
@@ -54,7 +60,13 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
 
 def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     """The service. ``settings`` (default: ``CITRUS_*`` environment) override the
-    ``get_settings`` dependency for this app."""
+    ``get_settings`` dependency for this app.
+
+    Middleware, outermost first: ``RequestLog`` (request id, one JSON line per request), CORS
+    (only with ``cors_origins``), ``BearerAuth`` (only with ``api_key``; before the body is
+    read), ``BodySizeLimit`` (413 before parsing), ``AdmissionGate`` (takes the request's pool
+    slot, or 503 at capacity, before parsing), then FastAPI's routing and validation.
+    """
     app = FastAPI(
         title="citrus-planner",
         version=__version__,
@@ -63,7 +75,33 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     )
     if settings is not None:
         app.dependency_overrides[get_settings] = lambda: settings
+    settings = _settings_of(app)
     install_handlers(app)
     app.include_router(router)
-    app.add_middleware(BodySizeLimit, max_bytes=_settings_of(app).max_body_bytes)
+    # add_middleware puts each one outside the ones before it
+    app.add_middleware(AdmissionGate)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    if settings.api_key is not None:
+        app.add_middleware(BearerAuth, api_key=settings.api_key.get_secret_value())
+    install_cors(app, settings.cors_origins)
+    app.add_middleware(RequestLog)
+    install_access_log(settings.access_log)
+    _document(app, secured=settings.api_key is not None)
     return app
+
+
+def _document(app: FastAPI, *, secured: bool) -> None:
+    """The OpenAPI document with what the middleware adds: X-Request-ID, and the bearer scheme
+    with its 401 when a key is configured."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = build()
+            document_request_id(schema)
+            if secured:
+                document_security(schema, OPEN_PATHS)
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]

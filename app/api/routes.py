@@ -5,19 +5,58 @@ Handlers are ``async`` only to await the pool; no planning ever runs on the even
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Annotated, Any
+import asyncio
+from collections.abc import Awaitable, Callable
+from typing import Annotated, Any, TypeVar
 
 from fastapi import APIRouter, Body, Depends, Request, Response
+from fastapi.exceptions import RequestValidationError
+from pydantic import ValidationError
 
 from app import __version__
+from app.api.errors import ClientDisconnected, admission_of
 from app.api.jobs import job_from_request, run_plan_job
+from app.api.logs import note
 from app.api.pool import WorkerPool
 from app.api.settings import ServiceSettings, get_settings
 from app.models import ErrorResponse, HealthResponse, PlanRequest, PlanResponse
 from app.models.examples import PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 
 router = APIRouter()
+
+T = TypeVar("T")
+
+
+async def _client_gone(request: Request) -> None:
+    """Return once the client has closed the connection (the body has already been read, so
+    the next ASGI message is ``http.disconnect``; it comes when the client leaves, or when the
+    response is complete, by which time this watcher has been cancelled)."""
+    while (await request.receive())["type"] != "http.disconnect":
+        await asyncio.sleep(0.1)  # a server that replays the body: do not spin
+
+
+async def unless_disconnected(request: Request, work: Awaitable[T]) -> T:
+    """Await ``work`` unless the client leaves first: then cancel it and raise
+    ``ClientDisconnected``. A request still waiting for a worker gives its place back at once;
+    one already planning lets its worker finish (the pool keeps its hard timeout) and its
+    answer is dropped."""
+    task = asyncio.ensure_future(work)
+    watcher = asyncio.ensure_future(_client_gone(request))
+    try:
+        await asyncio.wait({task, watcher}, return_when=asyncio.FIRST_COMPLETED)
+    except BaseException:  # this handler was cancelled (shutdown): take the work with us
+        task.cancel()
+        raise
+    finally:
+        watcher.cancel()
+    if not task.done():
+        task.cancel()
+        try:
+            await task
+        except BaseException:
+            pass
+        raise ClientDisconnected()
+    return task.result()
 
 
 def get_pool(request: Request) -> WorkerPool:
@@ -28,6 +67,28 @@ def get_pool(request: Request) -> WorkerPool:
 def get_plan_job() -> Callable[..., Any]:
     """The function a worker runs for ``POST /plan`` (tests override it with a slow one)."""
     return run_plan_job
+
+
+async def strict_plan_body(request: Request) -> None:
+    """Refuse what pydantic's lax mode would quietly coerce: ``false`` or ``"0.5"`` where the
+    schema says number, ``"true"`` where it says boolean, ``2.0`` where it says integer.
+
+    Found by the schema fuzzer (tests/reliability/test_fuzz.py). It runs before FastAPI's own
+    validation of the same body, which it makes redundant for anything it lets through; it can
+    go once the request models themselves are strict (``ConfigDict(strict=True)`` on
+    ``app.models.plan._Request`` and ``PlanRequest``).
+    """
+    if "json" not in request.headers.get("content-type", ""):
+        return  # FastAPI refuses it (or parses it) by its own rules
+    try:
+        payload = await request.json()
+    except (ValueError, RecursionError):
+        return  # malformed JSON: FastAPI's parser reports it with its position
+    try:
+        PlanRequest.model_validate(payload, strict=True)
+    except ValidationError as exc:
+        errors = [{**e, "loc": ("body", *e["loc"])} for e in exc.errors(include_url=False)]
+        raise RequestValidationError(errors) from None
 
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
@@ -56,8 +117,10 @@ _EXAMPLES = {
     response_model=PlanResponse,
     responses=_ERRORS,
     summary="Plan a collision-free path to a fruit or a goal configuration",
+    dependencies=[Depends(strict_plan_body)],
 )
 async def post_plan(
+    request: Request,
     body: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)],
     settings: Annotated[ServiceSettings, Depends(get_settings)],
     pool: Annotated[WorkerPool, Depends(get_pool)],
@@ -67,13 +130,18 @@ async def post_plan(
     `waypoints` from `start` to `goal`) or `not_reached` (with `reason`); bad input is a 422
     whose `reason` names the problem."""
     job = job_from_request(body, settings)
-    result = await pool.run(
+    result = await unless_disconnected(request, pool.run(
         job_fn,
         job,
         timeout_s=job.time_budget_s + settings.timeout_margin_ms / 1000.0,
         queue_timeout_s=settings.queue_timeout_ms / 1000.0,
-    )
-    return PlanResponse.model_validate(result)
+        admission=admission_of(request),
+    ))
+    response = PlanResponse.model_validate(result)
+    note(request, plan_status=response.status, plan_reason=response.reason,
+         planning_time_ms=round(response.metrics.planning_time_ms, 3),
+         worker_time_ms=round(response.metrics.worker_time_ms, 3))
+    return response
 
 
 @router.get(

@@ -6,17 +6,31 @@ override the dependency instead of touching the environment.
 
 from __future__ import annotations
 
+import json
+import re
 from functools import lru_cache
-from typing import Literal
+from pathlib import Path
+from typing import Annotated, Literal
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
+"""Where the shipped robot models live (``app.core.robot.ROBOTS_DIR``; not imported here to keep
+the web process free of the numeric core)."""
+
+_ROBOT_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 
 
 class ServiceSettings(BaseSettings):
     """Every knob of the service. Environment: ``CITRUS_<NAME>``, e.g. ``CITRUS_WORKERS=4``."""
 
-    model_config = SettingsConfigDict(env_prefix="CITRUS_", extra="ignore", frozen=True)
+    model_config = SettingsConfigDict(
+        env_prefix="CITRUS_",
+        extra="ignore",
+        frozen=True,
+        hide_input_in_errors=True,  # a refused CITRUS_API_KEY is never echoed to the log
+    )
 
     host: str = Field(default="127.0.0.1", description="Address uvicorn binds.")
     port: int = Field(default=8000, ge=1, le=65535, description="Port uvicorn binds.")
@@ -58,13 +72,74 @@ class ServiceSettings(BaseSettings):
         default=1e-6, ge=0.0, le=1e-3,
         description="A start or goal outside a joint limit by at most this is clamped, radians.",
     )
-    robot: str = Field(default="ec63m", description="Shipped robot model the workers load.")
+    robot: str = Field(
+        default="ec63m",
+        description="Shipped robot model the workers load: a name under app/robots/, never a path.",
+    )
     startup_timeout_s: float = Field(
         default=300.0, gt=0.0,
         description="Longest a worker may take to load the robot and warm the compiled kernels.",
     )
-    log_level: Literal["critical", "error", "warning", "info", "debug", "trace"] = Field(default="info", description="Log level of uvicorn and the service.")
-    access_log: bool = Field(default=True, description="uvicorn's one line per request.")
+    log_level: Literal["critical", "error", "warning", "info", "debug", "trace"] = Field(
+        default="info", description="Log level of uvicorn and the service."
+    )
+    access_log: bool = Field(
+        default=True,
+        description="The service's one JSON line per request on stderr (request id, method, path, "
+        "status, duration, planning time; never the body).",
+    )
+    api_key: SecretStr | None = Field(
+        default=None,
+        description="When set, every route but /health, /docs and /openapi.json requires "
+        "'Authorization: Bearer <key>' (else 401). Unset or empty: no authentication.",
+    )
+    cors_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Origins a browser may call the service from (comma-separated or a JSON "
+        "list; '*' for any). Empty: no CORS headers at all, browsers refuse cross-origin calls.",
+    )
+
+    @field_validator("robot")
+    @classmethod
+    def _shipped_robot(cls, name: str) -> str:
+        if not _ROBOT_NAME.match(name) or not (ROBOTS_DIR / f"{name}.urdf").is_file():
+            shipped = sorted(p.stem for p in ROBOTS_DIR.glob("*.urdf"))
+            raise ValueError(f"not a shipped robot (a name, not a path): one of {shipped}")
+        return name
+
+    @field_validator("api_key", mode="before")
+    @classmethod
+    def _empty_key_is_none(cls, value: object) -> object:
+        if isinstance(value, str) and not value.strip():
+            return None
+        return value
+
+    @field_validator("api_key")
+    @classmethod
+    def _usable_key(cls, value: SecretStr | None) -> SecretStr | None:
+        if value is not None:
+            key = value.get_secret_value()
+            if len(key) < 16 or not re.fullmatch(r"[\x21-\x7e]+", key):
+                raise ValueError("must be at least 16 visible ASCII characters (no spaces)")
+        return value
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _split_origins(cls, value: object) -> object:
+        if isinstance(value, str):
+            text = value.strip()
+            if text.startswith("["):
+                return json.loads(text)
+            return [part.strip() for part in text.split(",") if part.strip()]
+        return value
+
+    @field_validator("cors_origins")
+    @classmethod
+    def _origins_are_origins(cls, origins: list[str]) -> list[str]:
+        for origin in origins:
+            if origin != "*" and not re.match(r"^https?://[^/\s]+$", origin):
+                raise ValueError(f"{origin!r} is not an origin like https://host[:port] (or '*')")
+        return origins
 
 
 @lru_cache(maxsize=1)
