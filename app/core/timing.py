@@ -54,9 +54,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import coal
 import numpy as np
-import pinocchio as pin
 import toppra
 import toppra.algorithm
 import toppra.constraint
@@ -67,6 +65,7 @@ from app.core.loop import certify_segment
 from app.core.planner import relevant_obstacles
 from app.core.robot import RobotModel
 from app.core.scene import Scene
+from app.core.validate import CollisionChecker
 
 STOP_AND_GO = "stop_and_go"
 """``Trajectory.method`` when the motion stops at every waypoint (straight segments)."""
@@ -83,56 +82,24 @@ _RESOLVE_ABOVE = 1.01  # time scale above which the grid is refined and TOPP-RA 
 # -- collision checks with allowed contacts -------------------------------------------------------
 
 
-def _coal_object(index: int, row: np.ndarray) -> pin.GeometryObject:
-    """A scene primitive as a Pinocchio geometry object on the universe (a coal shape)."""
-    a, b, r = row[0:3], row[3:6], float(row[6])
-    length = float(np.linalg.norm(b - a))
-    if length < 1e-12:
-        return pin.GeometryObject(f"obstacle_{index}", 0, pin.SE3(np.eye(3), a.copy()),
-                                  coal.Sphere(r))
-    rot = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), (b - a) / length).matrix()
-    return pin.GeometryObject(f"obstacle_{index}", 0, pin.SE3(rot, 0.5 * (a + b)),
-                              coal.Capsule(r, length))
-
-
-class MotionChecker:
+class MotionChecker(CollisionChecker):
     """Coal clearance between the arm and a scene, and certification of straight joint moves.
 
     ``allowed``: indices of scene primitives (the fruit being picked, its stem) that may touch
-    the tool's body (the collision geometry on the link that carries the tool frame: the
-    gripper) and must keep clear of every other link. Every other primitive must keep clear of
-    every link. Obstacles that no configuration can bring within ``influence`` metres of the arm
-    are dropped (``planner.relevant_obstacles``). Built per request from a copy of the robot's
-    collision model; the shared one is never touched.
+    the gripper and must keep clear of every other link; ``ignored``: primitives left out
+    altogether. Obstacles that no configuration can bring within ``influence`` metres of the
+    arm are dropped (``planner.relevant_obstacles``). Bad indices raise
+    ``InvalidGeometryError`` (field ``allowed_contacts`` / ``ignored``).
     """
 
     def __init__(self, robot: RobotModel, scene: Scene, *, allowed=(), ignored=(),
                  influence: float = 0.05):
-        self.robot = robot
-        self.reach = robot.chain.reach
         allowed_set = self._indices(scene, allowed, "allowed_contacts")
         ignored_set = self._indices(scene, ignored, "ignored")
         self.allowed = tuple(sorted(allowed_set - ignored_set))
         keep = relevant_obstacles(robot, scene, influence) if len(scene) else np.zeros(0, bool)
         keep[list(ignored_set)] = False
-        rows = np.flatnonzero(keep)
-        self.geom = robot.geom.copy()
-        n_robot = robot.geom.ngeoms
-        for k, i in enumerate(rows):
-            self.geom.addGeometryObject(_coal_object(int(i), scene.capsules[i]))
-        tool_joint = robot.model.frames[robot.tool_frame_id].parentJoint
-        tool_body = [g for g, obj in enumerate(robot.geom.geometryObjects)
-                     if obj.parentJoint == tool_joint]
-        pairs = np.zeros((self.geom.ngeoms, self.geom.ngeoms), dtype=bool)
-        pairs[:n_robot, n_robot:] = True
-        for k, i in enumerate(rows):
-            if int(i) in allowed_set:
-                pairs[tool_body, n_robot + k] = False
-        self.geom.setCollisionPairs(pairs)
-        self.n_pairs = int(pairs.sum())
-        self.data = robot.model.createData()
-        self.gdata = self.geom.createData()
-        self.evaluations = 0
+        super().__init__(robot, scene, keep, allowed=self.allowed)
 
     @staticmethod
     def _indices(scene: Scene, values, name: str) -> set[int]:
@@ -146,50 +113,6 @@ class MotionChecker:
                     field=name,
                 ) from None
         return out
-
-    def clearance(self, q: np.ndarray) -> float:
-        """Smallest coal distance (m) over the checked link-obstacle pairs at ``q`` (inf when
-        there are none)."""
-        self.evaluations += 1
-        if self.n_pairs == 0:
-            return math.inf
-        k = pin.computeDistances(self.robot.model, self.data, self.geom, self.gdata,
-                                 np.asarray(q, dtype=float))
-        return float(self.gdata.distanceResults[k].min_distance)
-
-    def certify(self, qa: np.ndarray, qb: np.ndarray, margin: float = 0.0, *,
-                ca: float | None = None, cb: float | None = None,
-                max_depth: int = 24) -> float | None:
-        """A certified lower bound (> ``margin``) on the clearance along the straight move
-        ``qa -> qb``, or None when there is none (contact, or ``max_depth`` halvings).
-
-        Bisection on the motion bound: a piece whose end clearances ``c_a, c_b`` satisfy
-        ``(c_a + c_b - sum_j reach_j |dq_j|) / 2 > margin`` keeps more than that everywhere.
-        ``ca``/``cb``: the end clearances when already known.
-        """
-        ca = self.clearance(qa) if ca is None else ca
-        cb = self.clearance(qb) if cb is None else cb
-        if ca <= margin or cb <= margin:
-            return None
-        if math.isinf(ca) and math.isinf(cb):
-            return math.inf
-        lowest = math.inf
-        stack = [(qa, ca, qb, cb, 0)]
-        while stack:
-            qa, ca, qb, cb, depth = stack.pop()
-            lb = 0.5 * (ca + cb - float(self.reach @ np.abs(qb - qa)))
-            if lb > margin:
-                lowest = min(lowest, lb)
-                continue
-            if depth >= max_depth:
-                return None
-            qm = 0.5 * (qa + qb)
-            cm = self.clearance(qm)
-            if cm <= margin:
-                return None
-            stack.append((qm, cm, qb, cb, depth + 1))
-            stack.append((qa, ca, qm, cm, depth + 1))
-        return lowest
 
 
 # -- input checks ---------------------------------------------------------------------------------

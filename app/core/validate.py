@@ -115,33 +115,83 @@ class CollisionChecker:
     """Coal distances between the robot's collision geometry and a scene's obstacles.
 
     Built per request from a copy of the robot's ``GeometryModel`` (the shared one is never
-    mutated). ``obstacle_mask`` restricts it to the obstacles that can matter.
+    mutated). ``obstacle_mask`` restricts it to the obstacles that can matter. ``allowed``:
+    indices of scene primitives (the fruit being picked, its stem) that may touch the tool's
+    body (the collision geometry on the link carrying the tool frame: the gripper) and must
+    keep clear of every other link.
     """
 
-    def __init__(self, robot: RobotModel, scene: Scene, obstacle_mask: np.ndarray | None = None):
+    def __init__(self, robot: RobotModel, scene: Scene, obstacle_mask: np.ndarray | None = None,
+                 *, allowed=()):
         self.robot = robot
+        self.reach = robot.chain.reach
         self.geom = robot.geom.copy()
         n_robot = robot.geom.ngeoms
-        rows = scene.capsules if obstacle_mask is None else scene.capsules[obstacle_mask]
-        for i, row in enumerate(rows):
-            self.geom.addGeometryObject(_obstacle_object(i, row))
+        rows = np.arange(len(scene)) if obstacle_mask is None else np.flatnonzero(obstacle_mask)
+        for i in rows:
+            self.geom.addGeometryObject(_obstacle_object(int(i), scene.capsules[i]))
         # every link against every obstacle, set in one call (one Python call per pair costs
         # more than the distances themselves on small scenes)
         pairs = np.zeros((self.geom.ngeoms, self.geom.ngeoms), dtype=bool)
         pairs[:n_robot, n_robot:] = True
+        allowed = set(int(i) for i in allowed)
+        if allowed:
+            tool_joint = robot.model.frames[robot.tool_frame_id].parentJoint
+            tool_body = [g for g, obj in enumerate(robot.geom.geometryObjects)
+                         if obj.parentJoint == tool_joint]
+            for k, i in enumerate(rows):
+                if int(i) in allowed:
+                    pairs[tool_body, n_robot + k] = False
         self.geom.setCollisionPairs(pairs)
         self.n_obstacles = len(rows)
+        self.n_pairs = int(pairs.sum())
         self.data = robot.model.createData()
         self.gdata = self.geom.createData()
         self.evaluations = 0
 
     def clearance(self, q: np.ndarray) -> float:
-        """Smallest signed distance (m) between any link and any obstacle at ``q``."""
+        """Smallest signed distance (m) over the checked link-obstacle pairs at ``q`` (inf when
+        there are none)."""
         self.evaluations += 1
-        if self.n_obstacles == 0:
+        if self.n_pairs == 0:
             return np.inf
-        k = pin.computeDistances(self.robot.model, self.data, self.geom, self.gdata, q)
+        k = pin.computeDistances(self.robot.model, self.data, self.geom, self.gdata,
+                                 np.asarray(q, dtype=float))
         return float(self.gdata.distanceResults[k].min_distance)
+
+    def certify(self, qa: np.ndarray, qb: np.ndarray, margin: float = 0.0, *,
+                ca: float | None = None, cb: float | None = None,
+                max_depth: int = 24) -> float | None:
+        """A certified lower bound (> ``margin``) on the clearance along the straight move
+        ``qa -> qb``, or None when there is none (contact, or ``max_depth`` halvings).
+
+        Bisection on the motion bound (module docstring): a piece whose end clearances satisfy
+        ``(c_a + c_b - sum_j reach_j |dq_j|) / 2 > margin`` keeps more than that everywhere;
+        otherwise its midpoint is evaluated. ``ca``/``cb``: the end clearances when known.
+        """
+        ca = self.clearance(qa) if ca is None else ca
+        cb = self.clearance(qb) if cb is None else cb
+        if ca <= margin or cb <= margin:
+            return None
+        if np.isinf(ca) and np.isinf(cb):
+            return np.inf
+        lowest = np.inf
+        stack = [(qa, ca, qb, cb, 0)]
+        while stack:
+            qa, ca, qb, cb, depth = stack.pop()
+            lb = 0.5 * (ca + cb - float(self.reach @ np.abs(qb - qa)))
+            if lb > margin:
+                lowest = min(lowest, lb)
+                continue
+            if depth >= max_depth:
+                return None
+            qm = 0.5 * (qa + qb)
+            cm = self.clearance(qm)
+            if cm <= margin:
+                return None
+            stack.append((qm, cm, qb, cb, depth + 1))
+            stack.append((qa, ca, qm, cm, depth + 1))
+        return lowest
 
 
 @njit(cache=True)
@@ -299,35 +349,11 @@ def validate_path(
         lower = 0.5 * (clear[:-1] + clear[1:] - travel)
     lower[~np.isfinite(lower)] = np.inf
     for k in np.flatnonzero(lower <= min_clearance):
-        lb = _bisect(checker, reach, path[k], clear[k], path[k + 1], clear[k + 1], min_clearance, max_depth)
+        lb = checker.certify(path[k], path[k + 1], min_clearance, ca=clear[k], cb=clear[k + 1],
+                             max_depth=max_depth)
         if lb is None:
             return report(f"segment {k}-{k + 1} could not be certified collision-free (coal)")
         lower[k] = lb
     kept = np.empty(len(path), dtype=np.int64)
     count = _thin(path, lower, float(np.linalg.norm(reach)), tolerance, min_clearance, kept)
     return report(None, path[kept[:count]])
-
-
-def _bisect(checker, reach, qa, ca, qb, cb, min_clearance, max_depth) -> float | None:
-    """Certified lower bound on the clearance along qa -> qb, or None if it cannot be had.
-
-    Halves the segment until each piece's end clearances exceed its motion bound; the bound
-    of a piece is ``(c_a + c_b - travel) / 2``. Evaluates the midpoints with coal.
-    """
-    stack = [(qa, ca, qb, cb, 0)]
-    lowest = np.inf
-    while stack:
-        qa, ca, qb, cb, depth = stack.pop()
-        lb = 0.5 * (ca + cb - float(reach @ np.abs(qb - qa)))
-        if lb > min_clearance:
-            lowest = min(lowest, lb)
-            continue
-        if depth >= max_depth:
-            return None
-        qm = 0.5 * (qa + qb)
-        cm = checker.clearance(qm)
-        if cm <= min_clearance:
-            return None
-        stack.append((qa, ca, qm, cm, depth + 1))
-        stack.append((qm, cm, qb, cb, depth + 1))
-    return lowest
