@@ -20,6 +20,9 @@ class FruitJob:
     position: list[float]
     approach: list[float] | None
     radius: float
+    approach_distance: float = 0.08
+    stem: list[float] | None = None
+    """Row ``[ax, ay, az, bx, by, bz, r]`` of the fruit's own stem, or None."""
 
 
 @dataclass(frozen=True)
@@ -44,6 +47,8 @@ class PlanJob:
     """Overrides of the method's field settings (``IAPFFieldSettings`` or ``APFFieldSettings``)."""
     top: dict = field(default_factory=dict)
     """Overrides of ``PlannerSettings``' own fields (``fallback``)."""
+    motion: dict = field(default_factory=dict)
+    """``MotionSpec`` as a dict: scales, smoothing, derivatives, sampling step."""
 
 
 def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob:
@@ -73,10 +78,13 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
     top: dict = {} if opts.fallback is None else {"fallback": opts.fallback}
     fruit = None
     if request.fruit is not None:
+        stem = request.fruit.stem
         fruit = FruitJob(
             position=list(request.fruit.position),
             approach=list(request.fruit.approach) if request.fruit.approach is not None else None,
             radius=request.fruit.radius,
+            approach_distance=request.fruit.approach_distance,
+            stem=None if stem is None else [*stem.start, *stem.end, stem.radius],
         )
     return PlanJob(
         robot=settings.robot,
@@ -92,6 +100,7 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
         loop=loop,
         field_overrides=field_overrides,
         top=top,
+        motion=request.motion.model_dump(),
     )
 
 

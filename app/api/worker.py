@@ -16,6 +16,7 @@ import numpy as np
 
 from app.api.jobs import PlanJob
 from app.core.ik import picking_configuration
+from app.core.motion import FruitTarget, MotionOptions, plan_motion
 from app.core.planner import plan
 from app.core.robot import load_robot
 from app.core.scenarios import paper_table6
@@ -70,50 +71,120 @@ def plan_job(job: PlanJob) -> dict:
     """
     t0 = time.perf_counter()
     robot = load_robot(job.robot)
-    scene = Scene.from_primitives(job.spheres, job.segments)
+    segments = list(job.segments)
+    fruit = None
+    if job.fruit is not None and job.fruit.stem is not None:
+        segments.append(job.fruit.stem)  # a branch like any other, but it may touch the gripper
+    scene = Scene.from_primitives(job.spheres, segments)
     start = robot.check_configuration(job.start, "start", clamp_tol=job.clamp_tol)
-    planner_settings(job, job.time_budget_s)  # refuse bad settings before any IK work
-    picking = None
+    settings = planner_settings(job, job.time_budget_s)  # bad settings refused before any IK
+    spec = job.motion
+    options = MotionOptions(
+        velocity_scale=spec.get("velocity_scale", 1.0),
+        acceleration_scale=spec.get("acceleration_scale", 1.0),
+        smooth=spec.get("smooth", True),
+        timing=spec.get("timing", True),
+        approach_distance=job.fruit.approach_distance if job.fruit is not None else 0.0,
+    )
     if job.fruit is not None:
-        t_ik = time.perf_counter()
-        solution = picking_configuration(
-            robot,
-            scene,
-            job.fruit.position,
-            job.fruit.approach,
-            start=start,
-            fruit_radius=job.fruit.radius,
-            seed=job.seed or 0,
-        )
-        goal = solution.goal
-        picking = {
-            "chosen": int(solution.chosen),
-            "solutions": int(len(solution.configurations)),
-            "collision_free": int(np.count_nonzero(solution.collision_free)),
-            "configurations": solution.configurations.tolist(),
-            "fruit_radius": float(job.fruit.radius),
-            "ik_time_ms": (time.perf_counter() - t_ik) * 1e3,
-        }
-    else:
-        goal = job.goal
-    remaining = max(job.time_budget_s - (time.perf_counter() - t0), 1e-3)
-    result = plan(robot, scene, start, goal, planner_settings(job, remaining),
-                  clamp_tol=job.clamp_tol)
-    metrics = _json_safe(dataclasses.asdict(result.metrics))
+        stem = (len(scene) - 1,) if job.fruit.stem is not None else ()
+        fruit = FruitTarget(np.asarray(job.fruit.position, dtype=float),
+                            None if job.fruit.approach is None else np.asarray(job.fruit.approach),
+                            job.fruit.radius, stem)
+    motion = plan_motion(robot, scene, start, goal=job.goal, fruit=fruit, settings=settings,
+                         options=options, clamp_tol=job.clamp_tol, seed=job.seed or 0)
+    result = motion.result
+    metrics = dataclasses.asdict(result.metrics)
+    traj = motion.trajectory
+    waypoints = result.waypoints if traj is None else np.asarray(traj.waypoints)
+    metrics["path_length_rad"] = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum()) \
+        if len(waypoints) > 1 else 0.0
+    metrics["motion_duration_s"] = None if traj is None else float(traj.duration)
+    metrics["smoothing_time_ms"] = motion.smoothing_time_ms
+    metrics["timing_time_ms"] = motion.timing_time_ms
     metrics["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
-    return {
+    return _json_safe({
         "status": result.status.value,
         "reason": result.reason.value if result.reason is not None else None,
         "method": result.method,
         "planner": result.planner,
-        "stages": _json_safe(result.stages),
+        "stages": result.stages,
         "seed": int(result.seed),
         "start": result.start.tolist(),
         "goal": result.goal.tolist(),
-        "waypoints": result.waypoints.tolist(),
+        "waypoints": waypoints.tolist(),
+        "times": None if traj is None else np.asarray(traj.times).tolist(),
+        "trajectory": None if traj is None else trajectory_info(traj, spec),
+        "approach": None if motion.approach is None else approach_info(motion.approach),
         "metrics": metrics,
-        "picking": picking,
+        "picking": picking_info(motion, job.fruit.radius if job.fruit is not None else None),
+    })
+
+
+def trajectory_info(traj, spec: dict) -> dict:
+    """``TrajectoryInfo`` of a timed motion; derivatives and samples when asked for."""
+    out = {
+        "duration_s": float(traj.duration),
+        "method": traj.method,
+        "time_scale": float(traj.time_scale),
+        "peak_velocity_ratio": float(traj.peak_velocity_ratio),
+        "peak_acceleration_ratio": float(traj.peak_acceleration_ratio),
+        "velocity_limit": np.asarray(traj.velocity_limit).tolist(),
+        "acceleration_limit": np.asarray(traj.acceleration_limit).tolist(),
     }
+    if spec.get("include_derivatives"):
+        _, qd, qdd = traj.sample(np.asarray(traj.times))
+        out["velocities"], out["accelerations"] = qd.tolist(), qdd.tolist()
+    if spec.get("sample_dt"):
+        t, q, qd, qdd = traj.sample_dense(spec["sample_dt"])
+        out["samples"] = {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist(), "qdd": qdd.tolist()}
+    return out
+
+
+def _timed(traj) -> dict:
+    return {"waypoints": np.asarray(traj.waypoints).tolist(),
+            "times": np.asarray(traj.times).tolist(), "duration_s": float(traj.duration)}
+
+
+def approach_info(ap) -> dict:
+    """``ApproachInfo`` of an approach plan."""
+    return {
+        "direction": np.asarray(ap.direction).tolist(),
+        "requested_direction": np.asarray(ap.requested_direction).tolist(),
+        "distance_m": float(ap.distance),
+        "q_pregrasp": np.asarray(ap.q_pregrasp).tolist(),
+        "q_grasp": np.asarray(ap.q_grasp).tolist(),
+        "approach": _timed(ap.approach),
+        "retreat": _timed(ap.retreat),
+        "line_deviation_m": float(ap.line_deviation),
+        "min_clearance_m": float(ap.min_clearance),
+        "candidates_tried": int(ap.candidates_tried),
+    }
+
+
+def picking_info(motion, fruit_radius: float | None) -> dict | None:
+    """``PickingInfo``: which IK solution was planned to and how many there were."""
+    if motion.picking is not None:
+        sol = motion.picking
+        return {
+            "chosen": int(sol.chosen),
+            "solutions": int(len(sol.configurations)),
+            "collision_free": int(np.count_nonzero(sol.collision_free)),
+            "configurations": sol.configurations.tolist(),
+            "fruit_radius": float(fruit_radius),
+            "ik_time_ms": motion.ik_time_ms,
+        }
+    if motion.approach is not None:
+        ap = motion.approach
+        return {
+            "chosen": int(ap.branch),
+            "solutions": int(len(ap.configurations)),
+            "collision_free": int(ap.collision_free),
+            "configurations": np.asarray(ap.configurations).tolist(),
+            "fruit_radius": float(fruit_radius),
+            "ik_time_ms": motion.ik_time_ms,
+        }
+    return None
 
 
 def _json_safe(value):

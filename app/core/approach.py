@@ -280,6 +280,10 @@ class ApproachPlan:
     candidates_tried: int
     rejected: tuple[str, ...]
     """Why each candidate before the chosen one was rejected."""
+    configurations: np.ndarray = None
+    """(m, n) every IK solution at the chosen direction (``branch`` indexes it), radians."""
+    collision_free: int = 0
+    """How many of ``configurations`` are free at the grasp (allowed contacts excepted)."""
 
 
 def _directions(requested: np.ndarray, tilts_deg, azimuths: int) -> list[np.ndarray]:
@@ -417,6 +421,8 @@ def plan_approach(
                 min_clearance=float(min(min(clear), forward.min_clearance,
                                         backward.min_clearance)),
                 branch=branch, candidates_tried=tried, rejected=tuple(rejected),
+                configurations=_frozen(configs),
+                collision_free=sum(touching.clearance(q) > clear_min for q in configs),
             )
     p = centre
     where = f"fruit at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m"

@@ -65,7 +65,7 @@ from app.core.loop import certify_segment
 from app.core.planner import relevant_obstacles
 from app.core.robot import RobotModel
 from app.core.scene import Scene
-from app.core.validate import CollisionChecker
+from app.core.validate import CollisionChecker, _swept_filter
 
 STOP_AND_GO = "stop_and_go"
 """``Trajectory.method`` when the motion stops at every waypoint (straight segments)."""
@@ -573,6 +573,21 @@ def _stop_and_go(path: np.ndarray, vlim: np.ndarray, alim: np.ndarray):
     return s, coef, grid, np.array(piece), np.array(knot_at), x, u, t
 
 
+def _far_from(robot: RobotModel, scene: Scene, path: np.ndarray, deviation: float,
+              margin: float) -> np.ndarray:
+    """Indices of obstacles no motion within ``deviation`` rad of ``path`` can come within
+    ``margin`` m of (``validate._swept_filter``, grown by how far such a deviation moves the
+    arm): coal need not look at them, and on a canopy most are that far."""
+    if len(scene) == 0:
+        return np.zeros(0, dtype=np.int64)
+    keep = np.zeros(len(scene), dtype=bool)
+    grow = margin + float(np.linalg.norm(robot.chain.reach)) * deviation
+    dense, _ = _densify(np.asarray(path, dtype=float), 0.05)  # short hops: tight boxes
+    _swept_filter(chain_arrays(robot.chain), robot.chain.cap_radius, robot.chain.reach,
+                  np.ascontiguousarray(dense), scene.capsules, grow, keep)
+    return np.flatnonzero(~keep)
+
+
 def time_parameterize(
     robot: RobotModel,
     waypoints,
@@ -583,7 +598,7 @@ def time_parameterize(
     checker: MotionChecker | None = None,
     max_deviation: float = 0.05,
     knot_spacing: float = 0.25,
-    grid_step: float = 0.01,
+    grid_step: float = 0.02,
     min_clearance: float = 0.0,
     gap: float = 0.001,
     max_refinements: int = 8,
@@ -624,7 +639,9 @@ def time_parameterize(
                             field="method")
     given = _path_array(robot, waypoints)
     if checker is None and scene is not None:
-        checker = MotionChecker(robot, scene, influence=clear_min + gap_m + 0.05)
+        checker = MotionChecker(robot, scene, ignored=_far_from(robot, scene, given, max_dev,
+                                                                clear_min + gap_m + 0.05),
+                                influence=clear_min + gap_m + 0.05)
 
     # distinct consecutive waypoints; each input waypoint maps onto one of them
     moved = np.concatenate([[True], np.linalg.norm(np.diff(given, axis=0), axis=1) > _DUPLICATE])

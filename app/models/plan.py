@@ -93,6 +93,21 @@ class Fruit(_Request):
         description="Fruit radius, metres, (0, 0.25].",
     )
 
+    approach_distance: float = Field(
+        default=0.08,
+        ge=0.0,
+        le=0.5,
+        allow_inf_nan=False,
+        description="The arm is planned to a pre-grasp pose this far back along the approach, "
+        "metres, then moves in a straight line into the fruit (and retreats along it). "
+        "0: plan to the grasp configuration directly.",
+    )
+    stem: Segment | None = Field(
+        default=None,
+        description="The fruit's own stem: an obstacle like any branch, except that it may "
+        "touch the gripper on the straight approach and retreat.",
+    )
+
     @model_validator(mode="after")
     def _approach_nonzero(self) -> "Fruit":
         if self.approach is not None and math.hypot(*self.approach) < 1e-9:
@@ -168,6 +183,37 @@ class PlannerOptions(_Request):
     )
 
 
+class MotionSpec(_Request):
+    """How the validated path is timed for the controller."""
+
+    velocity_scale: float = Field(
+        default=1.0, gt=0.0, le=1.0, allow_inf_nan=False,
+        description="Fraction (0, 1] of the URDF's joint velocity limits the motion may use.",
+    )
+    acceleration_scale: float = Field(
+        default=1.0, gt=0.0, le=1.0, allow_inf_nan=False,
+        description="Fraction (0, 1] of the robot's joint acceleration limits the motion may use.",
+    )
+    timing: bool = Field(
+        default=True,
+        description="Time the motion (times, trajectory). false: the validated waypoints only, "
+        "~5-10 ms sooner, for a controller that times them itself.",
+    )
+    smooth: bool = Field(
+        default=True,
+        description="Shorten the field's path by certified shortcuts before timing it.",
+    )
+    include_derivatives: bool = Field(
+        default=False,
+        description="Also return joint velocities and accelerations at every waypoint.",
+    )
+    sample_dt: float | None = Field(
+        default=None, ge=0.001, le=1.0, allow_inf_nan=False,
+        description="Also return the motion sampled every sample_dt seconds (t, q, qd, qdd): "
+        "between waypoints the motion is a spline, not a straight line.",
+    )
+
+
 class PlanRequest(_Request):
     """Plan a collision-free joint path from ``start`` to a fruit (or an explicit goal)."""
 
@@ -184,6 +230,7 @@ class PlanRequest(_Request):
     )
     scene: SceneSpec = Field(default_factory=SceneSpec, description="Obstacles.")
     planner: PlannerOptions = Field(default_factory=PlannerOptions, description="Overrides.")
+    motion: MotionSpec = Field(default_factory=MotionSpec, description="Timing of the motion.")
 
     @model_validator(mode="after")
     def _one_target(self) -> "PlanRequest":
@@ -225,6 +272,13 @@ class PlanMetrics(_Response):
     worker_time_ms: float = Field(
         description="Time in the worker for the whole request: scene, IK, plan, conversion, ms."
     )
+    motion_duration_s: float | None = Field(
+        default=None,
+        description="Seconds the arm takes for the returned waypoints (the transfer), at rest at "
+        "both ends; the approach's duration is in approach.duration_s. Null unless reached.",
+    )
+    smoothing_time_ms: float = Field(default=0.0, description="Time of the path smoothing, ms.")
+    timing_time_ms: float = Field(default=0.0, description="Time of the parameterisation, ms.")
 
 
 class PickingInfo(_Response):
@@ -238,6 +292,56 @@ class PickingInfo(_Response):
     )
     fruit_radius: float = Field(description="Fruit radius used, metres.")
     ik_time_ms: float = Field(description="Time of the inverse kinematics, ms.")
+
+
+class Samples(_Response):
+    """The motion sampled at a fixed step."""
+
+    t: list[float] = Field(description="Seconds from the start of the motion.")
+    q: list[list[float]] = Field(description="Joint positions, radians.")
+    qd: list[list[float]] = Field(description="Joint velocities, rad/s.")
+    qdd: list[list[float]] = Field(description="Joint accelerations, rad/s^2.")
+
+
+class TrajectoryInfo(_Response):
+    """How the waypoints were timed: within the limits, at rest at both ends."""
+
+    duration_s: float = Field(description="Duration of the motion, seconds.")
+    method: str = Field(description="toppra_spline (TOPP-RA on a certified spline) or "
+                        "stop_and_go (straight segments, at rest at every waypoint).")
+    time_scale: float = Field(description="Slow-down applied after TOPP-RA to keep every "
+                              "limit between grid points (1: none).")
+    peak_velocity_ratio: float = Field(description="Largest |velocity| / limit over the motion.")
+    peak_acceleration_ratio: float = Field(description="Largest |acceleration| / limit.")
+    velocity_limit: list[float] = Field(description="Limits used (scaled), rad/s.")
+    acceleration_limit: list[float] = Field(description="Limits used (scaled), rad/s^2.")
+    velocities: list[list[float]] | None = Field(default=None, description="At each waypoint, rad/s.")
+    accelerations: list[list[float]] | None = Field(default=None, description="At each waypoint, rad/s^2.")
+    samples: Samples | None = Field(default=None, description="With motion.sample_dt.")
+
+
+class TimedPath(_Response):
+    """A straight move of the tool: joint waypoints and their times."""
+
+    waypoints: list[list[float]] = Field(description="Joint waypoints, radians.")
+    times: list[float] = Field(description="Seconds from the start of this move, one per waypoint.")
+    duration_s: float = Field(description="Duration, seconds (from rest to rest).")
+
+
+class ApproachInfo(_Response):
+    """The straight approach into the fruit that follows the waypoints, and the retreat."""
+
+    direction: list[float] = Field(description="Unit approach direction used (tool z at the grasp).")
+    requested_direction: list[float] = Field(description="The direction asked for (or the default).")
+    distance_m: float = Field(description="Pre-grasp tool position to fruit centre, metres.")
+    q_pregrasp: list[float] = Field(description="Where the waypoints end, radians.")
+    q_grasp: list[float] = Field(description="The picking configuration at the fruit, radians.")
+    approach: TimedPath = Field(description="Pre-grasp to grasp, the tool on a straight line.")
+    retreat: TimedPath = Field(description="Grasp back to pre-grasp along the same line.")
+    line_deviation_m: float = Field(description="Bound on the tool's distance from the line.")
+    min_clearance_m: float | None = Field(description="Least clearance on the straight parts, "
+                                          "allowed contacts (fruit, stem) excepted, metres.")
+    candidates_tried: int = Field(description="IK branches and directions tried.")
 
 
 Reason = Literal[
@@ -272,10 +376,22 @@ class PlanResponse(_Response):
     )
     seed: int = Field(description="Seed used (echo of planner.seed or the default).")
     start: list[float] = Field(description="Start planned from (after clamping), radians.")
-    goal: list[float] = Field(description="The picking configuration planned to, radians.")
+    goal: list[float] = Field(description="The configuration the waypoints end at, radians: the "
+                              "goal, or for a fruit the picking (or, with an approach, the "
+                              "pre-grasp) configuration.")
     waypoints: list[list[float]] = Field(
-        description="Joint waypoints from start to goal, radians; empty unless reached. Every "
-        "segment between consecutive waypoints is validated collision-free."
+        description="Joint waypoints from start to goal, radians; empty unless reached. The "
+        "timed motion passes through each (a spline between them, certified collision-free "
+        "with coal, within 0.05 rad of the validated straight path)."
+    )
+    times: list[float] | None = Field(
+        default=None,
+        description="Seconds from the start of the motion, one per waypoint; null unless reached.",
+    )
+    trajectory: TrajectoryInfo | None = Field(default=None, description="Timing details.")
+    approach: ApproachInfo | None = Field(
+        default=None, description="For a fruit with approach_distance > 0: the straight approach "
+        "from the waypoints' end into the fruit, and the retreat."
     )
     metrics: PlanMetrics
     picking: PickingInfo | None = Field(

@@ -45,11 +45,35 @@ def test_fruit_on_the_small_tree(client, tree):
     assert_path(body, start=tree["start"])
     picking = body["picking"]
     assert picking["solutions"] == len(picking["configurations"]) == 8
-    assert 0 < picking["collision_free"] < picking["solutions"]
-    np.testing.assert_allclose(body["goal"], picking["configurations"][picking["chosen"]])
+    assert 0 < picking["collision_free"] <= picking["solutions"]
     assert picking["fruit_radius"] == tree["fruit"]["radius"]
+    # the waypoints end at the pre-grasp pose; the straight approach goes on into the fruit
+    approach = body["approach"]
+    np.testing.assert_allclose(body["goal"], approach["q_pregrasp"])
+    np.testing.assert_allclose(approach["q_grasp"], picking["configurations"][picking["chosen"]])
+    np.testing.assert_allclose(approach["approach"]["waypoints"][0], body["goal"])
     robot = load_robot()
-    tool = robot.tool_pose(np.array(body["goal"])).translation
+    fruit = np.array(tree["fruit"]["position"])
+    at_fruit = robot.tool_pose(np.array(approach["q_grasp"])).translation
+    np.testing.assert_allclose(at_fruit, fruit, atol=1e-6)
+    back = robot.tool_pose(np.array(body["goal"])).translation
+    np.testing.assert_allclose(back, fruit - 0.08 * np.array(approach["direction"]), atol=1e-6)
+    assert approach["line_deviation_m"] <= 0.002
+    assert approach["retreat"]["waypoints"][-1] == approach["approach"]["waypoints"][0]
+    # and the motion is timed, at rest, one time per waypoint
+    assert len(body["times"]) == len(body["waypoints"]) and body["times"][0] == 0.0
+    assert body["metrics"]["motion_duration_s"] == pytest.approx(body["times"][-1])
+    assert body["trajectory"]["peak_acceleration_ratio"] <= 1.0 + 1e-9
+
+
+def test_fruit_without_an_approach_line_plans_to_the_grasp(client, tree):
+    tree["fruit"]["approach_distance"] = 0.0
+    body = client.post("/plan", json=tree).json()
+    assert_path(body, start=tree["start"])
+    assert body["approach"] is None
+    picking = body["picking"]
+    np.testing.assert_allclose(body["goal"], picking["configurations"][picking["chosen"]])
+    tool = load_robot().tool_pose(np.array(body["goal"])).translation
     np.testing.assert_allclose(tool, tree["fruit"]["position"], atol=1e-6)
 
 

@@ -1,0 +1,158 @@
+"""From a plan to a motion the controller executes: smoothed, timed, and into the fruit.
+
+``plan_motion`` is what one ``/plan`` request runs in a worker: for an explicit goal, the
+planner's validated path; for a fruit, the path to the pre-grasp pose followed by the straight
+approach into the fruit (``app.core.approach``). Every reached path is then shortened by
+certified shortcuts and time-parameterised under the URDF's velocity and the TOML's
+acceleration limits (``app.core.timing``), so the waypoints a caller gets come with a time each.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from app.core.approach import DEFAULT_APPROACH_DISTANCE, ApproachPlan, plan_approach
+from app.core.errors import SettingsError
+from app.core.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration
+from app.core.planner import plan
+from app.core.result import PlanResult
+from app.core.robot import RobotModel
+from app.core.scene import Scene
+from app.core.settings import PlannerSettings
+from app.core.timing import Trajectory, smooth_path, time_parameterize
+
+
+@dataclass(frozen=True)
+class MotionOptions:
+    """How a reached path becomes a motion. Scales are fractions of the robot's limits."""
+
+    velocity_scale: float = 1.0
+    """Fraction (0, 1] of the URDF's joint velocity limits the motion may use."""
+    acceleration_scale: float = 1.0
+    """Fraction (0, 1] of ``robots/<name>.toml``'s acceleration limits the motion may use."""
+    timing: bool = True
+    """Time-parameterise reached paths (``trajectory``); False saves its ~5-10 ms for a
+    caller that times the waypoints itself."""
+    smooth: bool = True
+    """Shorten the field's path by certified shortcuts before timing it (its small zig-zags
+    would otherwise make the motion slow: 35 s instead of 2 s on one canopy)."""
+    approach_distance: float = DEFAULT_APPROACH_DISTANCE
+    """For a fruit: plan to a pre-grasp pose this far back along the approach (metres), then
+    move straight into the fruit. 0: plan to the grasp configuration directly."""
+
+    def __post_init__(self) -> None:
+        for name in ("velocity_scale", "acceleration_scale"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 < v <= 1.0):
+                raise SettingsError(f"must be in (0, 1], got {v!r}", field=f"motion.{name}")
+        d = self.approach_distance
+        if not (math.isfinite(d) and 0.0 <= d <= 0.5):
+            raise SettingsError(f"must be in [0, 0.5] m, got {d!r}", field="fruit.approach_distance")
+
+
+@dataclass(frozen=True)
+class FruitTarget:
+    """A fruit to plan to: centre (m), approach direction (or None: the default), radius (m),
+    and the scene indices of the primitives allowed to touch the gripper on the straight
+    approach (its stem)."""
+
+    position: np.ndarray
+    approach: np.ndarray | None = None
+    radius: float = DEFAULT_FRUIT_RADIUS
+    allowed_contacts: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A planned motion: the planner's result and, when reached, its timed trajectory.
+
+    ``trajectory.waypoints`` (a subset of ``result.waypoints`` after smoothing) is what the
+    arm passes through, with ``trajectory.times``; ``approach`` (fruit requests with an
+    approach distance) is the straight move into the fruit that follows, and its retreat.
+    """
+
+    result: PlanResult
+    trajectory: Trajectory | None
+    approach: ApproachPlan | None = None
+    picking: PickingSolution | None = None
+    ik_time_ms: float = 0.0
+    smoothing_time_ms: float = 0.0
+    timing_time_ms: float = 0.0
+
+    @property
+    def reached(self) -> bool:
+        return self.result.reached
+
+    @property
+    def duration_s(self) -> float:
+        """Seconds of the transfer, plus the approach when there is one (0 if not reached)."""
+        if self.trajectory is None:
+            return 0.0
+        extra = self.approach.approach.duration if self.approach is not None else 0.0
+        return float(self.trajectory.duration + extra)
+
+
+def time_path(robot: RobotModel, scene: Scene, waypoints: np.ndarray,
+              options: MotionOptions) -> tuple[Trajectory, float, float]:
+    """``(trajectory, smoothing_ms, timing_ms)`` of a validated path, at rest at both ends."""
+    t0 = time.perf_counter()
+    path = smooth_path(robot, scene, waypoints) if options.smooth else waypoints
+    t1 = time.perf_counter()
+    traj = time_parameterize(robot, path, scene=scene, velocity_scale=options.velocity_scale,
+                             acceleration_scale=options.acceleration_scale)
+    t2 = time.perf_counter()
+    return traj, (t1 - t0) * 1e3, (t2 - t1) * 1e3
+
+
+def plan_motion(
+    robot: RobotModel,
+    scene: Scene,
+    start,
+    *,
+    goal=None,
+    fruit: FruitTarget | None = None,
+    settings: PlannerSettings | None = None,
+    options: MotionOptions | None = None,
+    clamp_tol: float = 1e-6,
+    seed: int = 0,
+) -> Motion:
+    """Plan from ``start`` to ``goal`` (radians) or to ``fruit``, and time the result.
+
+    For a fruit with ``options.approach_distance > 0`` the planner goes to the pre-grasp
+    configuration of ``plan_approach`` (which tries every IK branch and tilted approach
+    directions before the fruit is reported unreachable); with 0 it goes to the nearest
+    collision-free IK solution (``picking_configuration``). Raises the core's input errors.
+    """
+    options = options or MotionOptions()
+    settings = settings or PlannerSettings()
+    q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
+    approach = picking = None
+    ik_ms = 0.0
+    if fruit is not None:
+        t_ik = time.perf_counter()
+        if options.approach_distance > 0.0:
+            approach = plan_approach(
+                robot, scene, fruit.position, fruit.approach, q_start,
+                allowed=fruit.allowed_contacts, distance=options.approach_distance,
+                fruit_radius=fruit.radius, velocity_scale=options.velocity_scale,
+                acceleration_scale=options.acceleration_scale,
+            )
+            goal = approach.q_pregrasp
+        else:
+            picking = picking_configuration(robot, scene, fruit.position, fruit.approach,
+                                            start=q_start, fruit_radius=fruit.radius, seed=seed)
+            goal = picking.goal
+        ik_ms = (time.perf_counter() - t_ik) * 1e3
+        left = settings.time_budget_s - ik_ms / 1e3
+        if left <= 0.0:
+            left = 1e-3  # the planner then answers time_budget at once
+        settings = replace(settings, time_budget_s=left)
+    result = plan(robot, scene, q_start, goal, settings, clamp_tol=clamp_tol)
+    if not result.reached or not options.timing:
+        return Motion(result, None, approach, picking, ik_ms)
+    traj, smooth_ms, timing_ms = time_path(robot, scene, result.waypoints, options)
+    return Motion(result, traj, approach, picking, ik_ms, smooth_ms, timing_ms)
