@@ -44,6 +44,7 @@ from app.core.errors import (
 from app.core.ik import DEFAULT_FRUIT_RADIUS, fruit_target, solve_pose
 from app.core.robot import RobotModel
 from app.core.scene import Scene
+from app.core.kinematics import tool_positions
 from app.core.timing import MotionChecker, Trajectory, time_parameterize
 
 DEFAULT_APPROACH_DISTANCE = 0.08
@@ -100,11 +101,8 @@ class _Line:
 
 
 def _tool_positions(robot: RobotModel, data: pin.Data, qs: np.ndarray) -> np.ndarray:
-    out = np.empty((len(qs), 3))
-    for i, q in enumerate(qs):
-        pin.framesForwardKinematics(robot.model, data, q)
-        out[i] = data.oMf[robot.tool_frame_id].translation
-    return out
+    # the compiled FK of the chain (tested against Pinocchio), one call for all samples
+    return tool_positions(robot.chain, qs)
 
 
 def _chord_deviation(robot, data, line: _Line, qa, qb, resolution: float) -> float:

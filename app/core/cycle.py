@@ -73,12 +73,15 @@ from app.core.errors import (
     ShapeError,
     StartInCollisionError,
 )
+from app.core.approach import ApproachPlan, plan_approach
 from app.core.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration
+from app.core.motion import MotionOptions, time_path
 from app.core.planner import min_clearance, plan
 from app.core.result import PlanMetrics, PlanResult, Reason, Status
 from app.core.robot import RobotModel
 from app.core.scene import MAX_COORDINATE, Scene
 from app.core.settings import PlannerSettings, iapf_defaults
+from app.core.timing import Trajectory
 
 ORDERS = ("given", "shortest")
 """The picking orders ``plan_cycle`` accepts (see the module docstring)."""
@@ -137,6 +140,14 @@ class CycleMotion:
     scene: Scene
     """The obstacles of this motion: the tree and the fruits still on it (the fruit rule)."""
     result: PlanResult
+    trajectory: Trajectory | None = None
+    """The motion timed (``motion.time_path``): through a smoothed subset of ``waypoints``,
+    at rest at both ends; None when not reached or timing is off."""
+
+    @property
+    def duration_s(self) -> float:
+        """Seconds the arm takes for this motion (0 when not timed)."""
+        return 0.0 if self.trajectory is None else float(self.trajectory.duration)
 
     @property
     def start(self) -> np.ndarray:
@@ -193,7 +204,18 @@ class FruitCycle:
     motions: tuple[CycleMotion, ...]
     """The motions planned, in order: all three when picked, up to the failed one otherwise."""
     ik_time_ms: float
-    """Wall time of the picking configuration's IK, milliseconds."""
+    """Wall time of the picking configuration's IK (and approach line), milliseconds."""
+    approach: ApproachPlan | None = None
+    """The straight approach from the picking motion's end (the pre-grasp pose) into the fruit
+    and the retreat back to it, after which the releasing motion starts; None without an
+    approach distance (the picking motion then ends at the grasp itself)."""
+
+    @property
+    def motion_time_s(self) -> float:
+        """Seconds of executed motion: the three timed motions plus approach and retreat."""
+        extra = 0.0 if self.approach is None else (self.approach.approach.duration
+                                                    + self.approach.retreat.duration)
+        return float(sum(m.duration_s for m in self.motions) + extra)
 
     @property
     def picked(self) -> bool:
@@ -255,6 +277,12 @@ class CycleResult:
     @property
     def ik_time_ms(self) -> float:
         return float(sum(f.ik_time_ms for f in self.fruits))
+
+    @property
+    def motion_time_s(self) -> float:
+        """Seconds the arm moves for the picked fruits: what the paper argues dominates the
+        planning time."""
+        return float(sum(f.motion_time_s for f in self.fruits if f.picked))
 
     def fruit(self, index: int) -> FruitCycle:
         """The outcome of the call's ``fruits[index]``."""
@@ -501,8 +529,14 @@ def plan_cycle(
     order: str = "given",
     fruit_obstacles: bool = True,
     clamp_tol: float = 1e-6,
+    options: MotionOptions | None = None,
 ) -> CycleResult:
     """Plan the picking cycle of every fruit: picking, releasing, initialization motions.
+
+    ``options`` (default ``MotionOptions()``): with an approach distance, the picking motion
+    ends at the pre-grasp pose, the gripper moves straight into the fruit and back
+    (``FruitCycle.approach``), and the releasing motion starts there; every reached motion is
+    timed under the robot's limits (``CycleMotion.trajectory``).
 
     ``scene``: the tree (metres, base frame), without the fruits. ``start``: the arm's current
     configuration (radians; values outside a limit by at most ``clamp_tol`` rad are clamped).
@@ -520,6 +554,7 @@ def plan_cycle(
     """
     t0 = time.perf_counter()
     settings = settings or iapf_defaults()
+    options = options or MotionOptions()
     if order not in ORDERS:
         raise SettingsError(f"must be one of {ORDERS}, got {order!r}", field="order")
     q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
@@ -557,9 +592,20 @@ def plan_cycle(
         f = fruit_list[i]
         sc = scenes.scene([k for k in on_tree if k != i], gone + [i])
         t_ik = time.perf_counter()
+        picking = approach = None
         try:
-            picking = picking_configuration(robot, sc, f.position, f.approach, start=current,
-                                            fruit_radius=f.radius, seed=settings.loop.seed)
+            if options.approach_distance > 0.0:
+                approach = plan_approach(
+                    robot, sc, f.position, f.approach, current,
+                    distance=options.approach_distance, fruit_radius=f.radius,
+                    velocity_scale=options.velocity_scale,
+                    acceleration_scale=options.acceleration_scale,
+                )
+                pick_goal = approach.q_pregrasp
+            else:
+                picking = picking_configuration(robot, sc, f.position, f.approach, start=current,
+                                                fruit_radius=f.radius, seed=settings.loop.seed)
+                pick_goal = picking.goal
         except (FruitUnreachableError, GoalInCollisionError) as exc:
             ik_ms = (time.perf_counter() - t_ik) * 1e3
             outcomes.append(_skipped(i, f, current, sc, None, (), ik_ms, exc.reason, exc.message,
@@ -569,25 +615,30 @@ def plan_cycle(
         motions: list[CycleMotion] = []
         failure = None
         q_from = current
-        for kind, goal in ((MotionKind.PICKING, picking.goal), (MotionKind.RELEASING, pre.release),
+        for kind, goal in ((MotionKind.PICKING, pick_goal), (MotionKind.RELEASING, pre.release),
                            (MotionKind.INITIALIZATION, pre.initial)):
             try:
                 res = plan(robot, sc, q_from, goal, settings, clamp_tol=clamp_tol)
             except (StartInCollisionError, GoalInCollisionError) as exc:
                 failure = (exc.reason, f"{kind.value}: {exc.message}", kind)
                 break
-            motions.append(CycleMotion(kind, i, sc, res))
             if not res.reached:
+                motions.append(CycleMotion(kind, i, sc, res))
                 reason = res.reason.value if res.reason is not None else Reason.LOCAL_MINIMUM.value
                 failure = (reason, f"the {kind.value} motion did not reach ({reason})", kind)
                 break
+            traj = time_path(robot, sc, res.waypoints, options)[0] if options.timing else None
+            motions.append(CycleMotion(kind, i, sc, res, traj))
+            # with an approach, the retreat brings the arm back to where the picking motion
+            # ended, so the releasing motion starts there
             q_from = res.waypoints[-1]
         if failure is not None:
             outcomes.append(_skipped(i, f, current, sc, picking, motions, ik_ms, *failure))
             continue
         outcomes.append(FruitCycle(index=i, fruit=f, status=FruitStatus.PICKED, reason=None,
                                    message=None, failed_motion=None, start=current, scene=sc,
-                                   picking=picking, motions=tuple(motions), ik_time_ms=ik_ms))
+                                   picking=picking, motions=tuple(motions), ik_time_ms=ik_ms,
+                                   approach=approach))
         on_tree.remove(i)
         gone.append(i)
         current = motions[-1].end

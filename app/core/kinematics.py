@@ -115,3 +115,26 @@ def point_jacobian(chain: Chain, q: np.ndarray, joint: int, local: np.ndarray) -
         add_jacobian_transpose(rot, pos, chain.joint_type, chain.axis, joint, p, e, tau)
         jac[a] = tau
     return jac
+
+
+@njit(cache=True)
+def _points_along(placement, joint_type, axis, joint, local, qs, out):
+    n = qs.shape[1]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    for i in range(qs.shape[0]):
+        forward(placement, joint_type, axis, qs[i], rot, pos)
+        to_world(rot, pos, joint, local, out[i])
+
+
+def tool_positions(chain: Chain, qs: np.ndarray) -> np.ndarray:
+    """World positions (N, 3) m of the tool point at each configuration of ``qs`` (N, n).
+
+    One compiled call for all of them: sampling a path densely through Pinocchio costs a
+    Python call per sample (~2 us each, thousands per approach line).
+    """
+    qs = np.ascontiguousarray(qs, dtype=float).reshape(-1, chain.nq)
+    out = np.empty((len(qs), 3))
+    _points_along(chain.placement, chain.joint_type, chain.axis, int(chain.point_joint[-1]),
+                  chain.point_local[-1], qs, out)
+    return out

@@ -138,10 +138,21 @@ def test_picking_ends_at_the_fruit_and_the_others_on_the_presets(robot, cycle, r
     presets = robot.presets
     for f in cycle.fruits:
         pick, release, back = f.motions
-        pose = robot.tool_pose(pick.waypoints[-1])
+        ap = f.approach
+        # the picking motion ends at the pre-grasp pose; the straight approach goes on into
+        # the fruit, the retreat comes back, and the releasing motion starts there
+        np.testing.assert_allclose(pick.waypoints[-1], ap.q_pregrasp, atol=1e-12)
+        np.testing.assert_allclose(ap.approach_path[0], ap.q_pregrasp, atol=1e-12)
+        np.testing.assert_allclose(ap.retreat_path[-1], release.waypoints[0], atol=1e-12)
+        pose = robot.tool_pose(ap.q_grasp)
         assert np.linalg.norm(pose.translation - f.fruit.position) < 1e-6
         approach = f.fruit.approach / np.linalg.norm(f.fruit.approach)
-        assert np.dot(pose.rotation[:, 2], approach) > 1.0 - 1e-9  # the gripper moves into it
+        assert np.dot(pose.rotation[:, 2], ap.direction) > 1.0 - 1e-9  # the gripper moves into it
+        assert np.dot(ap.direction, approach) > np.cos(np.radians(45.0)) - 1e-9
+        # every motion is timed, and the fruit's motion time adds them and the straight parts
+        assert all(m.trajectory is not None and m.duration_s > 0 for m in f.motions)
+        total = sum(m.duration_s for m in f.motions) + ap.approach.duration + ap.retreat.duration
+        assert f.motion_time_s == pytest.approx(total)
         np.testing.assert_allclose(release.waypoints[-1], presets["release"], atol=1e-12)
         np.testing.assert_allclose(back.waypoints[-1], presets["initial"], atol=1e-12)
         for m in f.motions:
@@ -163,12 +174,16 @@ def test_every_path_is_free_in_the_scene_the_rule_gives_that_motion(robot, cycle
 
 
 def test_the_straight_motions_collide(robot, cycle):
-    """The tree is dense enough that the planner has to go round: every picking and releasing
-    motion's straight joint-space line hits the tree or a fruit still on it."""
+    """The tree is dense enough that straight motions collide: the joint-space line from where
+    each fruit's cycle starts to its grasp, and from the grasp to the release preset, hit the
+    tree or a fruit still on it. (With the 8 cm retreat, the planned releasing motion starts
+    from the pre-grasp pose, outside the branches; its straight line may then be free.)"""
     for f in cycle.fruits:
-        for m in f.motions[:2]:
-            line = np.array([m.start, m.goal])
-            assert dense_min_clearance(robot, m.scene, line) < -0.005, (f.index, m.kind)
+        pick, release = f.motions[:2]
+        to_fruit = np.array([pick.start, f.approach.q_grasp])
+        assert dense_min_clearance(robot, pick.scene, to_fruit) < -0.005, (f.index, "picking")
+        from_fruit = np.array([f.approach.q_grasp, release.goal])
+        assert dense_min_clearance(robot, release.scene, from_fruit) < -0.005, (f.index, "releasing")
 
 
 def test_without_fruit_obstacles_only_the_tree_is_in_the_scenes(robot, request_):

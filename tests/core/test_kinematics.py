@@ -95,3 +95,11 @@ def test_point_robot_2d_is_identity(q):
     data = r.model.createData()
     jp = pin.computeFrameJacobian(r.model, data, q, r.tool_frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
     np.testing.assert_allclose(jac, jp, atol=1e-15)
+
+
+def test_tool_positions_match_pinocchio(robot):
+    from app.core.kinematics import tool_positions
+
+    qs = np.random.default_rng(11).uniform(robot.lower / 3, robot.upper / 3, (100, robot.nq))
+    expected = np.array([robot.tool_pose(q).translation for q in qs])
+    np.testing.assert_allclose(tool_positions(robot.chain, qs), expected, atol=1e-12)
