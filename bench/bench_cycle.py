@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from bench_core import git_commit, load, mp  # noqa: E402
 
 from app.core.cycle import MotionKind, load_cycle_request, plan_cycle_request  # noqa: E402
+from app.core.motion import MotionOptions  # noqa: E402
 from app.core.planner import warm_up  # noqa: E402
 from app.core.robot import load_robot  # noqa: E402
 from app.core.settings import iapf_defaults  # noqa: E402
@@ -62,20 +63,33 @@ def main(argv=None) -> int:
     print(f"tree: {request.scene.n_spheres} spheres, {request.scene.n_segments} segments,"
           f" {len(request.fruits)} fruits, order {request.order}")
 
+    # issue 5's figure: the nine transfer plans with their validation (no approach lines, no
+    # timing); then the whole motion as the service returns it (issue 7: approach, retreat,
+    # every motion timed)
+    bare = MotionOptions(approach_distance=0.0, timing=False)
+    plain = [plan_cycle_request(robot, request, settings, bare) for _ in range(max(args.reps, 1))]
     results = [plan_cycle_request(robot, request, settings) for _ in range(max(args.reps, 1))]
+    pw = [r.wall_time_ms for r in plain]
+    print(f"\nplanning only (nine validated plans + IK, no approach lines, no timing), {len(plain)} runs:")
+    print(f"  wall time of plan_cycle   {mp(pw)} ms   target <= {TARGET_CYCLE_MS:g} ms:"
+          f" {verdict(float(np.median(pw)), TARGET_CYCLE_MS)} (median),"
+          f" {verdict(float(np.percentile(pw, 90)), TARGET_CYCLE_MS)} (p90)")
+    print(f"  every motion reached: {sum(all(m.reached for m in r.motions) for r in plain)} / {len(plain)}")
+    print(f"\nwith approach and retreat at each fruit and every motion timed (as served):")
     walls = [r.wall_time_ms for r in results]
     plans = [r.planning_time_ms for r in results]
     iks = [r.ik_time_ms for r in results]
     reached = [all(m.reached for m in r.motions) and len(r.motions) == 3 * len(request.fruits)
                for r in results]
     print(f"\nwhole cycle, {len(results)} runs ({load()}):")
-    print(f"  wall time of plan_cycle   {mp(walls)} ms   target <= {TARGET_CYCLE_MS:g} ms:"
-          f" {verdict(float(np.median(walls)), TARGET_CYCLE_MS)} (median),"
-          f" {verdict(float(np.percentile(walls, 90)), TARGET_CYCLE_MS)} (p90)")
+    print(f"  wall time of plan_cycle   {mp(walls)} ms   (the {TARGET_CYCLE_MS:g} ms target is"
+          " the planning's, above; timing adds ~7 ms a motion, the approach lines ~13 ms a fruit)")
     print(f"  sum of the nine plans     {mp(plans)} ms")
     print(f"  IK of the three fruits    {mp(iks)} ms")
     print(f"  every motion reached and validated: {sum(reached)} / {len(results)} runs;"
           f" picked {list(first.picked)}, skipped {list(first.skipped)}")
+    print(f"  motion time of the cycle  {first.motion_time_s:.2f} s (the arm's execution, which"
+          f" the paper argues dominates planning)")
 
     print("\nper motion (median / p90 over the runs):")
     print(f"  {'fruit':8s} {'motion':15s} {'iterations':>10s} {'planning ms':>14s}"

@@ -714,11 +714,12 @@ def load_cycle_request(path: Path | str) -> CycleRequest:
 
 
 def plan_cycle_request(robot: RobotModel, request: CycleRequest,
-                       settings: PlannerSettings | None = None) -> CycleResult:
+                       settings: PlannerSettings | None = None,
+                       options: MotionOptions | None = None) -> CycleResult:
     """``plan_cycle`` with a request's start, tree, fruits, order, presets and fruit rule."""
     return plan_cycle(robot, request.scene, request.start, request.fruits, settings=settings,
                       presets=request.presets, order=request.order,
-                      fruit_obstacles=request.fruit_obstacles)
+                      fruit_obstacles=request.fruit_obstacles, options=options)
 
 
 __all__ = [
