@@ -51,9 +51,8 @@ class PlanJob:
     """``MotionSpec`` as a dict: scales, smoothing, derivatives, sampling step."""
 
 
-def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob:
-    """Map a request onto the core's names. Raises ``SettingsError`` past the service's cap."""
-    opts = request.planner
+def _planner_groups(opts, settings: ServiceSettings) -> dict:
+    """A request's ``planner`` options as the core's settings groups, and its budget (s)."""
     budget_ms = settings.time_budget_ms if opts.time_budget_ms is None else opts.time_budget_ms
     if budget_ms > settings.max_time_budget_ms:
         raise SettingsError(
@@ -76,6 +75,17 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
         loop["seed"] = opts.seed
     field_overrides = {"d_0": opts.d_0} if opts.d_0 is not None else {}
     top: dict = {} if opts.fallback is None else {"fallback": opts.fallback}
+    return dict(method=opts.method, time_budget_s=budget_ms / 1000.0, seed=opts.seed, loop=loop,
+                field_overrides=field_overrides, top=top)
+
+
+def _segment_row(seg) -> list[float]:
+    return [*seg.start, *seg.end, seg.radius]
+
+
+def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob:
+    """Map a request onto the core's names. Raises ``SettingsError`` past the service's cap."""
+    groups = _planner_groups(request.planner, settings)
     fruit = None
     if request.fruit is not None:
         stem = request.fruit.stem
@@ -84,7 +94,7 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
             approach=list(request.fruit.approach) if request.fruit.approach is not None else None,
             radius=request.fruit.radius,
             approach_distance=request.fruit.approach_distance,
-            stem=None if stem is None else [*stem.start, *stem.end, stem.radius],
+            stem=None if stem is None else _segment_row(stem),
         )
     return PlanJob(
         robot=settings.robot,
@@ -92,16 +102,68 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
         goal=list(request.goal) if request.goal is not None else None,
         fruit=fruit,
         spheres=[[*s.center, s.radius] for s in request.scene.spheres],
-        segments=[[*g.start, *g.end, g.radius] for g in request.scene.segments],
-        method=opts.method,
-        time_budget_s=budget_ms / 1000.0,
+        segments=[_segment_row(g) for g in request.scene.segments],
         clamp_tol=settings.clamp_tol_rad,
-        seed=opts.seed,
-        loop=loop,
-        field_overrides=field_overrides,
-        top=top,
         motion=request.motion.model_dump(),
+        **groups,
     )
+
+
+@dataclass(frozen=True)
+class CycleJob:
+    """One ``/plan/cycle`` request as the worker receives it (metres, radians, seconds)."""
+
+    robot: str
+    start: list[float]
+    fruits: list[FruitJob]
+    spheres: list[list[float]]
+    segments: list[list[float]]
+    """The tree's segments, then every fruit's stem (obstacles throughout the cycle)."""
+    order: str
+    presets: dict
+    fruit_obstacles: bool
+    method: str
+    time_budget_s: float
+    """Per motion."""
+    clamp_tol: float
+    seed: int | None = None
+    loop: dict = field(default_factory=dict)
+    field_overrides: dict = field(default_factory=dict)
+    top: dict = field(default_factory=dict)
+    motion: dict = field(default_factory=dict)
+    goal: None = None
+
+
+def cycle_job_from_request(request, settings: ServiceSettings) -> CycleJob:
+    """Map a ``CycleRequest`` onto the core's names (``SettingsError`` past the budget cap)."""
+    groups = _planner_groups(request.planner, settings)
+    fruits = [FruitJob(position=list(f.position),
+                       approach=list(f.approach) if f.approach is not None else None,
+                       radius=f.radius, approach_distance=f.approach_distance)
+              for f in request.fruits]
+    stems = [_segment_row(f.stem) for f in request.fruits if f.stem is not None]
+    presets = {} if request.presets is None else {
+        k: list(v) for k, v in request.presets.model_dump().items() if v is not None}
+    return CycleJob(
+        robot=settings.robot,
+        start=list(request.start),
+        fruits=fruits,
+        spheres=[[*s.center, s.radius] for s in request.scene.spheres],
+        segments=[_segment_row(g) for g in request.scene.segments] + stems,
+        order=request.order,
+        presets=presets,
+        fruit_obstacles=request.fruit_obstacles,
+        clamp_tol=settings.clamp_tol_rad,
+        motion=request.motion.model_dump(),
+        **groups,
+    )
+
+
+def run_cycle_job(job: CycleJob) -> dict:
+    """``app.api.worker.cycle_job`` for the pool (see ``run_plan_job``)."""
+    from app.api.worker import cycle_job
+
+    return cycle_job(job)
 
 
 def run_plan_job(job: PlanJob) -> dict:

@@ -16,6 +16,7 @@ import numpy as np
 
 from app.api.jobs import PlanJob
 from app.core.ik import picking_configuration
+from app.core.cycle import Fruit, plan_cycle
 from app.core.motion import FruitTarget, MotionOptions, plan_motion
 from app.core.planner import plan
 from app.core.robot import load_robot
@@ -119,6 +120,93 @@ def plan_job(job: PlanJob) -> dict:
         "metrics": metrics,
         "picking": picking_info(motion, job.fruit.radius if job.fruit is not None else None),
     })
+
+
+def cycle_job(job) -> dict:
+    """Plan one ``/plan/cycle`` job; returns the ``CycleResponse`` as plain JSON types."""
+    t0 = time.perf_counter()
+    robot = load_robot(job.robot)
+    scene = Scene.from_primitives(job.spheres, job.segments)
+    settings = planner_settings(job, job.time_budget_s)
+    spec = job.motion
+    options = MotionOptions(
+        velocity_scale=spec.get("velocity_scale", 1.0),
+        acceleration_scale=spec.get("acceleration_scale", 1.0),
+        smooth=spec.get("smooth", True),
+        timing=spec.get("timing", True),
+    )
+    fruits = [Fruit(np.asarray(f.position, dtype=float),
+                    None if f.approach is None else np.asarray(f.approach, dtype=float),
+                    f.radius, f.approach_distance) for f in job.fruits]
+    res = plan_cycle(robot, scene, job.start, fruits, settings=settings,
+                     presets=job.presets or None, order=job.order,
+                     fruit_obstacles=job.fruit_obstacles, clamp_tol=job.clamp_tol,
+                     options=options)
+    out = {
+        "order": list(res.order),
+        "order_mode": res.order_mode,
+        "picked": list(res.picked),
+        "skipped": list(res.skipped),
+        "start": res.start.tolist(),
+        "end": np.asarray(res.end).tolist(),
+        "presets": {"initial": res.presets.initial.tolist(), "release": res.presets.release.tolist()},
+        "fruits": [_fruit_out(f, spec) for f in res.fruits],
+        "planning_time_ms": res.planning_time_ms,
+        "ik_time_ms": res.ik_time_ms,
+        "wall_time_ms": res.wall_time_ms,
+        "motion_time_s": res.motion_time_s,
+        "worker_time_ms": (time.perf_counter() - t0) * 1e3,
+    }
+    return _json_safe(out)
+
+
+def _fruit_out(f, spec: dict) -> dict:
+    picking = None
+    if f.picking is not None or f.approach is not None:
+        picking = picking_info(_PickingView(f.picking, f.approach, f.ik_time_ms), f.fruit.radius)
+    return {
+        "index": f.index,
+        "status": f.status.value,
+        "reason": f.reason,
+        "message": f.message,
+        "failed_motion": None if f.failed_motion is None else f.failed_motion.value,
+        "start": np.asarray(f.start).tolist(),
+        "picking": picking,
+        "approach": None if f.approach is None else approach_info(f.approach),
+        "motions": [_motion_out(m, spec) for m in f.motions],
+        "planning_time_ms": f.planning_time_ms,
+        "ik_time_ms": f.ik_time_ms,
+        "motion_time_s": f.motion_time_s,
+    }
+
+
+def _motion_out(m, spec: dict) -> dict:
+    r, traj = m.result, m.trajectory
+    waypoints = r.waypoints if traj is None else np.asarray(traj.waypoints)
+    metrics = dataclasses.asdict(r.metrics)
+    metrics["motion_duration_s"] = None if traj is None else float(traj.duration)
+    return {
+        "kind": m.kind.value,
+        "status": r.status.value,
+        "reason": r.reason.value if r.reason is not None else None,
+        "planner": r.planner,
+        "start": r.start.tolist(),
+        "goal": r.goal.tolist(),
+        "waypoints": waypoints.tolist(),
+        "times": None if traj is None else np.asarray(traj.times).tolist(),
+        "trajectory": None if traj is None else trajectory_info(traj, spec),
+        "stages": r.stages,
+        "metrics": metrics,
+    }
+
+
+@dataclasses.dataclass(frozen=True)
+class _PickingView:
+    """What ``picking_info`` reads, for a fruit of the cycle."""
+
+    picking: object
+    approach: object
+    ik_time_ms: float
 
 
 def trajectory_info(traj, spec: dict) -> dict:

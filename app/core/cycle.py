@@ -118,6 +118,8 @@ class Fruit:
     position: np.ndarray
     approach: np.ndarray | None = None
     radius: float = DEFAULT_FRUIT_RADIUS
+    approach_distance: float | None = None
+    """Metres of straight approach for this fruit; None: the call's ``MotionOptions``'."""
 
 
 @dataclass(frozen=True)
@@ -331,10 +333,12 @@ def as_fruit(value, index: int = 0) -> Fruit:
     ``fruits[index].position``, ``.approach`` or ``.radius``.
     """
     name = f"fruits[{index}]"
+    distance = None
     if isinstance(value, Fruit):
         position, approach, radius = value.position, value.approach, value.radius
+        distance = value.approach_distance
     elif isinstance(value, Mapping):
-        unknown = set(value) - {"position", "approach", "radius"}
+        unknown = set(value) - {"position", "approach", "radius", "approach_distance"}
         if unknown:
             raise ShapeError(f"unknown field(s) {sorted(unknown)}", field=name)
         if "position" not in value:
@@ -342,6 +346,7 @@ def as_fruit(value, index: int = 0) -> Fruit:
         position = value["position"]
         approach = value.get("approach")
         radius = value.get("radius", DEFAULT_FRUIT_RADIUS)
+        distance = value.get("approach_distance")
     else:
         try:
             position, approach, radius = value
@@ -364,10 +369,18 @@ def as_fruit(value, index: int = 0) -> Fruit:
     if not (math.isfinite(r) and 0.0 < r <= 0.25):
         raise InvalidGeometryError(f"must be a finite radius in (0, 0.25] m, got {radius!r}",
                                    field=f"{name}.radius")
+    if distance is not None:
+        try:
+            distance = float(distance)
+        except (TypeError, ValueError):
+            distance = math.nan
+        if not (math.isfinite(distance) and 0.0 <= distance <= 0.5):
+            raise InvalidGeometryError(f"must be in [0, 0.5] m, got {distance!r}",
+                                       field=f"{name}.approach_distance")
     p.setflags(write=False)
     if a is not None:
         a.setflags(write=False)
-    return Fruit(p, a, r)
+    return Fruit(p, a, r, distance)
 
 
 def cycle_presets(robot: RobotModel, overrides: Mapping[str, Sequence[float]] | CyclePresets | None = None,
@@ -594,10 +607,12 @@ def plan_cycle(
         t_ik = time.perf_counter()
         picking = approach = None
         try:
-            if options.approach_distance > 0.0:
+            distance = options.approach_distance if f.approach_distance is None \
+                else f.approach_distance
+            if distance > 0.0:
                 approach = plan_approach(
                     robot, sc, f.position, f.approach, current,
-                    distance=options.approach_distance, fruit_radius=f.radius,
+                    distance=distance, fruit_radius=f.radius,
                     velocity_scale=options.velocity_scale,
                     acceleration_scale=options.acceleration_scale,
                 )

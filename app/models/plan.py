@@ -269,8 +269,10 @@ class PlanMetrics(_Response):
     path_length_rad: float = Field(description="Joint-space length of the path, radians.")
     lmt_escapes: int = Field(description="Times the temporary force F_t was triggered.")
     checked_configurations: int = Field(description="Configurations checked with coal.")
-    worker_time_ms: float = Field(
-        description="Time in the worker for the whole request: scene, IK, plan, conversion, ms."
+    worker_time_ms: float | None = Field(
+        default=None,
+        description="Time in the worker for the whole request: scene, IK, plan, timing, "
+        "conversion, ms (null for the motions of a cycle: see the cycle's own).",
     )
     motion_duration_s: float | None = Field(
         default=None,
