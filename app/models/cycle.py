@@ -50,7 +50,9 @@ class CycleRequest(BaseModel):
     start: Joints = Field(description="Current joint configuration, radians (6 values).")
     scene: SceneSpec = Field(default_factory=SceneSpec, description="The tree, without the fruits.")
     fruits: list[Fruit] = Field(min_length=1, max_length=MAX_FRUITS,
-                                description="The fruits to pick (each may give its stem).")
+                                description="The fruits to pick. A stem given with a fruit is "
+                                "an obstacle throughout the cycle (unlike /plan, it may not "
+                                "touch the gripper on the approach).")
     order: Literal["given", "shortest"] = Field(
         default="given",
         description="given: the fruits' order; shortest: the order that shortens the whole run "
