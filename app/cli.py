@@ -111,13 +111,23 @@ def plan_over_http(payload: dict, url: str, timeout_s: float) -> dict:
             raise RequestRefused(body, exc.status_code) from None
 
 
-def plan_file(path: Path, url: str | None = None, timeout_s: float = 30.0) -> tuple[dict, dict]:
+_PLOT_SAMPLE_DT = 0.01
+"""Seconds between the samples a ``--plot`` asks for (the motion curves against time)."""
+
+
+def plan_file(path: Path, url: str | None = None, timeout_s: float = 30.0, *,
+              sample_dt: float | None = None) -> tuple[dict, dict]:
     """``(request, response)`` for the request in ``path``: planned here or by ``url``.
 
-    The one entry point for anything that wants the plan of a file (a later ``--plot`` draws
-    from the pair). Raises ``RequestRefused``, ``OSError``, ``ValueError``.
+    The one entry point for anything that wants the plan of a file (``--plot`` draws from the
+    pair). ``sample_dt``: ask for the timed motion sampled at that step (seconds) unless the
+    request already says. Raises ``RequestRefused``, ``OSError``, ``ValueError``.
     """
     payload = load_request(path)
+    if sample_dt is not None:
+        motion = payload.setdefault("motion", {})
+        if isinstance(motion, dict):
+            motion.setdefault("sample_dt", sample_dt)
     response = plan_over_http(payload, url, timeout_s) if url else plan_in_process(payload)
     return payload, response
 
@@ -134,7 +144,8 @@ def _print_json(data: Any, out: TextIO, compact: bool) -> None:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     try:
-        request, response = plan_file(Path(args.request), args.url, args.timeout)
+        request, response = plan_file(Path(args.request), args.url, args.timeout,
+                                      sample_dt=_PLOT_SAMPLE_DT if args.plot else None)
     except RequestRefused as exc:
         _print_json(exc.body, sys.stdout, args.compact)
         return EXIT_REFUSED

@@ -193,6 +193,7 @@ def plot_plan(
     title: str | None = None,
     joint_curves: bool = True,
     fruit: tuple[Sequence[float], float] | None = None,
+    motion: dict | None = None,
 ) -> Path:
     """Draw one motion into ``out_png`` and return its path.
 
@@ -200,24 +201,30 @@ def plot_plan(
     did not reach: then only the two postures are drawn). ``fruit``: an optional ``(position,
     radius)`` drawn as the target. Panels: the whole scene around the arm; a close-up, 0.4 m
     wide, around the tool at the goal; with ``joint_curves`` the joint angles (degrees)
-    against the waypoint index.
+    against the waypoint index. ``motion``: the timed motion sampled densely, a dict of ``t``
+    (s), ``q`` (rad), ``qd`` (rad/s), ``qdd`` (rad/s^2) and the limits ``velocity_limit``,
+    ``acceleration_limit``: a second row draws position, velocity and acceleration against
+    time with the limits dashed.
     """
     start = np.asarray(start, dtype=float)
     goal = np.asarray(goal, dtype=float)
     wp = np.asarray(waypoints, dtype=float).reshape(-1, robot.nq)
     path = tool_path(robot, wp)
-    fig = _new_figure(18.0 if joint_curves else 12.0, 6.3)
+    rows = 2 if motion is not None else 1
+    fig = _new_figure(18.0 if joint_curves else 12.0, 6.3 * rows)
     ncols = 3 if joint_curves else 2
-    ax_all = fig.add_subplot(1, ncols, 1, projection="3d")
-    ax_near = fig.add_subplot(1, ncols, 2, projection="3d")
+    ax_all = fig.add_subplot(rows, ncols, 1, projection="3d")
+    ax_near = fig.add_subplot(rows, ncols, 2, projection="3d")
     bounds: list = []
     _plan_view(ax_all, robot, scene, start, goal, wp, path, fruit, bounds)
     _finish_3d(ax_all, bounds, "scene, arm at start and goal, tool path")
     _plan_view(ax_near, robot, scene, start, goal, wp, path, fruit, [])
     _finish_3d(ax_near, _close_up(robot.tool_pose(goal).translation),
                "close-up at the goal (0.4 m cube)", legend=False)
+    if motion is not None:
+        _motion_axes(fig, rows, ncols, motion, robot.joint_names)
     if joint_curves:
-        axj = fig.add_subplot(1, ncols, 3)
+        axj = fig.add_subplot(rows, ncols, 3)
         if len(wp):
             _joint_axes(axj, np.degrees(wp), np.arange(len(wp)), robot.joint_names)
             for j in range(robot.nq):
@@ -229,6 +236,31 @@ def plot_plan(
         axj.set_xlabel("waypoint index")
     fig.suptitle(title or "plan", fontsize=11)
     return _save(fig, out_png)
+
+
+def _motion_axes(fig, rows: int, ncols: int, motion: dict, joint_names: Sequence[str]) -> None:
+    """Position, velocity and acceleration against time, the limits dashed (bottom row)."""
+    t = np.asarray(motion["t"], dtype=float)
+    curves = (("q", "joint angle (deg)", None, True),
+              ("qd", "joint velocity (deg/s)", motion.get("velocity_limit"), True),
+              ("qdd", "joint acceleration (deg/s²)", motion.get("acceleration_limit"), True))
+    for k, (key, label, limit, _) in enumerate(curves):
+        ax = fig.add_subplot(rows, ncols, ncols + 1 + min(k, ncols - 1))
+        values = np.degrees(np.asarray(motion[key], dtype=float))
+        for j in range(values.shape[1]):
+            colour = _JOINT_COLOURS[j % 6]
+            ax.plot(t, values[:, j], color=colour, lw=1.2, label=joint_names[j])
+            if limit is not None:
+                lim = math.degrees(float(limit[j]))
+                ax.axhline(lim, color=colour, ls="--", lw=0.7)
+                ax.axhline(-lim, color=colour, ls="--", lw=0.7)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(label)
+        ax.grid(True, lw=0.3)
+        ax.set_title(label.split(" (")[0] + (" (dashed: the limits)" if limit is not None else ""),
+                     fontsize=10)
+        if k == 0:
+            ax.legend(fontsize=7, ncol=3)
 
 
 def _cycle_view(ax, robot, scene, res, bounds, *, labels: bool) -> None:
@@ -330,8 +362,13 @@ def plot_plan_response(request: dict, response: dict, out_png, robot: RobotModel
     metrics = response.get("metrics") or {}
     default = (f"{response.get('method', 'plan')}: {status}, {metrics.get('iterations', '?')} iterations,"
                f" {metrics.get('planning_time_ms', float('nan')):.1f} ms")
+    motion = None
+    traj = response.get("trajectory") or {}
+    if traj.get("samples"):
+        motion = {**traj["samples"], "velocity_limit": traj.get("velocity_limit"),
+                  "acceleration_limit": traj.get("acceleration_limit")}
     return plot_plan(robot, scene, response["start"], response["goal"], response.get("waypoints") or [],
-                     out_png, title=title or default, fruit=target)
+                     out_png, title=title or default, fruit=target, motion=motion)
 
 
 __all__ = ["plot_plan", "plot_plan_response", "plot_cycle", "tool_path"]

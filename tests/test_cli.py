@@ -38,7 +38,10 @@ def test_plan_of_the_small_tree_reaches_the_fruit(capsys):
 def test_plan_with_plot_writes_a_picture_of_the_plan(tmp_path, capsys):
     out = tmp_path / "pictures" / "tree.png"
     assert cli.main(["plan", str(EXAMPLES / "small_tree.json"), "--compact", "--plot", str(out)]) == 0
-    assert json.loads(capsys.readouterr().out)["status"] == "reached"
+    response = json.loads(capsys.readouterr().out)
+    assert response["status"] == "reached"
+    samples = response["trajectory"]["samples"]  # asked for, to draw the curves against time
+    assert samples["t"][0] == 0.0 and samples["t"][-1] == pytest.approx(response["times"][-1])
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
 
