@@ -346,3 +346,16 @@ def test_request_loader_refuses_what_it_does_not_know():
         cycle_request_from_dict({**body, "fruits": [{"position": [0.5, 0, 0.6], "colour": "orange"}]})
     req = cycle_request_from_dict({**body, "presets": {"release": [0.1] * 6}, "planner": {"method": "iapf"}})
     assert req.presets["release"].tolist() == [0.1] * 6 and req.planner == {"method": "iapf"}
+
+
+def test_every_motion_of_the_tree_cycle_keeps_the_joint_limits(robot, cycle):
+    """Issue 7's check on the example tree: each timed motion, sampled every millisecond
+    (not only at its waypoints), stays within the velocity and acceleration limits (0.1 %)."""
+    vmax, amax = robot.velocity_limit * 1.001, robot.acceleration_limit * 1.001
+    for f in cycle.fruits:
+        timed = [m.trajectory for m in f.motions] + [f.approach.approach, f.approach.retreat]
+        for traj in timed:
+            t, q, qd, qdd = traj.sample_dense(0.001)
+            assert np.all(np.abs(qd) <= vmax), f.index
+            assert np.all(np.abs(qdd) <= amax), f.index
+            np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-9)  # at rest at both ends
