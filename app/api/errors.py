@@ -26,7 +26,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.pool import (
-    Admission,
+    current_admission,
     PoolBusy,
     PoolUnavailable,
     QueueTimeout,
@@ -297,8 +297,9 @@ class AdmissionGate:
     as its body has been read (``BodySizeLimit`` sits outside), before it is parsed or
     validated; at capacity it gets 503 ``queue_full`` with ``Retry-After`` at once. A burst
     of requests is then shed for the cost of reading their bodies, and the admitted ones keep
-    their latency. The route hands the slot to ``WorkerPool.run`` (``admission_of``); a
-    request refused before that (422, 413) gives it back here when it ends.
+    their latency. ``WorkerPool.run`` takes the slot over (it finds it in
+    ``current_admission``, so a new planning route needs nothing for it); a request refused
+    before that (422, 413) gives it back here when it ends.
 
     The slot is taken after the body is complete, so a client that trickles its body in slowly
     cannot hold one.
@@ -328,17 +329,11 @@ class AdmissionGate:
             await JSONResponse(status_code=503, content=body,
                                headers=_retry(exc.retry_after_s))(scope, receive, send)
             return
-        scope.setdefault("state", {})[_ADMISSION_KEY] = admission
+        token = current_admission.set(admission)
         try:
             await self.app(scope, receive, send)
         finally:
+            current_admission.reset(token)
             if not admission.owned_by_pool:
                 admission.release()
 
-
-_ADMISSION_KEY = "citrus_admission"
-
-
-def admission_of(request: Request) -> Admission | None:
-    """The slot ``AdmissionGate`` took for this request (None without the gate)."""
-    return request.scope.get("state", {}).get(_ADMISSION_KEY)

@@ -19,6 +19,7 @@ the heavy imports happen in the workers.
 from __future__ import annotations
 
 import asyncio
+import contextvars
 import logging
 import multiprocessing
 import os
@@ -32,6 +33,11 @@ from typing import Any
 from app.core.errors import PlannerInputError
 
 log = logging.getLogger("citrus_planner.pool")
+
+current_admission: contextvars.ContextVar["Admission | None"] = contextvars.ContextVar(
+    "current_admission", default=None)
+"""The slot the service took for the request being handled (``AdmissionGate`` sets it);
+``WorkerPool.run`` uses it when it is given none, so every planning route counts once."""
 
 _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
@@ -390,14 +396,17 @@ class WorkerPool:
     ) -> Any:
         """Run ``fn(*args)`` in a worker and return its result.
 
-        ``admission``: a slot taken earlier with ``admit()`` (``run`` takes one itself
-        otherwise) and released when the job ends. Raises ``PoolBusy`` when ``capacity``
+        ``admission``: a slot taken earlier with ``admit()`` (default: the request's, from
+        ``current_admission``; ``run`` takes one itself when there is none, or when that one
+        is already in use by another job) and released when the job ends. Raises ``PoolBusy`` when ``capacity``
         requests are already admitted, ``QueueTimeout`` after ``queue_timeout_s`` without a
         free worker, ``WorkerTimeout`` when the job runs past ``timeout_s`` (its worker is
         killed and replaced), ``WorkerDied``, ``WorkerError``, ``PoolUnavailable``, and
         re-raises the planner's ``PlannerInputError`` from the worker.
         """
-        if admission is None or not admission.held:
+        if admission is None:
+            admission = current_admission.get()
+        if admission is None or not admission.held or admission.owned_by_pool:
             admission = self.admit()
         elif not self._running:
             admission.release()

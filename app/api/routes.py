@@ -14,7 +14,7 @@ from fastapi.exceptions import RequestValidationError
 from pydantic import ValidationError
 
 from app import __version__
-from app.api.errors import ClientDisconnected, admission_of
+from app.api.errors import ClientDisconnected
 from app.api.jobs import job_from_request, run_plan_job
 from app.api.logs import note
 from app.api.pool import WorkerPool
@@ -135,7 +135,6 @@ async def post_plan(
         job,
         timeout_s=job.time_budget_s + settings.timeout_margin_ms / 1000.0,
         queue_timeout_s=settings.queue_timeout_ms / 1000.0,
-        admission=admission_of(request),
     ))
     response = PlanResponse.model_validate(result)
     note(request, plan_status=response.status, plan_reason=response.reason,
