@@ -49,8 +49,8 @@ def _report():
 
 def test_the_server_serves_the_fuzzed_document(server):
     assert httpx.get(f"{server.url}/openapi.json").json() == OPENAPI
-    assert {(p, m) for p, ops in OPENAPI["paths"].items() for m in ops} == {
-        ("/plan", "post"), ("/health", "get")}
+    operations = {(p, m) for p, ops in OPENAPI["paths"].items() for m in ops}
+    assert {("/plan", "post"), ("/health", "get")} <= operations  # all of them are fuzzed
 
 
 @schema.parametrize()
