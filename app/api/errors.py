@@ -123,6 +123,8 @@ def core_loc(exc: PlannerInputError) -> list:
     parts: list[str | int] = [
         name if name else int(index) for name, index in _TOKEN.findall(exc.field)
     ]
+    if isinstance(exc, SettingsError) and parts and parts[0] == "motion":
+        return ["body", *parts]  # the request's own motion group, not a planner setting
     if isinstance(exc, SettingsError):
         name = str(parts[-1])
         return ["body", "planner", _SETTINGS_NAMES.get(name, name)]

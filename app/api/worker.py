@@ -17,6 +17,7 @@ import numpy as np
 from app.api.jobs import PlanJob
 from app.core.ik import picking_configuration
 from app.core.cycle import Fruit, plan_cycle
+from app.core.errors import SettingsError
 from app.core.motion import FruitTarget, MotionOptions, plan_motion
 from app.core.planner import plan
 from app.core.robot import load_robot
@@ -209,6 +210,12 @@ class _PickingView:
     ik_time_ms: float
 
 
+MAX_SAMPLES = 20_000
+"""Most dense samples (``motion.sample_dt``) one response carries: 20 s of motion at 1 ms,
+~8 MB of JSON. Found by the schema fuzzer: ``acceleration_scale`` 5e-324 made the motion last
+1e161 s and the sampling fail (500); 1e-6 would have asked for hundreds of MB."""
+
+
 def trajectory_info(traj, spec: dict) -> dict:
     """``TrajectoryInfo`` of a timed motion; derivatives and samples when asked for."""
     out = {
@@ -224,6 +231,14 @@ def trajectory_info(traj, spec: dict) -> dict:
         _, qd, qdd = traj.sample(np.asarray(traj.times))
         out["velocities"], out["accelerations"] = qd.tolist(), qdd.tolist()
     if spec.get("sample_dt"):
+        count = float(traj.duration) / spec["sample_dt"]
+        if not count <= MAX_SAMPLES:  # also NaN: a tiny scale makes the motion last for ever
+            raise SettingsError(
+                f"{float(traj.duration):.3g} s sampled every {spec['sample_dt']:g} s would be "
+                f"{count:.3g} samples; at most {MAX_SAMPLES} per response (raise sample_dt or "
+                "the velocity and acceleration scales)",
+                field="motion.sample_dt",
+            )
         t, q, qd, qdd = traj.sample_dense(spec["sample_dt"])
         out["samples"] = {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist(), "qdd": qdd.tolist()}
     return out
