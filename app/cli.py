@@ -86,15 +86,29 @@ def plan_in_process(payload: dict) -> dict:
     from app.core.errors import PlannerInputError
     from app.models import PlanRequest, PlanResponse
 
+    from app.api.jobs import cycle_job_from_request
+    from app.api.worker import cycle_job
+    from app.models.cycle import CycleRequest, CycleResponse
+
+    cycle = is_cycle(payload)
+    model, response_model = (CycleRequest, CycleResponse) if cycle else (PlanRequest, PlanResponse)
     try:
-        request = PlanRequest.model_validate(payload)
+        request = model.model_validate(payload)
     except ValidationError as exc:
         raise RequestRefused(validation_error_body(exc, prefix=("body",)), 422) from None
     try:
-        result = plan_job(job_from_request(request, get_settings()))
+        if cycle:
+            result = cycle_job(cycle_job_from_request(request, get_settings()))
+        else:
+            result = plan_job(job_from_request(request, get_settings()))
     except PlannerInputError as exc:
         raise RequestRefused(core_error_body(exc), 422) from None
-    return PlanResponse.model_validate(result).model_dump(mode="json")
+    return response_model.model_validate(result).model_dump(mode="json")
+
+
+def is_cycle(payload: dict) -> bool:
+    """A ``/plan/cycle`` body (it lists ``fruits``) rather than a ``/plan`` one."""
+    return "fruits" in payload
 
 
 def plan_over_http(payload: dict, url: str, timeout_s: float) -> dict:
@@ -103,6 +117,8 @@ def plan_over_http(payload: dict, url: str, timeout_s: float) -> dict:
 
     with PlannerClient(url, timeout=timeout_s) as client:
         try:
+            if is_cycle(payload):
+                return client.plan_cycle(payload).model_dump(mode="json")
             return client.plan(payload).model_dump(mode="json")
         except PlannerError as exc:
             body = {"detail": exc.detail, "reason": exc.reason}
@@ -154,10 +170,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     _print_json(response, sys.stdout, args.compact)
     if args.plot:
-        from app.plot import plot_plan_response  # matplotlib only when a picture is asked for
+        # matplotlib only when a picture is asked for
+        from app.plot import plot_cycle_response, plot_plan_response
 
+        draw = plot_cycle_response if is_cycle(request) else plot_plan_response
         try:
-            written = plot_plan_response(request, response, Path(args.plot))
+            written = draw(request, response, Path(args.plot))
         except OSError as exc:
             print(f"citrus-planner plan: cannot write {args.plot}: {exc}", file=sys.stderr)
             return EXIT_USAGE
@@ -203,7 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="requests that may wait for a worker (default CITRUS_QUEUE_SIZE or 8)")
 
     p = sub.add_parser("plan", help="plan the request in a JSON file and print the response")
-    p.add_argument("request", help="request JSON file (POST /plan body), or - for stdin")
+    p.add_argument("request", help="request JSON file (a POST /plan body, or a POST /plan/cycle "
+                   "body: one with 'fruits'), or - for stdin")
     p.add_argument("--url", default=None,
                    help="plan through a running service at URL instead of in this process")
     p.add_argument("--timeout", type=float, default=30.0, help="HTTP timeout with --url, seconds")

@@ -22,6 +22,7 @@ from typing import Any
 import httpx
 
 from app.models import HealthResponse, PlanRequest, PlanResponse
+from app.models.cycle import CycleRequest, CycleResponse
 
 DEFAULT_TIMEOUT = httpx.Timeout(30.0, connect=5.0)
 """Seconds: a plan's own budget is 1 s by default; the rest is room for queueing."""
@@ -54,8 +55,8 @@ class PlannerError(Exception):
         return f"PlannerError(status_code={self.status_code}, reason={self.reason!r}, {str(self)!r})"
 
 
-def _payload(request: PlanRequest | dict) -> dict:
-    if isinstance(request, PlanRequest):
+def _payload(request: PlanRequest | CycleRequest | dict) -> dict:
+    if isinstance(request, (PlanRequest, CycleRequest)):
         return request.model_dump(mode="json", exclude_none=True)
     return request
 
@@ -139,6 +140,11 @@ class PlannerClient(_Base):
         response = self._send("POST", "/plan", json=_payload(request))
         return PlanResponse.model_validate_json(response.content)
 
+    def plan_cycle(self, request: CycleRequest | dict) -> CycleResponse:
+        """``POST /plan/cycle``: the picking cycle of one fruit or several."""
+        response = self._send("POST", "/plan/cycle", json=_payload(request))
+        return CycleResponse.model_validate_json(response.content)
+
     def health(self) -> HealthResponse:
         """``GET /health`` (a 503 "unavailable" is returned, not raised)."""
         try:
@@ -187,6 +193,11 @@ class AsyncPlannerClient(_Base):
         """Plan; returns the typed response or raises ``PlannerError``."""
         response = await self._send("POST", "/plan", json=_payload(request))
         return PlanResponse.model_validate_json(response.content)
+
+    async def plan_cycle(self, request: CycleRequest | dict) -> CycleResponse:
+        """``POST /plan/cycle``: the picking cycle of one fruit or several."""
+        response = await self._send("POST", "/plan/cycle", json=_payload(request))
+        return CycleResponse.model_validate_json(response.content)
 
     async def health(self) -> HealthResponse:
         try:

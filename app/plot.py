@@ -371,4 +371,41 @@ def plot_plan_response(request: dict, response: dict, out_png, robot: RobotModel
                      out_png, title=title or default, fruit=target, motion=motion)
 
 
-__all__ = ["plot_plan", "plot_plan_response", "plot_cycle", "tool_path"]
+def plot_cycle_response(request: dict, response: dict, out_png, robot: RobotModel | None = None,
+                        *, title: str | None = None) -> Path:
+    """``plot_cycle`` from a ``/plan/cycle`` request and its response (plain JSON types): the
+    tree from the request, fruits, motions and presets from the response."""
+    from types import SimpleNamespace as NS
+
+    from app.core.robot import load_robot
+
+    robot = robot or load_robot()
+    spec = request.get("scene") or {}
+    scene = Scene.from_primitives(
+        [[*s["center"], s["radius"]] for s in spec.get("spheres", [])],
+        [[*g["start"], *g["end"], g["radius"]] for g in spec.get("segments", [])],
+    )
+    fruits_in = request.get("fruits") or []
+
+    def motion(m: dict):
+        return NS(kind=NS(value=m["kind"]), reached=m["status"] == "reached",
+                  goal=np.asarray(m["goal"]), waypoints=np.asarray(m["waypoints"]).reshape(-1, robot.nq))
+
+    fruits = []
+    for f in response.get("fruits", []):
+        given = fruits_in[f["index"]] if f["index"] < len(fruits_in) else {}
+        fruits.append(NS(
+            index=f["index"], picked=f["status"] == "picked", reason=f.get("reason"),
+            fruit=NS(position=np.asarray(given.get("position", f["start"][:3])),
+                     radius=given.get("radius", 0.04)),
+            motions=[motion(m) for m in f.get("motions", [])],
+        ))
+    result = NS(start=np.asarray(response["start"]),
+                presets=NS(release=np.asarray(response["presets"]["release"])),
+                fruits=fruits, picked=response.get("picked", []), skipped=response.get("skipped", []),
+                order=response.get("order", []), planning_time_ms=response.get("planning_time_ms", 0.0),
+                wall_time_ms=response.get("wall_time_ms", 0.0))
+    return plot_cycle(robot, scene, result, out_png, title=title)
+
+
+__all__ = ["plot_plan", "plot_plan_response", "plot_cycle", "plot_cycle_response", "tool_path"]

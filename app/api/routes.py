@@ -15,12 +15,13 @@ from pydantic import ValidationError
 
 from app import __version__
 from app.api.errors import ClientDisconnected
-from app.api.jobs import job_from_request, run_plan_job
+from app.api.jobs import cycle_job_from_request, job_from_request, run_cycle_job, run_plan_job
 from app.api.logs import note
 from app.api.pool import WorkerPool
 from app.api.settings import ServiceSettings, get_settings
 from app.models import ErrorResponse, HealthResponse, PlanRequest, PlanResponse
-from app.models.examples import PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
+from app.models.cycle import CycleRequest, CycleResponse
+from app.models.examples import CYCLE_EXAMPLE, PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 
 router = APIRouter()
 
@@ -69,26 +70,38 @@ def get_plan_job() -> Callable[..., Any]:
     return run_plan_job
 
 
-async def strict_plan_body(request: Request) -> None:
-    """Refuse what pydantic's lax mode would quietly coerce: ``false`` or ``"0.5"`` where the
-    schema says number, ``"true"`` where it says boolean, ``2.0`` where it says integer.
+def strict_body(model: type) -> Callable[[Request], Awaitable[None]]:
+    """A dependency refusing what pydantic's lax mode would quietly coerce into ``model``:
+    ``false`` or ``"0.5"`` where the schema says number, ``"true"`` where it says boolean,
+    ``2.0`` where it says integer.
 
     Found by the schema fuzzer (tests/reliability/test_fuzz.py). It runs before FastAPI's own
     validation of the same body, which it makes redundant for anything it lets through; it can
-    go once the request models themselves are strict (``ConfigDict(strict=True)`` on
-    ``app.models.plan._Request`` and ``PlanRequest``).
+    go once the request models themselves are strict (``ConfigDict(strict=True)``).
     """
-    if "json" not in request.headers.get("content-type", ""):
-        return  # FastAPI refuses it (or parses it) by its own rules
-    try:
-        payload = await request.json()
-    except (ValueError, RecursionError):
-        return  # malformed JSON: FastAPI's parser reports it with its position
-    try:
-        PlanRequest.model_validate(payload, strict=True)
-    except ValidationError as exc:
-        errors = [{**e, "loc": ("body", *e["loc"])} for e in exc.errors(include_url=False)]
-        raise RequestValidationError(errors) from None
+
+    async def check(request: Request) -> None:
+        if "json" not in request.headers.get("content-type", ""):
+            return  # FastAPI refuses it (or parses it) by its own rules
+        try:
+            payload = await request.json()
+        except (ValueError, RecursionError):
+            return  # malformed JSON: FastAPI's parser reports it with its position
+        try:
+            model.model_validate(payload, strict=True)
+        except ValidationError as exc:
+            errors = [{**e, "loc": ("body", *e["loc"])} for e in exc.errors(include_url=False)]
+            raise RequestValidationError(errors) from None
+
+    return check
+
+
+strict_plan_body = strict_body(PlanRequest)
+
+
+def get_cycle_job() -> Callable[..., Any]:
+    """The function a worker runs for ``POST /plan/cycle``."""
+    return run_cycle_job
 
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
@@ -141,6 +154,46 @@ async def post_plan(
          planning_time_ms=round(response.metrics.planning_time_ms, 3),
          worker_time_ms=round(response.metrics.worker_time_ms, 3))
     return response
+
+
+@router.post(
+    "/plan/cycle",
+    response_model=CycleResponse,
+    responses=_ERRORS,
+    summary="Plan the picking cycle of one fruit or several: pick, release, return",
+    dependencies=[Depends(strict_body(CycleRequest))],
+)
+async def post_plan_cycle(
+    request: Request,
+    body: Annotated[CycleRequest, Body(openapi_examples={"citrus_tree": {
+        "summary": "The example PSE tree, three fruits near the top", "value": CYCLE_EXAMPLE}})],
+    settings: Annotated[ServiceSettings, Depends(get_settings)],
+    pool: Annotated[WorkerPool, Depends(get_pool)],
+    job_fn: Annotated[Callable[..., Any], Depends(get_cycle_job)],
+) -> CycleResponse:
+    """For each fruit, in the given or the shortest order: the picking motion to the pre-grasp
+    pose, the straight approach and retreat, the releasing motion to the release preset and
+    the initialization motion back to the initial preset, each with the metrics of `/plan`
+    and its timing. Fruits that cannot be reached are reported and skipped. The time budget
+    (`planner.time_budget_ms`) applies to each motion."""
+    job = cycle_job_from_request(body, settings)
+    motions = 3 * len(job.fruits)
+    result = await unless_disconnected(request, pool.run(
+        job_fn,
+        job,
+        timeout_s=motions * job.time_budget_s + len(job.fruits) * _CYCLE_FRUIT_EXTRA_S
+        + settings.timeout_margin_ms / 1000.0,
+        queue_timeout_s=settings.queue_timeout_ms / 1000.0,
+    ))
+    response = CycleResponse.model_validate(result)
+    note(request, cycle_picked=len(response.picked), cycle_skipped=len(response.skipped),
+         planning_time_ms=round(response.planning_time_ms, 3),
+         worker_time_ms=round(response.worker_time_ms, 3))
+    return response
+
+
+_CYCLE_FRUIT_EXTRA_S = 1.0
+"""Seconds a fruit may take on top of its motions' budgets (IK, approach line, timing)."""
 
 
 @router.get(

@@ -45,6 +45,8 @@ def initialize(robot_name: str, *, warmup: bool = True) -> dict:
             raise RuntimeError(f"warm-up plan of {case.name} did not reach: {result.reason}")
         plan(robot, case.scene, case.start, case.goal, apf_defaults())
         picking_configuration(robot, Scene.empty(), _WARMUP_FRUIT, start=case.start)
+        # the approach line, the smoothing and TOPP-RA: their first call costs ~0.5 s
+        plan_motion(robot, Scene.empty(), case.start, fruit=FruitTarget(np.array(_WARMUP_FRUIT)))
     return {
         "pid": os.getpid(),
         "robot": robot.name,

@@ -102,6 +102,15 @@ def test_real_server_plans_over_http(server, capsys):
     assert main(["plan", str(EXAMPLES / "small_tree.json"), "--url", url]) == 0
     assert_path(json.loads(capsys.readouterr().out), start=tree["start"])
 
+    # the picking cycle on the example tree, end to end through the real server
+    tree_cycle = json.loads((EXAMPLES / "citrus_tree_cycle.json").read_text())
+    with PlannerClient(url, timeout=60.0) as client:
+        cycle = client.plan_cycle(tree_cycle)
+    assert cycle.picked == [0, 1, 2] and cycle.skipped == []
+    assert all(m.status == "reached" for f in cycle.fruits for m in f.motions)
+    assert main(["plan", str(EXAMPLES / "citrus_tree_cycle.json"), "--url", url, "--compact"]) == 0
+    assert json.loads(capsys.readouterr().out)["picked"] == [0, 1, 2]
+
     # a clean stop: SIGTERM ends uvicorn, the lifespan stops the pool, no worker is left
     # (uvicorn re-raises the signal after its graceful shutdown, hence -SIGTERM)
     proc.send_signal(signal.SIGTERM)

@@ -1,0 +1,77 @@
+"""``POST /plan/cycle`` through the ASGI app: the example tree's three fruits, skips, errors."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from app.core.robot import load_robot
+from app.models.examples import CYCLE_EXAMPLE
+
+
+@pytest.fixture
+def cycle() -> dict:
+    return copy.deepcopy(CYCLE_EXAMPLE)
+
+
+def test_the_example_tree_cycle_picks_every_fruit(client, cycle):
+    response = client.post("/plan/cycle", json=cycle)
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert body["picked"] == [0, 1, 2] and body["skipped"] == []
+    robot = load_robot()
+    previous = np.array(cycle["start"])
+    for fruit in body["fruits"]:
+        assert fruit["status"] == "picked"
+        kinds = [m["kind"] for m in fruit["motions"]]
+        assert kinds == ["picking", "releasing", "initialization"]
+        approach = fruit["approach"]
+        target = np.array(cycle["fruits"][fruit["index"]]["position"])
+        at = robot.tool_pose(np.array(approach["q_grasp"])).translation
+        np.testing.assert_allclose(at, target, atol=1e-6)
+        for m in fruit["motions"]:
+            assert m["status"] == "reached"
+            wp = np.array(m["waypoints"])
+            np.testing.assert_allclose(wp[0], previous, atol=1e-9)  # continuous, motion to motion
+            assert len(m["times"]) == len(wp) and m["metrics"]["motion_duration_s"] > 0
+            previous = wp[-1]
+        np.testing.assert_allclose(fruit["motions"][0]["goal"], approach["q_pregrasp"])
+        np.testing.assert_allclose(fruit["motions"][1]["start"], approach["q_pregrasp"])
+    np.testing.assert_allclose(body["end"], body["presets"]["initial"])
+    assert body["motion_time_s"] == pytest.approx(sum(f["motion_time_s"] for f in body["fruits"]))
+    assert body["motion_time_s"] > 1.0  # seconds of arm motion against milliseconds of planning
+
+
+def test_an_unreachable_fruit_is_skipped_and_the_others_are_picked(client, cycle):
+    cycle["fruits"].insert(1, {"position": [1.6, 0.0, 0.6]})
+    body = client.post("/plan/cycle", json=cycle).json()
+    assert body["skipped"] == [1] and body["picked"] == [0, 2, 3]
+    skipped = next(f for f in body["fruits"] if f["index"] == 1)
+    assert skipped["reason"] == "fruit_unreachable" and skipped["motions"] == []
+
+
+def test_the_shortest_order_and_preset_overrides(client, cycle):
+    cycle["order"] = "shortest"
+    release = [2.6, -1.346, 0.534, -0.759, 1.571, 1.271]
+    cycle["presets"] = {"release": release}
+    body = client.post("/plan/cycle", json=cycle).json()
+    assert body["order_mode"] == "shortest" and sorted(body["order"]) == [0, 1, 2]
+    assert body["presets"]["release"] == release
+    for fruit in body["fruits"]:
+        np.testing.assert_allclose(fruit["motions"][1]["goal"], release)
+
+
+@pytest.mark.parametrize("change, reason", [
+    (lambda c: c.update(fruits=[]), "wrong_shape"),
+    (lambda c: c["scene"]["spheres"][0].update(radius=-0.01), "invalid_geometry"),
+    (lambda c: c.update(start=[0.0] * 5), "wrong_shape"),
+    (lambda c: c.update(order="random"), "invalid_request"),
+    (lambda c: c.update(presets={"initial": [0, 0, 9.0, 0, 0, 0]}), "joint_limits"),
+])
+def test_bad_cycle_requests_are_422_with_a_reason(client, cycle, change, reason):
+    change(cycle)
+    response = client.post("/plan/cycle", json=cycle)
+    assert response.status_code == 422, response.text
+    assert response.json()["reason"] == reason
