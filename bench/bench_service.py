@@ -168,8 +168,12 @@ def main() -> int:
     args = ap.parse_args()
 
     canopy, seed = canopy_request(args.canopy_seed)
+    # issue 4's target was set for the validated waypoints; issue 7 then added the timed
+    # motion (smoothing + TOPP-RA, ~5-10 ms a plan): measure both, side by side
+    untimed = {**PAPER_TABLE6_EXAMPLE, "motion": {"timing": False}}
     scenarios = {
         "paper": PAPER_TABLE6_EXAMPLE,
+        "paper, untimed": untimed,
         f"canopy(seed={seed})": canopy,
         "tree(fruit)": SMALL_TREE_EXAMPLE,
     }
@@ -194,12 +198,16 @@ def main() -> int:
         for clients in sorted({1, 2, 4} - {args.concurrency}):
             r = asyncio.run(run_scenario(url, PAPER_TABLE6_EXAMPLE, args.requests, clients))
             print(row(f"paper, {clients} client{'s' if clients > 1 else ''}", r))
-        paper = results["paper"]
-        p50, rate = pct(paper["latencies"], 50), paper["rate"]
-        ok = p50 <= TARGET_P50_MS and rate >= TARGET_RATE
-        print(f"target (paper, {args.concurrency} clients): p50 {p50:.2f} ms <= {TARGET_P50_MS:g} and "
-              f"{rate:.0f} plans/s >= {TARGET_RATE:.0f}: {'met' if ok else 'NOT met'}")
-        return 0 if ok else 1
+        verdicts = []
+        for name in ("paper", "paper, untimed"):
+            r = results[name]
+            p50, rate = pct(r["latencies"], 50), r["rate"]
+            ok = p50 <= TARGET_P50_MS and rate >= TARGET_RATE
+            verdicts.append(ok)
+            print(f"target ({name}, {args.concurrency} clients): p50 {p50:.2f} ms <= "
+                  f"{TARGET_P50_MS:g} and {rate:.0f} plans/s >= {TARGET_RATE:.0f}:"
+                  f" {'met' if ok else 'NOT met'}")
+        return 0 if all(verdicts) else 1
     finally:
         if proc is not None:
             proc.terminate()
