@@ -91,16 +91,18 @@ class Server:
     def log(self) -> str:
         return self.log_path.read_text(errors="replace")
 
-    def lines_for(self, request_id: str, timeout_s: float = 5.0) -> list[dict]:
-        """The access-log lines of ``request_id``, waiting for the first one (the service
-        writes it just after the response has gone out)."""
+    def lines_for(self, request_id: str, timeout_s: float = 5.0, since: int = 0) -> list[dict]:
+        """The access-log lines of ``request_id`` (from line ``since`` of the access log on),
+        waiting for the first one (the service writes it just after the response is out)."""
         deadline = time.monotonic() + timeout_s
-        while True:
-            found = [r for r in self.access_lines() if r["request_id"] == request_id]
-            if found or time.monotonic() > deadline:
-                time.sleep(0.05)  # a second line, if there were one, would be right behind
-                return [r for r in self.access_lines() if r["request_id"] == request_id]
+
+        def found() -> list[dict]:
+            return [r for r in self.access_lines()[since:] if r["request_id"] == request_id]
+
+        while not found() and time.monotonic() < deadline:
             time.sleep(0.01)
+        time.sleep(0.05)  # a second line, if there were one, would be right behind
+        return found()
 
     def access_lines(self) -> list[dict]:
         """The JSON access-log lines the server wrote so far."""

@@ -53,12 +53,13 @@ def test_the_right_key_plans_and_the_scheme_is_case_insensitive(server, paper):
 
 
 def test_every_route_but_the_open_ones_is_protected(server):
-    # a route that does not exist yet (e.g. a future /plan/cycle) is protected by default, and
-    # a stranger cannot tell it from one that exists
-    for method, path in (("POST", "/plan/cycle"), ("GET", "/plan"), ("GET", "/nope"),
-                         ("DELETE", "/health/x"), ("OPTIONS", "/plan")):
+    # every route is protected by default, one that does not exist yet too, and a stranger
+    # cannot tell one that exists from one that does not
+    for method, path in (("POST", "/plan/cycle"), ("POST", "/plan/next"), ("GET", "/plan"),
+                         ("GET", "/nope"), ("DELETE", "/health/x"), ("OPTIONS", "/plan")):
         refused_401(httpx.request(method, f"{server.url}{path}"), invalid_token=False)
-    assert httpx.post(f"{server.url}/plan/cycle", headers=AUTH).status_code == 404
+    assert httpx.post(f"{server.url}/plan/next", headers=AUTH).status_code == 404
+    assert httpx.post(f"{server.url}/plan/cycle", headers=AUTH).status_code == 422  # no body
     for path in ("/health", "/docs", "/openapi.json"):
         assert httpx.get(f"{server.url}{path}").status_code == 200, path
     assert access.OPEN_PATHS == {"/health", "/docs", "/docs/oauth2-redirect", "/redoc",

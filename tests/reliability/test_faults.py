@@ -149,6 +149,11 @@ class Background:
         return [h["status"] for h in self.health]
 
 
+def _summary(statuses: list[str]) -> str:
+    return ", ".join(f"{s} x{statuses.count(s)}" for s in ("ok", "degraded", "unavailable")
+                     if s in statuses)
+
+
 def assert_consistent(h: dict) -> None:
     alive, workers = h["workers_alive"], h["workers"]
     expected = "ok" if alive == workers else ("unavailable" if alive == 0 else "degraded")
@@ -192,9 +197,13 @@ def test_worker_killed_mid_plan(faulty):
         assert str(pid) in response.json()["detail"][0]["msg"]
         assert out["at"] - killed_at < 2.0  # answered as soon as the pipe broke
         heal(faulty, restarts + 1)
+        healed_at = time.monotonic()
         served_during = len(load.answers)
         time.sleep(0.3)
     load.check()
+    print(f"\nfaults killed: answered {1e3 * (out['at'] - killed_at):.0f} ms after the kill, "
+          f"healed after {healed_at - killed_at:.2f} s; {len(load.answers)} other plans all "
+          f"served; /health {_summary(load.statuses())}")
     assert len(load.answers) > served_during  # and after
     assert "degraded" in load.statuses() and load.statuses()[-1] == "ok"
     assert pid not in faulty.pool.worker_pids()
@@ -223,6 +232,9 @@ def test_plan_past_its_budget_and_job_past_its_hard_timeout(faulty):
         heal(faulty, restarts + 1)
         time.sleep(0.3)
     load.check()
+    print(f"\nfaults budget: 5 ms budget spent, answered in worker "
+          f"{body['metrics']['worker_time_ms']:.1f} ms; hard timeout 504 after {out['took']:.2f} s; "
+          f"{len(load.answers)} other plans all served; /health {_summary(load.statuses())}")
     assert "degraded" in load.statuses() and load.statuses()[-1] == "ok"
     assert faulty.line("past-hard-timeout")["status"] == 504
 
@@ -256,7 +268,8 @@ def test_client_disconnects_while_planning(faulty):
         closed = time.monotonic()
         # logged at once as 499, long before the job could have finished
         wait_until(lambda: faulty.line("gone-while-planning") is not None, 5, "the log line")
-        assert time.monotonic() - closed < hooks.SLOW_S / 2
+        logged_after = time.monotonic() - closed
+        assert logged_after < hooks.SLOW_S / 2
         line = faulty.line("gone-while-planning")
         assert line["status"] == 499 and line["reason"] == "client_disconnected"
         # the job cannot be interrupted without killing its worker: it keeps the worker and
@@ -268,6 +281,8 @@ def test_client_disconnects_while_planning(faulty):
     load.check()
     assert set(load.statuses()) == {"ok"}
     assert faulty.health()["worker_restarts"] == restarts and pid in faulty.pool.worker_pids()
+    print(f"\nfaults disconnect: logged 499 {1e3 * logged_after:.0f} ms after the close; "
+          f"{len(load.answers)} other plans all served; /health {_summary(load.statuses())}")
 
 
 def test_client_disconnects_while_queued(faulty):
@@ -278,9 +293,12 @@ def test_client_disconnects_while_queued(faulty):
     queued = _send_raw(faulty.url, plan_body(hooks.SLOW_SEED), "gone-while-queued")
     wait_until(lambda: faulty.health()["queue_depth"] == 1, 5, "the third request to queue")
     queued.close()
+    closed = time.monotonic()
     # its place is given back at once, long before a worker is free
     wait_until(lambda: faulty.health()["in_flight"] == 2 and faulty.health()["queue_depth"] == 0,
                hooks.SLOW_S / 2, "the queued request to be withdrawn")
+    print(f"\nfaults queued disconnect: place given back {1e3 * (time.monotonic() - closed):.0f} ms "
+          "after the close")
     assert [_read_status(s) for s in held] == [200, 200]
     for s in held:
         s.close()

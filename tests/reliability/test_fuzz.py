@@ -6,11 +6,15 @@ limit, and a protected operation must refuse a request without the API key.
 The schema is built in this process from the same settings as the server (schemathesis's
 fixture-based loader does not work with this pytest) and a test checks that the server
 serves exactly that document. Bounds: ``max_examples`` per operation and a wall-clock budget
-past which the remaining examples send nothing; both scale with ``RELIABILITY_SCALE``.
+past which the remaining examples send nothing; both scale with ``RELIABILITY_SCALE``. In CI
+(``CI`` set) the examples are derandomised, so a red run is a change, not luck; elsewhere
+every run explores new ones. What the fuzzer found is kept below as plain regression tests.
 """
 
 from __future__ import annotations
 
+import copy
+import os
 import time
 from collections import Counter
 
@@ -22,6 +26,7 @@ from schemathesis.specs.openapi.checks import positive_data_acceptance
 
 from app.api.main import create_app
 from app.api.settings import ServiceSettings
+from app.models.examples import PAPER_TABLE6_EXAMPLE
 from tests.reliability.conftest import AUTH, SCALE, SERVER_ENV, scaled
 
 RESPONSE_TIMEOUT_S = 15.0
@@ -54,7 +59,7 @@ def test_the_server_serves_the_fuzzed_document(server):
 
 
 @schema.parametrize()
-@settings(max_examples=scaled(150), deadline=None,
+@settings(max_examples=scaled(150), deadline=None, derandomize=bool(os.environ.get("CI")),
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 def test_every_documented_operation(case, server):
     if not _started:
@@ -73,3 +78,64 @@ def test_every_documented_operation(case, server):
     body = response.json()
     what = body.get("status") if response.status_code == 200 else body.get("reason")
     _outcomes[(case.operation.path, response.status_code, str(what))] += 1
+
+
+# -- what the fuzzer found ------------------------------------------------------------------------
+
+
+def _paper(**changes) -> dict:
+    body = copy.deepcopy(PAPER_TABLE6_EXAMPLE)
+    body.update(changes)
+    return body
+
+
+def _raw(server, content: bytes) -> httpx.Response:
+    return httpx.post(f"{server.url}/plan", content=content, timeout=30,
+                      headers={**AUTH, "Content-Type": "application/json"})
+
+
+@pytest.mark.parametrize("body, loc, type_", [
+    # pydantic's lax mode took false for 0 rad and "0.5" for 0.5 (strict_plan_body)
+    (_paper(goal=[False, 0, 0, 0, 0, 0]), ["body", "goal", 0], "float_type"),
+    (_paper(start=["0.5", 0, 0, 0, 0, 0]), ["body", "start", 0], "float_type"),
+    (_paper(planner={"exact_finish": "true"}), ["body", "planner", "exact_finish"], "bool_type"),
+    (_paper(planner={"max_iterations": 10.0}), ["body", "planner", "max_iterations"], "int_type"),
+])
+def test_no_type_is_coerced(server, body, loc, type_):
+    response = httpx.post(f"{server.url}/plan", json=body, headers=AUTH, timeout=30)
+    assert response.status_code == 422, response.text
+    item = response.json()["detail"][0]
+    assert (item["loc"], item["type"], item["reason"]) == (loc, type_, "invalid_request")
+
+
+@pytest.mark.parametrize("content", [
+    b"E\t\xffb",                                     # not UTF-8 (was an undocumented 400)
+    b"[" * 100_000 + b"]" * 100_000,                  # nested past the recursion limit
+    b'{"start": [' + b"9" * 5000 + b', 0, 0, 0, 0, 0]}',  # an integer of 5000 digits
+])
+def test_unparsable_bodies_are_malformed_json(server, content):
+    response = _raw(server, content)
+    assert response.status_code == 422, response.text
+    item = response.json()["detail"][0]
+    assert (item["type"], item["reason"]) == ("json_invalid", "invalid_request")
+
+
+def test_dense_samples_are_bounded(server):
+    # acceleration_scale 5e-324 made the motion last 1e161 s: sampling it was a 500, and
+    # 1e-6 would have asked for 1.7 million samples (hundreds of MB of JSON)
+    for scale in (5e-324, 1e-6):
+        body = _paper(motion={"acceleration_scale": scale, "sample_dt": 0.001})
+        response = httpx.post(f"{server.url}/plan", json=body, headers=AUTH, timeout=30)
+        assert response.status_code == 422, response.text
+        item = response.json()["detail"][0]
+        assert (item["loc"], item["reason"]) == (["body", "motion", "sample_dt"], "invalid_settings")
+
+
+@pytest.mark.xfail(strict=True, reason="app.core.timing gives a motion of 0.01 rad or less an "
+                   "infinite duration (division by zero in the TOPP-RA grid), and the response "
+                   "then fails its own schema: a 500. Remove this mark when timing is fixed.")
+def test_a_tiny_motion_is_timed(server):
+    body = {"start": [0.0] * 6, "goal": [0.0, 0.0, 0.0, 0.01, 0.0, 0.0]}
+    response = httpx.post(f"{server.url}/plan", json=body, headers=AUTH, timeout=30)
+    assert response.status_code == 200, response.text
+    assert response.json()["trajectory"]["duration_s"] < 1.0

@@ -59,9 +59,10 @@ def test_an_insane_request_id_is_replaced(server, offered):
 
 def test_sane_request_ids_are_kept(server):
     for offered in ("a", "A1.b_c:d-e", "0" * 128, "3f2b9c1e-7d4a-4c1b-9b2e-5a6d7e8f9a0b"):
+        since = len(server.access_lines())  # the fuzzer may have sent the same id before
         response = httpx.get(f"{server.url}/health", headers={"X-Request-ID": offered})
         assert response.headers["X-Request-ID"] == offered
-        assert len(server.lines_for(offered)) == 1
+        assert len(server.lines_for(offered, since=since)) == 1
 
 
 def test_without_an_id_each_request_gets_its_own(server):
