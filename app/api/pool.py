@@ -273,6 +273,11 @@ class WorkerPool:
         worker.ready.add_done_callback(_silence)
         self._workers[index] = worker
         self._loop.add_reader(parent.fileno(), self._on_readable, worker)
+        # uvloop's add_reader makes the socket non-blocking; Connection.recv/send are written
+        # for a blocking one, so a reply larger than the socket buffer (a dense trajectory,
+        # ~700 kB) then failed half-read with BlockingIOError and the worker was buried as
+        # dead. The loop only polls the socket for readiness; blocking mode suits it.
+        os.set_blocking(parent.fileno(), True)
         return worker
 
     def _forget(self, worker: _Worker) -> None:

@@ -35,3 +35,13 @@ def faulty_plan_job(job: PlanJob) -> dict:
         _mark(job.seed)
         time.sleep(SLOW_S)
     return run_plan_job(job)
+
+
+def big_reply(size: int) -> bytes:
+    """A reply of ``size`` bytes (far more than a socket buffer holds)."""
+    return b"r" * size
+
+
+def length_of(data: bytes) -> int:
+    """The size of a job argument (far more than a socket buffer holds)."""
+    return len(data)
