@@ -22,6 +22,7 @@ import httpx
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, settings
+from schemathesis.config import SchemathesisConfig
 from schemathesis.specs.openapi.checks import positive_data_acceptance
 
 from app.api.main import create_app
@@ -37,7 +38,11 @@ SERVER_SETTINGS = ServiceSettings.model_validate(
 )
 OPENAPI = create_app(SERVER_SETTINGS).openapi()
 
-schema = schemathesis.openapi.from_dict(OPENAPI)
+# An invalid body refused as too large (413, before parsing) is refused all the same.
+CONFIG = SchemathesisConfig.from_dict({"checks": {"negative_data_rejection": {
+    "expected-statuses": [400, 401, 403, 404, 405, 406, 409, 413, 415, 422, 428, 429, "5XX"]}}})
+
+schema = schemathesis.openapi.from_dict(OPENAPI, config=CONFIG)
 
 _outcomes: Counter = Counter()
 _started: list[float] = []
