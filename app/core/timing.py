@@ -76,6 +76,9 @@ _DUPLICATE = 1e-12  # rad: consecutive waypoints closer than this are one
 _SCALE_SLACK = 1e-9  # relative: the time scale applied on top of the exact overshoot factor
 _ROUNDING = 1e-12  # relative: an overshoot this small is the arithmetic's, not the profile's
 _GRID_TOLERANCE = 1e-3  # relative overshoot of an interval's interior that makes it split
+_MIN_INTERVALS = 16
+"""Fewest TOPP-RA grid intervals over a whole path, however short."""
+
 _RESOLVE_ABOVE = 1.01  # time scale above which the grid is refined and TOPP-RA solved again
 
 
@@ -699,7 +702,9 @@ def time_parameterize(
     x = None
     if result is not None:
         breaks, spline, coef, dev_bound = result
-        grid, piece, _ = _grid(breaks, step)
+        # at least _MIN_INTERVALS grid intervals: a short move inside one interval would get
+        # x = [0, 0] (at rest at both ends of the only interval) and an infinite duration
+        grid, piece, _ = _grid(breaks, min(step, float(breaks[-1] - breaks[0]) / _MIN_INTERVALS))
         for round_ in range(grid_rounds + 1):
             x = _toppra_profile(spline, grid, vlim, alim)
             if x is None:

@@ -425,3 +425,16 @@ def test_reversed_is_the_same_motion_backwards(robot, timed):
         # as fast as TOPP-RA on the reversed path
         again = time_parameterize(robot, wp[::-1], scene=scene)
         assert back.duration == pytest.approx(again.duration, rel=0.01), name
+
+
+@pytest.mark.parametrize("move", [1e-6, 1e-3, 0.01, 0.019])
+def test_a_tiny_motion_has_a_finite_bang_bang_duration(robot, move):
+    """Inside one TOPP-RA grid step a move used to get an infinite duration (a 500 found by the
+    schema fuzzer). Acceleration-bound: the optimum is 2 sqrt(d / a_max)."""
+    wp = np.array([np.zeros(6), [0.0, 0.0, 0.0, move, 0.0, 0.0]])
+    traj = time_parameterize(robot, wp)
+    a_max = robot.acceleration_limit[3]
+    assert traj.duration == pytest.approx(2.0 * np.sqrt(move / a_max), rel=0.05)
+    _, _, qd, qdd = traj.sample_dense(traj.duration / 200)
+    assert np.all(np.abs(qdd) <= robot.acceleration_limit * 1.001)
+    assert np.all(np.abs(qd) <= robot.velocity_limit * 1.001)

@@ -81,7 +81,7 @@ def test_every_documented_operation(case, server):
     )
     assert response.status_code < 500, response.text
     body = response.json()
-    what = body.get("status") if response.status_code == 200 else body.get("reason")
+    what = body.get("status", "ok") if response.status_code == 200 else body.get("reason")
     _outcomes[(case.operation.path, response.status_code, str(what))] += 1
 
 
@@ -136,10 +136,9 @@ def test_dense_samples_are_bounded(server):
         assert (item["loc"], item["reason"]) == (["body", "motion", "sample_dt"], "invalid_settings")
 
 
-@pytest.mark.xfail(strict=True, reason="app.core.timing gives a motion of 0.01 rad or less an "
-                   "infinite duration (division by zero in the TOPP-RA grid), and the response "
-                   "then fails its own schema: a 500. Remove this mark when timing is fixed.")
 def test_a_tiny_motion_is_timed(server):
+    # a motion of 0.01 rad or less had an infinite duration (one TOPP-RA grid interval, at rest
+    # at both of its ends), which failed the response's own schema: a 500
     body = {"start": [0.0] * 6, "goal": [0.0, 0.0, 0.0, 0.01, 0.0, 0.0]}
     response = httpx.post(f"{server.url}/plan", json=body, headers=AUTH, timeout=30)
     assert response.status_code == 200, response.text
