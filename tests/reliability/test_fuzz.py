@@ -143,3 +143,14 @@ def test_a_tiny_motion_is_timed(server):
     response = httpx.post(f"{server.url}/plan", json=body, headers=AUTH, timeout=30)
     assert response.status_code == 200, response.text
     assert response.json()["trajectory"]["duration_s"] < 1.0
+
+
+def test_a_tiny_approach_is_timed(server):
+    # found by a release run: approach and retreat moves of 1e-38 m had infinite times (500)
+    from app.models.examples import CYCLE_EXAMPLE
+
+    body = copy.deepcopy(CYCLE_EXAMPLE)
+    for fruit in body["fruits"]:
+        fruit["approach_distance"] = 1e-38
+    response = httpx.post(f"{server.url}/plan/cycle", json=body, headers=AUTH, timeout=60)
+    assert response.status_code == 200, response.text
