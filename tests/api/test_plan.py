@@ -111,7 +111,9 @@ def test_the_fallback_takes_over_where_the_field_stops(client, paper):
 
 
 def test_time_budget_is_passed_to_the_core(client, paper):
-    paper["planner"] = {"max_step": 0.0005, "max_iterations": 100_000, "time_budget_ms": 5}
+    # steps so small that 5 ms cannot reach the goal, even on an idle machine
+    paper["planner"] = {"max_step": 0.0001, "max_iterations": 100_000, "time_budget_ms": 5,
+                        "fallback": False}
     body = client.post("/plan", json=paper).json()
     assert (body["status"], body["reason"]) == ("not_reached", "time_budget")
     assert body["metrics"]["worker_time_ms"] < 500
