@@ -55,7 +55,7 @@ def serve(host: str | None, port: int | None, workers: int | None, queue_size: i
         port=settings.port,
         log_level=settings.log_level,
         log_config=log_config,
-        access_log=settings.access_log,
+        access_log=False,  # the service's own JSON line per request replaces uvicorn's
         timeout_graceful_shutdown=10,
     )
 
