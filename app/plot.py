@@ -61,15 +61,9 @@ def _save(fig: Figure, out_png) -> Path:
 
 def _visible(robot: RobotModel, scene: Scene) -> np.ndarray:
     """Mask of obstacles within the arm's reach plus ``_VIEW_MARGIN`` of its shoulder."""
-    if len(scene) == 0:
-        return np.zeros(0, dtype=bool)
-    centre = robot.chain.placement[0][:3, 3]
-    a, b, r = scene.capsules[:, 0:3], scene.capsules[:, 3:6], scene.capsules[:, 6]
-    ab = b - a
-    den = np.einsum("ij,ij->i", ab, ab)
-    t = np.clip(np.einsum("ij,ij->i", centre - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    dist = np.linalg.norm(a + t[:, None] * ab - centre, axis=1) - r
-    return dist <= robot.max_reach + _VIEW_MARGIN
+    from app.core.planner import relevant_obstacles
+
+    return relevant_obstacles(robot, scene, _VIEW_MARGIN)
 
 
 def _line(a, b, n: int = 16) -> np.ndarray:

@@ -16,6 +16,7 @@ import numpy as np
 
 from app.api.jobs import PlanJob
 from app.core.ik import picking_configuration
+from app.core.approach import DEFAULT_APPROACH_DISTANCE
 from app.core.cycle import Fruit, plan_cycle
 from app.core.errors import SettingsError
 from app.core.motion import FruitTarget, MotionOptions, plan_motion
@@ -83,13 +84,7 @@ def plan_job(job: PlanJob) -> dict:
     start = robot.check_configuration(job.start, "start", clamp_tol=job.clamp_tol)
     settings = planner_settings(job, job.time_budget_s)  # bad settings refused before any IK
     spec = job.motion
-    options = MotionOptions(
-        velocity_scale=spec.get("velocity_scale", 1.0),
-        acceleration_scale=spec.get("acceleration_scale", 1.0),
-        smooth=spec.get("smooth", True),
-        timing=spec.get("timing", True),
-        approach_distance=job.fruit.approach_distance if job.fruit is not None else 0.0,
-    )
+    options = motion_options(spec, job.fruit.approach_distance if job.fruit is not None else 0.0)
     if job.fruit is not None:
         stem = (len(scene) - 1,) if job.fruit.stem is not None else ()
         fruit = FruitTarget(np.asarray(job.fruit.position, dtype=float),
@@ -132,12 +127,7 @@ def cycle_job(job) -> dict:
     scene = Scene.from_primitives(job.spheres, job.segments)
     settings = planner_settings(job, job.time_budget_s)
     spec = job.motion
-    options = MotionOptions(
-        velocity_scale=spec.get("velocity_scale", 1.0),
-        acceleration_scale=spec.get("acceleration_scale", 1.0),
-        smooth=spec.get("smooth", True),
-        timing=spec.get("timing", True),
-    )
+    options = motion_options(spec)
     fruits = [Fruit(np.asarray(f.position, dtype=float),
                     None if f.approach is None else np.asarray(f.approach, dtype=float),
                     f.radius, f.approach_distance) for f in job.fruits]
@@ -216,6 +206,17 @@ MAX_SAMPLES = 20_000
 """Most dense samples (``motion.sample_dt``) one response carries: 20 s of motion at 1 ms,
 ~8 MB of JSON. Found by the schema fuzzer: ``acceleration_scale`` 5e-324 made the motion last
 1e161 s and the sampling fail (500); 1e-6 would have asked for hundreds of MB."""
+
+
+def motion_options(spec: dict, approach_distance: float = DEFAULT_APPROACH_DISTANCE) -> MotionOptions:
+    """The core's ``MotionOptions`` from a request's ``motion`` block."""
+    return MotionOptions(
+        velocity_scale=spec.get("velocity_scale", 1.0),
+        acceleration_scale=spec.get("acceleration_scale", 1.0),
+        smooth=spec.get("smooth", True),
+        timing=spec.get("timing", True),
+        approach_distance=approach_distance,
+    )
 
 
 def trajectory_info(traj, spec: dict) -> dict:

@@ -44,6 +44,7 @@ from app.core.errors import (
 from app.core.ik import DEFAULT_FRUIT_RADIUS, fruit_target, solve_pose
 from app.core.robot import RobotModel
 from app.core.scene import Scene
+from app.core.ik import levenberg_marquardt
 from app.core.kinematics import tool_positions
 from app.core.timing import MotionChecker, Trajectory, time_parameterize
 
@@ -158,22 +159,8 @@ def trajectory_line_deviation(robot: RobotModel, trajectory: Trajectory, p0, p1,
 
 def _solve_near(robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarray,
                 iterations: int = 30) -> tuple[np.ndarray, float]:
-    """Gauss-Newton (lightly damped) on ``log6(tool^-1 target)`` from ``q``; (q, |error|)."""
-    model, fid = robot.model, robot.tool_frame_id
-    q = q.copy()
-    eye = np.eye(6)
-    norm = math.inf
-    for _ in range(iterations):
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, fid)
-        iMd = data.oMf[fid].actInv(target)
-        err = pin.log6(iMd).vector
-        norm = float(np.linalg.norm(err))
-        if norm < 1e-13:
-            break
-        J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
-        q -= J.T @ np.linalg.solve(J @ J.T + (1e-12 + 1e-6 * norm * norm) * eye, err)
-    return q, norm
+    """Lightly damped Gauss-Newton from ``q`` onto a nearby pose of the line; (q, |error|)."""
+    return levenberg_marquardt(robot, data, target, q, iterations, damping=1e-6, tolerance=1e-13)
 
 
 def _trace(robot: RobotModel, q_start: np.ndarray, target: pin.SE3, max_deviation: float,

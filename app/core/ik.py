@@ -332,13 +332,16 @@ def _pose_error(robot: RobotModel, data: pin.Data, target: pin.SE3,
     return pos, rot
 
 
-def _levenberg_marquardt(
-    robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarray, iterations: int
+def levenberg_marquardt(
+    robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarray, iterations: int, *,
+    damping: float = 1.0, tolerance: float = 1e-12,
 ) -> tuple[np.ndarray, float]:
-    """Damped least squares on ``log6(tool^-1 target)``; returns q and the final |error|.
+    """Damped least squares on ``log6(tool^-1 target)`` from ``q``; returns q and the final
+    |error| (the 6-D twist norm, m and rad).
 
-    Damping ``|e|^2 + 1e-12`` (Sugihara's choice): Gauss-Newton near a solution, quadratic
-    convergence, and bounded steps far from it and at singularities.
+    Damping ``damping |e|^2 + 1e-12`` (Sugihara's choice at 1): Gauss-Newton near a solution,
+    quadratic convergence, and bounded steps far from it and at singularities; a small
+    ``damping`` tracks a nearby target (the approach line) almost as plain Gauss-Newton.
     """
     model, fid = robot.model, robot.tool_frame_id
     q = q.copy()
@@ -350,10 +353,10 @@ def _levenberg_marquardt(
         iMd = data.oMf[fid].actInv(target)
         err = pin.log6(iMd).vector
         norm = float(np.linalg.norm(err))
-        if norm < 1e-12:
+        if norm < tolerance:
             break
         J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
-        q -= J.T @ np.linalg.solve(J @ J.T + (norm * norm + 1e-12) * eye, err)
+        q -= J.T @ np.linalg.solve(J @ J.T + (damping * norm * norm + 1e-12) * eye, err)
     return q, norm
 
 
@@ -372,7 +375,7 @@ def _numeric_branches(robot: RobotModel, data: pin.Data, target: pin.SE3, start:
     seeds.extend(rng.uniform(low, high, size=(n_random, robot.nq)))
     out = []
     for seed in seeds:
-        q, err = _levenberg_marquardt(robot, data, target, np.asarray(seed, dtype=float), 60)
+        q, err = levenberg_marquardt(robot, data, target, np.asarray(seed, dtype=float), 60)
         if err < 1e-9:
             out.append(q)
     return out
@@ -447,7 +450,7 @@ def solve_pose(robot: RobotModel, target: pin.SE3, *, start=None, seed: int = 0,
             continue
         pos, rot = _pose_error(robot, data, target, wrapped)
         if pos > 1e-10 or rot > 1e-10:
-            refined, _ = _levenberg_marquardt(robot, data, target, wrapped, 10)
+            refined, _ = levenberg_marquardt(robot, data, target, wrapped, 10)
             refined = _into_limits(robot, refined, start)
             if refined is not None:
                 wrapped = refined
