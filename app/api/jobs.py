@@ -25,14 +25,12 @@ class FruitJob:
     """Row ``[ax, ay, az, bx, by, bz, r]`` of the fruit's own stem, or None."""
 
 
-@dataclass(frozen=True)
-class PlanJob:
-    """One planning request as the worker receives it (metres, radians, seconds)."""
+@dataclass(frozen=True, kw_only=True)
+class _PlannerJob:
+    """What every planning job carries: the robot, the start, the scene and the options."""
 
     robot: str
     start: list[float]
-    goal: list[float] | None
-    fruit: FruitJob | None
     spheres: list[list[float]]
     """Rows ``[cx, cy, cz, r]``."""
     segments: list[list[float]]
@@ -49,6 +47,14 @@ class PlanJob:
     """Overrides of ``PlannerSettings``' own fields (``fallback``)."""
     motion: dict = field(default_factory=dict)
     """``MotionSpec`` as a dict: scales, smoothing, derivatives, sampling step."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanJob(_PlannerJob):
+    """One planning request as the worker receives it (metres, radians, seconds)."""
+
+    goal: list[float] | None
+    fruit: FruitJob | None
 
 
 def _planner_groups(opts, settings: ServiceSettings) -> dict:
@@ -109,29 +115,15 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
     )
 
 
-@dataclass(frozen=True)
-class CycleJob:
-    """One ``/plan/cycle`` request as the worker receives it (metres, radians, seconds)."""
+@dataclass(frozen=True, kw_only=True)
+class CycleJob(_PlannerJob):
+    """One ``/plan/cycle`` request as the worker receives it; ``segments`` are the tree's and
+    then every fruit's stem (obstacles throughout the cycle), ``time_budget_s`` is per motion."""
 
-    robot: str
-    start: list[float]
     fruits: list[FruitJob]
-    spheres: list[list[float]]
-    segments: list[list[float]]
-    """The tree's segments, then every fruit's stem (obstacles throughout the cycle)."""
     order: str
     presets: dict
     fruit_obstacles: bool
-    method: str
-    time_budget_s: float
-    """Per motion."""
-    clamp_tol: float
-    seed: int | None = None
-    loop: dict = field(default_factory=dict)
-    field_overrides: dict = field(default_factory=dict)
-    top: dict = field(default_factory=dict)
-    motion: dict = field(default_factory=dict)
-    goal: None = None
 
 
 def cycle_job_from_request(request, settings: ServiceSettings) -> CycleJob:

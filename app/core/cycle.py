@@ -74,7 +74,7 @@ from app.core.errors import (
     StartInCollisionError,
 )
 from app.core.approach import ApproachPlan, plan_approach
-from app.core.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration
+from app.core.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration, vector3
 from app.core.motion import MotionOptions, time_path
 from app.core.planner import min_clearance, plan
 from app.core.result import PlanMetrics, PlanResult, Reason, Status
@@ -314,18 +314,6 @@ class CycleRequest:
 # -- input ------------------------------------------------------------------------------------
 
 
-def _vector(value, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"must be 3 numbers ({exc})", field=name) from None
-    if arr.shape != (3,):
-        raise ShapeError(f"must be 3 numbers, got shape {arr.shape}", field=name)
-    if not np.all(np.isfinite(arr)):
-        raise NonFiniteError("must be finite numbers", field=name)
-    return arr
-
-
 def as_fruit(value, index: int = 0) -> Fruit:
     """A ``Fruit`` from a ``Fruit``, a ``(position, approach, radius)`` tuple or a request dict.
 
@@ -352,13 +340,13 @@ def as_fruit(value, index: int = 0) -> Fruit:
             position, approach, radius = value
         except (TypeError, ValueError):
             raise ShapeError("a fruit is (position, approach | None, radius)", field=name) from None
-    p = _vector(position, f"{name}.position")
+    p = vector3(position, f"{name}.position")
     if np.abs(p).max() > MAX_COORDINATE:
         raise InvalidGeometryError(f"a coordinate exceeds {MAX_COORDINATE} m (units are metres)",
                                    field=f"{name}.position")
     a = None
     if approach is not None:
-        a = _vector(approach, f"{name}.approach")
+        a = vector3(approach, f"{name}.approach")
         if np.linalg.norm(a) < 1e-9:
             raise InvalidGeometryError("the approach direction must not be zero",
                                        field=f"{name}.approach")

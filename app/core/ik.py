@@ -110,7 +110,8 @@ class PickingSolution:
 # -- the target ---------------------------------------------------------------------------------
 
 
-def _vector3(value, field: str) -> np.ndarray:
+def vector3(value, field: str) -> np.ndarray:
+    """``value`` as 3 finite floats (a copy), or ``ShapeError``/``NonFiniteError`` naming ``field``."""
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -138,7 +139,7 @@ def fruit_target(position, approach=None) -> pin.SE3:
     Raises ``ShapeError``/``NonFiniteError`` (field ``fruit.position`` or ``fruit.approach``),
     ``InvalidGeometryError`` for a coordinate beyond ``MAX_COORDINATE`` or a zero approach.
     """
-    p = _vector3(position, "fruit.position")
+    p = vector3(position, "fruit.position")
     if np.abs(p).max() > MAX_COORDINATE:
         raise InvalidGeometryError(
             f"a coordinate exceeds {MAX_COORDINATE} m (units are metres)", field="fruit.position"
@@ -149,7 +150,7 @@ def fruit_target(position, approach=None) -> pin.SE3:
             np.array([1.0, 0.0, 0.0])
         )
     else:
-        a = _vector3(approach, "fruit.approach")
+        a = vector3(approach, "fruit.approach")
         norm = float(np.linalg.norm(a))
         if norm < 1e-9:
             raise InvalidGeometryError("the approach direction must not be zero",
