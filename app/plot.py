@@ -8,7 +8,7 @@ What is drawn (metres, the robot's base frame; joint angles in degrees):
 
 - canopy spheres as translucent green surfaces, branch segments as brown lines whose width
   grows with the branch radius, fruits as orange spheres (grey when the cycle skipped them);
-- the arm as the axes of its collision capsules (``app.core.geometry.link_segments``), drawn as
+- the arm as the axes of its collision capsules (``app.core.collision.geometry.link_segments``), drawn as
   thick lines: at the start (blue), at the goal (red), and for a cycle at each picking
   configuration (thin, the fruit's colour);
 - the tool point's path, the forward kinematics of the waypoints interpolated every 0.02 rad;
@@ -33,9 +33,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from app.core.geometry import link_segments
-from app.core.robot import RobotModel
-from app.core.scene import Scene
+from app.core.collision.geometry import link_segments
+from app.core.model.robot import RobotModel
+from app.core.collision.scene import Scene
 
 DPI = 110
 _INTERPOLATION_STEP = 0.02  # rad between tool-path samples
@@ -61,7 +61,7 @@ def _save(fig: Figure, out_png) -> Path:
 
 def _visible(robot: RobotModel, scene: Scene) -> np.ndarray:
     """Mask of obstacles within the arm's reach plus ``_VIEW_MARGIN`` of its shoulder."""
-    from app.core.planner import relevant_obstacles
+    from app.core.collision.geometry import relevant_obstacles
 
     return relevant_obstacles(robot, scene, _VIEW_MARGIN)
 
@@ -342,7 +342,7 @@ def plot_plan_response(request: dict, response: dict, out_png, robot: RobotModel
     """``plot_plan`` from a ``/plan`` request and its response, both plain JSON types (what
     ``app.cli.plan_file`` returns): the scene and the fruit from the request, the start, goal
     and waypoints from the response. ``robot`` defaults to the shipped EC63M."""
-    from app.core.robot import load_robot
+    from app.core.model.robot import load_robot
 
     robot = robot or load_robot()
     spec = request.get("scene") or {}
@@ -371,7 +371,7 @@ def plot_cycle_response(request: dict, response: dict, out_png, robot: RobotMode
     tree from the request, fruits, motions and presets from the response."""
     from types import SimpleNamespace as NS
 
-    from app.core.robot import load_robot
+    from app.core.model.robot import load_robot
 
     robot = robot or load_robot()
     spec = request.get("scene") or {}

@@ -32,9 +32,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import app.core.planner as planner_module  # noqa: E402
-from app.core.planner import plan, relevant_obstacles  # noqa: E402
-from app.core.robot import load_robot  # noqa: E402
+import app.core.planning.planner as planner_module  # noqa: E402
+from app.core.collision.geometry import relevant_obstacles  # noqa: E402
+from app.core.planning.planner import plan  # noqa: E402
+from app.core.model.robot import load_robot  # noqa: E402
 from app.core.scenarios import large_canopy, paper_table6, random_canopy  # noqa: E402
 from app.core.settings import apf_defaults, iapf_defaults  # noqa: E402
 

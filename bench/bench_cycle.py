@@ -32,9 +32,9 @@ sys.path.insert(0, str(ROOT / "bench"))
 from bench_core import git_commit, load, mp  # noqa: E402
 
 from app.core.cycle import MotionKind, load_cycle_request, plan_cycle_request  # noqa: E402
-from app.core.motion import MotionOptions  # noqa: E402
-from app.core.planner import warm_up  # noqa: E402
-from app.core.robot import load_robot  # noqa: E402
+from app.core.motion.pipeline import MotionOptions  # noqa: E402
+from app.core.planning.planner import warm_up  # noqa: E402
+from app.core.model.robot import load_robot  # noqa: E402
 from app.core.settings import iapf_defaults  # noqa: E402
 
 TARGET_CYCLE_MS = 50.0

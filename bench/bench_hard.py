@@ -40,13 +40,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from app.core import fallback  # noqa: E402
-from app.core.fallback import RRTSettings, plan_fallback  # noqa: E402
-from app.core.planner import plan, warm_up  # noqa: E402
-from app.core.robot import load_robot  # noqa: E402
+from app.core.planning import rrt as fallback  # noqa: E402
+from app.core.planning.rrt import RRTSettings, plan_fallback  # noqa: E402
+from app.core.planning.planner import plan, warm_up  # noqa: E402
+from app.core.model.robot import load_robot  # noqa: E402
 from app.core.scenarios import random_canopy  # noqa: E402
 from app.core.settings import iapf_defaults, with_overrides  # noqa: E402
-from app.core.validate import CollisionChecker  # noqa: E402
+from app.core.collision.validate import CollisionChecker  # noqa: E402
 
 TARGET_SUCCESS = 0.99
 TARGET_MEDIAN_MS = 10.0

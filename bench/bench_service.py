@@ -45,8 +45,8 @@ TARGET_RATE = 100.0
 
 def canopy_request(first_seed: int) -> tuple[dict, int]:
     """A random canopy (60 spheres + 20 segments) as a request, from the first seed IAPF reaches."""
-    from app.core.planner import plan
-    from app.core.robot import load_robot
+    from app.core.planning.planner import plan
+    from app.core.model.robot import load_robot
     from app.core.scenarios import random_canopy
 
     robot = load_robot()

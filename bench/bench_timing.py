@@ -36,13 +36,13 @@ sys.path.insert(0, str(ROOT))
 
 import toppra  # noqa: E402
 
-from app.core.approach import plan_approach  # noqa: E402
+from app.core.motion.approach import plan_approach  # noqa: E402
 from app.core.errors import FruitUnreachableError, GoalInCollisionError  # noqa: E402
-from app.core.planner import plan  # noqa: E402
-from app.core.robot import load_robot  # noqa: E402
+from app.core.planning.planner import plan  # noqa: E402
+from app.core.model.robot import load_robot  # noqa: E402
 from app.core.scenarios import paper_table6, random_canopy  # noqa: E402
-from app.core.scene import Scene  # noqa: E402
-from app.core.timing import smooth_path, time_parameterize  # noqa: E402
+from app.core.collision.scene import Scene  # noqa: E402
+from app.core.motion.timing import smooth_path, time_parameterize  # noqa: E402
 
 
 def git_commit() -> str:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.core.robot import RobotModel, load_robot
+from app.core.model.robot import RobotModel, load_robot
 
 
 @pytest.fixture(scope="session")

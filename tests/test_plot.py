@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from app.core.cycle import Fruit, load_cycle_request, plan_cycle
-from app.core.planner import plan
+from app.core.planning.planner import plan
 from app.core.scenarios import paper_table6
 from app.core.settings import iapf_defaults, with_overrides
 from app.plot import plot_cycle, plot_plan, tool_path
@@ -73,7 +73,7 @@ def test_importing_the_plot_module_leaves_pyplot_alone():
 def test_plot_plan_response_draws_a_request_and_its_json_response(robot, tmp_path):
     import json
 
-    from app.core.ik import picking_configuration
+    from app.core.model.ik import picking_configuration
     from app.plot import plot_plan_response
 
     request = json.loads((ROOT / "examples" / "citrus_tree.json").read_text())

@@ -16,7 +16,7 @@ from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
-"""Where the shipped robot models live (``app.core.robot.ROBOTS_DIR``; not imported here to keep
+"""Where the shipped robot models live (``app.core.model.robot.ROBOTS_DIR``; not imported here to keep
 the web process free of the numeric core)."""
 
 _ROBOT_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")

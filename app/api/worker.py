@@ -15,15 +15,15 @@ import time
 import numpy as np
 
 from app.api.jobs import PlanJob
-from app.core.ik import picking_configuration
-from app.core.approach import DEFAULT_APPROACH_DISTANCE
+from app.core.model.ik import picking_configuration
+from app.core.motion.approach import DEFAULT_APPROACH_DISTANCE
 from app.core.cycle import Fruit, plan_cycle
 from app.core.errors import SettingsError
-from app.core.motion import FruitTarget, MotionOptions, plan_motion
-from app.core.planner import plan
-from app.core.robot import load_robot
+from app.core.motion.pipeline import FruitTarget, MotionOptions, plan_motion
+from app.core.planning.planner import plan
+from app.core.model.robot import load_robot
 from app.core.scenarios import paper_table6
-from app.core.scene import Scene
+from app.core.collision.scene import Scene
 from app.core.settings import PlannerSettings, apf_defaults, iapf_defaults, with_overrides
 
 

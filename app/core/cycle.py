@@ -3,13 +3,13 @@
 Each fruit costs three motions (the paper's Figure 4 and Table 8):
 
 1. **picking**: from the arm's current configuration to the picking configuration, found by
-   inverse kinematics at the fruit (``app.core.ik.picking_configuration``, the collision-free
+   inverse kinematics at the fruit (``app.core.model.ik.picking_configuration``, the collision-free
    solution nearest to the current configuration);
 2. **releasing**: from there to the ``release`` preset, over the storage box;
 3. **initialization**: from there to the ``initial`` preset, where the arm waits for the next
    fruit.
 
-Each motion is one ``app.core.planner.plan`` call with its own waypoints and metrics, validated
+Each motion is one ``app.core.planning.planner.plan`` call with its own waypoints and metrics, validated
 with coal like every plan. Presets are the robot's (``robots/<name>.toml``, ``[presets]``) unless
 the call overrides them.
 
@@ -73,15 +73,16 @@ from app.core.errors import (
     ShapeError,
     StartInCollisionError,
 )
-from app.core.approach import ApproachPlan, plan_approach
-from app.core.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration, vector3
-from app.core.motion import MotionOptions, time_path
-from app.core.planner import min_clearance, plan
+from app.core.motion.approach import ApproachPlan, plan_approach
+from app.core.model.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration, vector3
+from app.core.motion.pipeline import MotionOptions, time_path
+from app.core.collision.geometry import min_clearance
+from app.core.planning.planner import plan
 from app.core.result import PlanMetrics, PlanResult, Reason, Status
-from app.core.robot import RobotModel
-from app.core.scene import MAX_COORDINATE, Scene
+from app.core.model.robot import RobotModel
+from app.core.collision.scene import MAX_COORDINATE, Scene
 from app.core.settings import PlannerSettings, iapf_defaults
-from app.core.timing import Trajectory
+from app.core.motion.timing import Trajectory
 
 ORDERS = ("given", "shortest")
 """The picking orders ``plan_cycle`` accepts (see the module docstring)."""

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.core.geometry import link_segments
-from app.core.robot import load_robot
-from app.core.scene import Scene
-from app.core.validate import CollisionChecker
+from app.core.collision.geometry import link_segments
+from app.core.model.robot import load_robot
+from app.core.collision.scene import Scene
+from app.core.collision.validate import CollisionChecker
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from enum import IntEnum
 import numpy as np
 
 from app.core.errors import SettingsError
-from app.core.fields import iapf_k_r3
+from app.core.planning.fields import iapf_k_r3
 
 
 class Method(IntEnum):
@@ -265,7 +265,7 @@ class PlannerSettings:
         return self.apf.d_0 if self.method == Method.APF else self.iapf.d_0
 
     def pack(self) -> np.ndarray:
-        """The numbers the compiled loop reads, in the order ``app.core.loop`` unpacks them."""
+        """The numbers the compiled loop reads, in the order ``app.core.planning.loop`` unpacks them."""
         a, i, lp = self.apf, self.iapf, self.loop
         return np.array(
             [

@@ -17,10 +17,10 @@ from app.models.common import Direction, Joints, Radius, Vec3
 from app.models.examples import PAPER_TABLE6_EXAMPLE
 
 MAX_PRIMITIVES = 2000
-"""Most obstacles (spheres plus segments) one request may carry (``app.core.scene`` agrees)."""
+"""Most obstacles (spheres plus segments) one request may carry (``app.core.collision.scene`` agrees)."""
 
 DEFAULT_FRUIT_RADIUS = 0.04
-"""A citrus fruit's radius, metres, when the request gives none (``app.core.ik`` agrees)."""
+"""A citrus fruit's radius, metres, when the request gives none (``app.core.model.ik`` agrees)."""
 
 MAX_TIME_BUDGET_MS = 60_000.0
 """Schema bound of ``planner.time_budget_ms``; the service may cap it lower (settings)."""

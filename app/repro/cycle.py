@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from app.core.cycle import CycleRequest, CycleResult, MotionKind, load_cycle_request, plan_cycle_request
-from app.core.robot import RobotModel, load_robot
+from app.core.model.robot import RobotModel, load_robot
 from app.core.settings import iapf_defaults
 from app.plot import plot_cycle
 from app.repro.ec63m import PaperRow

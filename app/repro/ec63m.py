@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from app.core.planner import plan
+from app.core.planning.planner import plan
 from app.core.result import PlanResult
-from app.core.robot import RobotModel, load_robot
+from app.core.model.robot import RobotModel, load_robot
 from app.core.scenarios import Scenario, paper_table6
 from app.core.settings import Method, PlannerSettings, apf_defaults, iapf_defaults
 from app.repro.plotting import COLOURS, LABELS, new_figure, save

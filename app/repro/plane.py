@@ -20,10 +20,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from app.core.planner import plan
+from app.core.planning.planner import plan
 from app.core.result import PlanResult
-from app.core.robot import RobotModel, point_robot_2d
-from app.core.scene import Scene
+from app.core.model.robot import RobotModel, point_robot_2d
+from app.core.collision.scene import Scene
 from app.core.settings import (
     APFFieldSettings,
     IAPFFieldSettings,

@@ -1,6 +1,6 @@
 """Section 4.1, Figures 7-8: the fields' surfaces and force curves with Table 3's parameters.
 
-Every value comes from ``app.core.fields`` (the functions the planner uses), vectorised with
+Every value comes from ``app.core.planning.fields`` (the functions the planner uses), vectorised with
 ``np.vectorize``; nothing here re-states a formula. The plane is Table 3's [0, 10]^2 with the
 goal at (0, 0) and a point obstacle at (3, 3) (Table 3 gives no size: the distance is to the
 point); lengths in plane units, potentials and forces in the field's units.
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.core import fields
+from app.core.planning import fields
 from app.repro.plotting import new_figure, save
 
 

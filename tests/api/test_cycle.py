@@ -7,7 +7,7 @@ import copy
 import numpy as np
 import pytest
 
-from app.core.robot import load_robot
+from app.core.model.robot import load_robot
 from app.models.examples import CYCLE_EXAMPLE
 
 

@@ -8,8 +8,10 @@ import typing
 from pathlib import Path
 
 import app
-from app.core import ik, result, scene
-from app.core.robot import load_robot
+from app.core import result
+from app.core.collision import scene
+from app.core.model import ik
+from app.core.model.robot import load_robot
 from app.models import PlanMetrics, PlanRequest, PlanResponse, common, plan
 from app.models.examples import PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.core.robot import load_robot
+from app.core.model.robot import load_robot
 from app.models import PlanResponse
 from tests.api.conftest import assert_path
 

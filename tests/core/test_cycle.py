@@ -38,11 +38,11 @@ from app.core.errors import (
     ShapeError,
     StartInCollisionError,
 )
-from app.core.ik import picking_configuration
-from app.core.planner import plan
-from app.core.scene import Scene
+from app.core.model.ik import picking_configuration
+from app.core.planning.planner import plan
+from app.core.collision.scene import Scene
 from app.core.settings import iapf_defaults, with_overrides
-from app.core.validate import CollisionChecker
+from app.core.collision.validate import CollisionChecker
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 CYCLE_FILE = EXAMPLES / "citrus_tree_cycle.json"

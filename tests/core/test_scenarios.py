@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from app.core.robot import RobotModel, load_robot
+from app.core.model.robot import RobotModel, load_robot
 from app.core.scenarios import (
     BRANCH_RADIUS_RANGE,
     CANOPY_BOX,
@@ -20,7 +20,7 @@ from app.core.scenarios import (
     paper_table6,
     random_canopy,
 )
-from app.core.validate import CollisionChecker
+from app.core.collision.validate import CollisionChecker
 
 SEEDS = (0, 1, 2, 7)
 
@@ -151,7 +151,7 @@ def test_impossible_canopy_raises():
 
 
 def test_large_canopy_mostly_out_of_reach_and_valid(ec63):
-    from app.core.planner import relevant_obstacles
+    from app.core.collision.geometry import relevant_obstacles
 
     sc = large_canopy(0)
     assert len(sc.scene) == 500 and sc.scene.n_segments == 50

@@ -15,7 +15,7 @@ with warnings.catch_warnings():
 from app.api import access
 from app.api.main import create_app
 from app.api.settings import ServiceSettings
-from app.core.robot import load_robot
+from app.core.model.robot import load_robot
 from app.models import ErrorResponse
 from tests.reliability.conftest import API_KEY, AUTH, SERVER_ENV
 

@@ -8,7 +8,7 @@ which is the core's documented answer, and are skipped):
   independent dense check: coal's clearance sampled every 2 mrad (largest joint change) along
   every segment stays positive;
 - a ``not_reached`` plan has no waypoints and a documented reason;
-- the compiled capsule clearances (``app.core.geometry.clearances``) agree with coal, link
+- the compiled capsule clearances (``app.core.collision.geometry.clearances``) agree with coal, link
   by link's minimum and obstacle by obstacle, at random configurations.
 
 Example counts scale with ``RELIABILITY_SCALE``; in CI (``CI`` set) the examples are
@@ -25,13 +25,13 @@ from hypothesis import HealthCheck, given, reject, settings
 from hypothesis import strategies as st
 
 from app.core.errors import GoalInCollisionError, StartInCollisionError
-from app.core.geometry import clearances
-from app.core.planner import plan
+from app.core.collision.geometry import clearances
+from app.core.planning.planner import plan
 from app.core.result import Reason, Status
-from app.core.robot import load_robot
-from app.core.scene import Scene
+from app.core.model.robot import load_robot
+from app.core.collision.scene import Scene
 from app.core.settings import iapf_defaults, with_overrides
-from app.core.validate import CollisionChecker
+from app.core.collision.validate import CollisionChecker
 from tests.reliability.conftest import scaled
 
 ROBOT = load_robot()

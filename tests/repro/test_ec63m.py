@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from app.core.result import Status
-from app.core.robot import load_robot
+from app.core.model.robot import load_robot
 from app.core.settings import Method
 from app.repro import ec63m
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.core import fields
+from app.core.planning import fields
 from app.repro.surfaces import Table3, force_curves, potentials
 
 

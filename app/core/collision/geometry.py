@@ -13,11 +13,14 @@ import math
 import numpy as np
 from numba import njit
 
-from app.core.kinematics import forward, to_world
-from app.core.robot import Chain
-from app.core.scene import Scene
+from app.core.model.kinematics import forward, to_world
+from app.core.model.robot import Chain, RobotModel
+from app.core.collision.scene import Scene
 
 _EPS = 1e-14
+
+_SKIN = 0.05
+"""Extra distance (m) at which ``relevant_obstacles`` still keeps an obstacle."""
 
 
 @njit(cache=True)
@@ -164,3 +167,29 @@ def clearances(chain: Chain, scene: Scene, q: np.ndarray) -> tuple[np.ndarray, n
     normals = np.empty((k, m, 3))
     all_pairs(ca, cb, chain.cap_radius, scene.capsules, clearance, points, normals)
     return clearance, points, normals
+
+
+def relevant_obstacles(robot: RobotModel, scene: Scene, influence: float) -> np.ndarray:
+    """Mask of obstacles the arm could come within ``influence`` (m) of in any configuration.
+
+    Every robot point lies within ``robot.max_reach`` of the first joint's origin, whatever the
+    joints do; an obstacle farther than that plus the influence can never exert a force or be
+    touched, so it costs nothing from here on.
+    """
+    if len(scene) == 0:
+        return np.zeros(0, dtype=bool)
+    centre = robot.chain.placement[0][:3, 3]
+    a, b, r = scene.capsules[:, 0:3], scene.capsules[:, 3:6], scene.capsules[:, 6]
+    ab = b - a
+    denom = np.einsum("ij,ij->i", ab, ab)
+    t = np.where(denom > 0, np.einsum("ij,ij->i", centre - a, ab) / np.where(denom > 0, denom, 1), 0)
+    t = np.clip(t, 0.0, 1.0)
+    dist = np.linalg.norm(a + t[:, None] * ab - centre, axis=1) - r
+    return dist <= robot.max_reach + influence + _SKIN
+
+
+def min_clearance(robot: RobotModel, scene: Scene, q: np.ndarray) -> float:
+    """Smallest link-obstacle clearance at ``q``, metres (inf without obstacles)."""
+    if len(scene) == 0:
+        return float("inf")
+    return float(clearances(robot.chain, scene, q)[0].min())

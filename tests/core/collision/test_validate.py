@@ -1,6 +1,6 @@
 """Path validation against an independent coal computation and dense sampling.
 
-The reference here never goes through ``app.core.validate``: it places the URDF's capsules with
+The reference here never goes through ``app.core.collision.validate``: it places the URDF's capsules with
 ``pin.updateGeometryPlacements`` and calls ``coal.distance`` pair by pair.
 """
 
@@ -11,9 +11,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from app.core.geometry import link_segments
-from app.core.scene import Scene
-from app.core.validate import CollisionChecker, validate_path
+from app.core.collision.geometry import link_segments
+from app.core.collision.scene import Scene
+from app.core.collision.validate import CollisionChecker, validate_path
 
 _REQ = coal.DistanceRequest()
 

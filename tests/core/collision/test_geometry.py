@@ -14,8 +14,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from app.core.geometry import capsule_pair, clearances, link_segments
-from app.core.scene import Scene
+from app.core.collision.geometry import capsule_pair, clearances, link_segments
+from app.core.collision.scene import Scene
 
 _REQ = coal.DistanceRequest()
 

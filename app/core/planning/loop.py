@@ -18,11 +18,11 @@ import time
 import numpy as np
 from numba import njit, objmode
 
-from app.core.fields import apf_repulsive_force, iapf_attractive_force, iapf_repulsive_force
-from app.core.geometry import link_capsules, pair_scalar
-from app.core.kinematics import add_jacobian_transpose, forward, to_world
+from app.core.planning.fields import apf_repulsive_force, iapf_attractive_force, iapf_repulsive_force
+from app.core.collision.geometry import link_capsules, pair_scalar
+from app.core.model.kinematics import add_jacobian_transpose, forward, to_world
 
-# Status and reason codes shared with app.core.planner.
+# Status and reason codes shared with app.core.planning.planner.
 REACHED, NOT_REACHED = 0, 1
 R_NONE, R_LOCAL_MINIMUM, R_ITERATION_LIMIT, R_TIME_BUDGET = 0, 1, 2, 3
 

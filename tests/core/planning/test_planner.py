@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from app.core import planner as planner_module
+from app.core.planning import planner as planner_module
 from app.core.errors import (
     GoalInCollisionError,
     JointLimitError,
@@ -15,13 +15,13 @@ from app.core.errors import (
     ShapeError,
     StartInCollisionError,
 )
-from app.core.planner import plan
+from app.core.planning.planner import plan
 from app.core.result import Reason, Status
-from app.core.robot import load_robot, point_robot_2d
+from app.core.model.robot import load_robot, point_robot_2d
 from app.core.scenarios import paper_table6
-from app.core.scene import Scene
+from app.core.collision.scene import Scene
 from app.core.settings import Method, apf_defaults, iapf_defaults, with_overrides
-from app.core.validate import CollisionChecker, ValidationReport
+from app.core.collision.validate import CollisionChecker, ValidationReport
 
 
 @pytest.fixture(scope="module")

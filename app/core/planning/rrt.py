@@ -2,7 +2,7 @@
 
 The potential field is local; where it ends ``not_reached`` a sampling planner takes the rest of
 the time budget (issue 8). Everything here runs on the planner's own collision model (the link
-capsules of ``app.core.robot.Chain`` against the scene's capsules, ``app.core.loop._evaluate``)
+capsules of ``app.core.model.robot.Chain`` against the scene's capsules, ``app.core.planning.loop._evaluate``)
 and nothing is ever assumed free:
 
 - a **node** is kept only when its clearance (every link capsule against every obstacle that
@@ -25,7 +25,7 @@ joint space), samples uniform in the start-goal box grown by ``sample_padding`` 
 iterations. ``shortcut`` splices straight chords
 between random points of a path (each chord certified the same way before it replaces
 anything; a chord is taken only when it is shorter). ``plan_fallback`` chains both and
-validates the result with coal (``app.core.validate.validate_path``): a path that fails is never
+validates the result with coal (``app.core.collision.validate.validate_path``): a path that fails is never
 returned.
 """
 
@@ -46,13 +46,13 @@ from app.core.errors import (
     ShapeError,
     StartInCollisionError,
 )
-from app.core.geometry import chain_arrays, link_capsules
-from app.core.loop import _APF_D0, _ESC_DIST, _bound, _evaluate
+from app.core.collision.geometry import chain_arrays, link_capsules
+from app.core.planning.loop import _APF_D0, _ESC_DIST, _bound, _evaluate
 from app.core.result import Status
-from app.core.robot import RobotModel
+from app.core.model.robot import RobotModel
 from app.core.settings import RRTSettings
-from app.core.scene import Scene
-from app.core.validate import validate_path
+from app.core.collision.scene import Scene
+from app.core.collision.validate import validate_path
 
 # kernel outcome codes
 _CONNECTED, _NEED_SAMPLES, _NODE_LIMIT, _TIME_BUDGET = 0, 1, 2, 3
@@ -519,8 +519,8 @@ class _Problem:
 
 
 def _prepare(robot: RobotModel, scene: Scene, margin: float) -> _Problem:
-    # imported here so that app.core.planner can import this module at its top (no cycle)
-    from app.core.planner import relevant_obstacles
+    # imported here so that app.core.planning.planner can import this module at its top (no cycle)
+    from app.core.collision.geometry import relevant_obstacles
 
     mask = relevant_obstacles(robot, scene, margin)
     obstacles = np.ascontiguousarray(scene.capsules[mask], dtype=np.float64)
@@ -793,7 +793,7 @@ def warm_up() -> None:
     if _compiled:
         return
     _compiled = True
-    from app.core.robot import point_robot_2d
+    from app.core.model.robot import point_robot_2d
 
     body = point_robot_2d()
     scene = Scene.from_primitives([[0.5, 0.0, 0.0, 0.2]])

@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from app.core.errors import JointLimitError, NonFiniteError, ShapeError
 
-ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
+ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
 """Where the shipped robot descriptions live (package data, ``robots/`` at the repository's top
 links here); requests choose among these by name only."""
 

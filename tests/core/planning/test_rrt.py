@@ -12,21 +12,21 @@ import dataclasses
 import numpy as np
 import pytest
 
-from app.core import fallback
+from app.core.planning import rrt as fallback
 from app.core.errors import PlannerInputError, SettingsError, StartInCollisionError
-from app.core.fallback import (
+from app.core.planning.rrt import (
     FallbackReason,
     RRTSettings,
     plan_fallback,
     rrt_connect,
     shortcut,
 )
-from app.core.geometry import clearances, link_segments
+from app.core.collision.geometry import clearances, link_segments
 from app.core.result import Status
-from app.core.robot import point_robot_2d
+from app.core.model.robot import point_robot_2d
 from app.core.scenarios import random_canopy
-from app.core.scene import Scene
-from app.core.validate import CollisionChecker, ValidationReport
+from app.core.collision.scene import Scene
+from app.core.collision.validate import CollisionChecker, ValidationReport
 
 HARD_SEEDS = (0, 5, 20, 37)
 """Issue 8's hard canopies (40 spheres, 12 branches, straight line blocked); IAPF alone ends

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from app.core.robot import REVOLUTE, Chain
+from app.core.model.robot import REVOLUTE, Chain
 
 
 @njit(cache=True)

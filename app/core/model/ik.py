@@ -61,9 +61,9 @@ from app.core.errors import (
     NonFiniteError,
     ShapeError,
 )
-from app.core.robot import RobotModel
-from app.core.scene import MAX_COORDINATE, Scene
-from app.core.validate import CollisionChecker
+from app.core.model.robot import RobotModel
+from app.core.collision.scene import MAX_COORDINATE, Scene
+from app.core.collision.validate import CollisionChecker
 
 DEFAULT_FRUIT_RADIUS = 0.04
 """Metres: a citrus fruit (the URDF's gripper capsule stops where such a fruit begins)."""

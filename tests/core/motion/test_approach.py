@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from app.core.approach import (
+from app.core.motion.approach import (
     DEFAULT_APPROACH_DISTANCE,
     approach_pose,
     cartesian_line,
@@ -26,11 +26,11 @@ from app.core.errors import (
     InvalidGeometryError,
     SettingsError,
 )
-from app.core.geometry import clearances
-from app.core.ik import fruit_target, solve_pose
+from app.core.collision.geometry import clearances
+from app.core.model.ik import fruit_target, solve_pose
 from app.core.scenarios import random_canopy
-from app.core.scene import Scene
-from app.core.validate import CollisionChecker
+from app.core.collision.scene import Scene
+from app.core.collision.validate import CollisionChecker
 
 LINE_TOL = 0.002  # m: the issue's 2 mm
 POSE_TOL = 1e-6
@@ -67,7 +67,7 @@ def fruit_case(seed):
     segment up from the fruit's top) are added to the scene; returns (scene, fruit, approach,
     start, [fruit index, stem index])."""
     sc = random_canopy(seed)
-    from app.core.robot import load_robot
+    from app.core.model.robot import load_robot
 
     M = load_robot().tool_pose(sc.goal)
     fruit = np.array(M.translation)
@@ -241,7 +241,7 @@ def test_a_blocked_approach_takes_another_branch_or_direction(robot, cases, plan
 def _pebble_on_the_way(robot, path):
     """A 2 mm sphere on a link's surface at the middle of the line, clear of the arm at both
     ends: only a check of the motion between the ends can find it."""
-    from app.core.geometry import link_segments
+    from app.core.collision.geometry import link_segments
 
     mid = path[len(path) // 2]
     ca, cb = link_segments(robot.chain, mid)

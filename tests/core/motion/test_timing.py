@@ -15,17 +15,17 @@ import numpy as np
 import pytest
 
 from app.core.errors import JointLimitError, PlannerInputError, SettingsError, ShapeError
-from app.core.planner import plan
+from app.core.planning.planner import plan
 from app.core.scenarios import WORK_RANGES, paper_table6, random_canopy
-from app.core.scene import Scene
-from app.core.timing import (
+from app.core.collision.scene import Scene
+from app.core.motion.timing import (
     STOP_AND_GO,
     TOPPRA_SPLINE,
     MotionChecker,
     smooth_path,
     time_parameterize,
 )
-from app.core.validate import CollisionChecker
+from app.core.collision.validate import CollisionChecker
 
 TOL = 1.001  # the 0.1 %
 DT = 1e-3  # s: the dense sampling of every check
@@ -345,7 +345,7 @@ def test_bad_waypoints_are_rejected(robot):
 
 
 def test_when_toppra_fails_the_motion_stops_at_every_waypoint(robot, monkeypatch):
-    from app.core import timing
+    from app.core.motion import timing
 
     monkeypatch.setattr(timing, "_toppra_profile", lambda *args: None)
     sc = paper_table6()
@@ -375,7 +375,7 @@ def test_allowed_contacts_are_for_the_gripper_only(robot):
     assert MotionChecker(robot, fruit).clearance(q) < 0.0  # the fruit overlaps the gripper
     assert MotionChecker(robot, fruit, allowed=[0]).clearance(q) > 0.0
     # the same sphere on the forearm stays an obstacle even when allowed
-    from app.core.geometry import link_segments
+    from app.core.collision.geometry import link_segments
 
     ca, cb = link_segments(robot.chain, q)
     mid = 0.5 * (ca[2] + cb[2])

@@ -1,6 +1,6 @@
 """Every potential against its force (central differences) and against EQUATIONS.md.
 
-Sign convention of ``app.core.fields``: functions return the force's magnitude ``f``; the force
+Sign convention of ``app.core.planning.fields``: functions return the force's magnitude ``f``; the force
 is ``-dU/dd * grad(d)``, so for attraction (U grows with d) ``f = dU/dd`` and for repulsion
 (U falls with d) ``f = -dU/dd``.
 """
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from app.core import fields as F
+from app.core.planning import fields as F
 from app.core.settings import IAPFFieldSettings
 
 # Table 3 (the plane experiments)

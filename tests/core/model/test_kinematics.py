@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from app.core.kinematics import frames, point_jacobian
-from app.core.robot import point_robot_2d
+from app.core.model.kinematics import frames, point_jacobian
+from app.core.model.robot import point_robot_2d
 
 
 def _world_point(chain, q, joint, local):
@@ -98,7 +98,7 @@ def test_point_robot_2d_is_identity(q):
 
 
 def test_tool_positions_match_pinocchio(robot):
-    from app.core.kinematics import tool_positions
+    from app.core.model.kinematics import tool_positions
 
     qs = np.random.default_rng(11).uniform(robot.lower / 3, robot.upper / 3, (100, robot.nq))
     expected = np.array([robot.tool_pose(q).translation for q in qs])

@@ -29,9 +29,9 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from app.core.geometry import chain_arrays, link_capsules
-from app.core.robot import RobotModel
-from app.core.scene import Scene
+from app.core.collision.geometry import chain_arrays, link_capsules
+from app.core.model.robot import RobotModel
+from app.core.collision.scene import Scene
 
 
 _FILTER_SKIN = 0.05

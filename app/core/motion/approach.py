@@ -41,12 +41,12 @@ from app.core.errors import (
     PlannerInputError,
     SettingsError,
 )
-from app.core.ik import DEFAULT_FRUIT_RADIUS, fruit_target, solve_pose
-from app.core.robot import RobotModel
-from app.core.scene import Scene
-from app.core.ik import levenberg_marquardt
-from app.core.kinematics import tool_positions
-from app.core.timing import MotionChecker, Trajectory, time_parameterize
+from app.core.model.ik import DEFAULT_FRUIT_RADIUS, fruit_target, solve_pose
+from app.core.model.robot import RobotModel
+from app.core.collision.scene import Scene
+from app.core.model.ik import levenberg_marquardt
+from app.core.model.kinematics import tool_positions
+from app.core.motion.timing import MotionChecker, Trajectory, time_parameterize
 
 DEFAULT_APPROACH_DISTANCE = 0.08
 """Metres from the pre-grasp tool position to the fruit's centre, along the approach."""

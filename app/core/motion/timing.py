@@ -60,12 +60,12 @@ import toppra.algorithm
 import toppra.constraint
 
 from app.core.errors import InvalidGeometryError, PlannerInputError, SettingsError, ShapeError
-from app.core.geometry import chain_arrays
-from app.core.loop import certify_segment
-from app.core.planner import relevant_obstacles
-from app.core.robot import RobotModel
-from app.core.scene import Scene
-from app.core.validate import CollisionChecker, _swept_filter
+from app.core.collision.geometry import chain_arrays
+from app.core.planning.loop import certify_segment
+from app.core.collision.geometry import relevant_obstacles
+from app.core.model.robot import RobotModel
+from app.core.collision.scene import Scene
+from app.core.collision.validate import CollisionChecker, _swept_filter
 
 STOP_AND_GO = "stop_and_go"
 """``Trajectory.method`` when the motion stops at every waypoint (straight segments)."""

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from app.core.errors import InvalidGeometryError, NonFiniteError, ShapeError
-from app.core.scene import MAX_PRIMITIVES, Scene
+from app.core.collision.scene import MAX_PRIMITIVES, Scene
 
 SPHERES = np.array([[0.4, 0.1, 0.3, 0.12], [0.4, -0.1, 0.35, 0.05], [0.0, 0.5, 0.2, 0.01]])
 SEGMENTS = np.array([[0.3, 0.0, 0.2, 0.3, 0.0, 0.6, 0.005], [0.1, 0.1, 0.1, 0.2, 0.2, 0.2, 0.02]])

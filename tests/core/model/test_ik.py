@@ -21,15 +21,15 @@ from app.core.errors import (
     NonFiniteError,
     ShapeError,
 )
-from app.core.ik import (
+from app.core.model.ik import (
     DEFAULT_FRUIT_RADIUS,
     PickingSolution,
     fruit_target,
     picking_configuration,
     solve_pose,
 )
-from app.core.scene import Scene
-from app.core.validate import CollisionChecker
+from app.core.collision.scene import Scene
+from app.core.collision.validate import CollisionChecker
 
 TWO_PI = 2.0 * math.pi
 # alpha_{i-1} (rad), a_{i-1} (m), d_i (m), theta offset (rad): EQUATIONS.md, "The EC63 arm"

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from app.core.errors import SettingsError
-from app.core.motion import FruitTarget, MotionOptions, plan_motion
+from app.core.motion.pipeline import FruitTarget, MotionOptions, plan_motion
 from app.core.scenarios import paper_table6
-from app.core.scene import Scene
-from app.core.validate import CollisionChecker
+from app.core.collision.scene import Scene
+from app.core.collision.validate import CollisionChecker
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[3] / "examples"
 
 
 def small_tree():

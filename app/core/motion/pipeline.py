@@ -2,9 +2,9 @@
 
 ``plan_motion`` is what one ``/plan`` request runs in a worker: for an explicit goal, the
 planner's validated path; for a fruit, the path to the pre-grasp pose followed by the straight
-approach into the fruit (``app.core.approach``). Every reached path is then shortened by
+approach into the fruit (``app.core.motion.approach``). Every reached path is then shortened by
 certified shortcuts and time-parameterised under the URDF's velocity and the TOML's
-acceleration limits (``app.core.timing``), so the waypoints a caller gets come with a time each.
+acceleration limits (``app.core.motion.timing``), so the waypoints a caller gets come with a time each.
 """
 
 from __future__ import annotations
@@ -15,15 +15,15 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from app.core.approach import DEFAULT_APPROACH_DISTANCE, ApproachPlan, plan_approach
+from app.core.motion.approach import DEFAULT_APPROACH_DISTANCE, ApproachPlan, plan_approach
 from app.core.errors import SettingsError
-from app.core.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration
-from app.core.planner import plan
+from app.core.model.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration
+from app.core.planning.planner import plan
 from app.core.result import PlanResult
-from app.core.robot import RobotModel
-from app.core.scene import Scene
+from app.core.model.robot import RobotModel
+from app.core.collision.scene import Scene
 from app.core.settings import PlannerSettings
-from app.core.timing import Trajectory, smooth_path, time_parameterize
+from app.core.motion.timing import Trajectory, smooth_path, time_parameterize
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,10 @@
 """``plan``: from a start to a goal configuration through a PSE scene, checked end to end.
 
 The call checks its input, drops obstacles that cannot matter, runs the compiled field loop
-(``app.core.loop``), finishes exactly on the goal when the remaining straight move is certified
-free, and validates the path with coal (``app.core.validate``) before calling it reached. When
+(``app.core.planning.loop``), finishes exactly on the goal when the remaining straight move is certified
+free, and validates the path with coal (``app.core.collision.validate``) before calling it reached. When
 the field (IAPF) ends short of the goal, the rest of the budget goes to RRT-Connect on the same
-geometry (``app.core.fallback``), whose shortened path is validated the same way.
+geometry (``app.core.planning.rrt``), whose shortened path is validated the same way.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from app.core.errors import GoalInCollisionError, StartInCollisionError
-from app.core.fallback import FallbackResult, plan_fallback
-from app.core.fallback import warm_up as fallback_warm_up
-from app.core.geometry import chain_arrays, clearances
-from app.core.loop import (
+from app.core.planning.rrt import FallbackResult, plan_fallback
+from app.core.planning.rrt import warm_up as fallback_warm_up
+from app.core.collision.geometry import chain_arrays, min_clearance, relevant_obstacles
+from app.core.planning.loop import (
     NOT_REACHED,
     R_ITERATION_LIMIT,
     R_LOCAL_MINIMUM,
@@ -30,45 +30,16 @@ from app.core.loop import (
     run,
 )
 from app.core.result import PlanMetrics, PlanResult, Reason, Status
-from app.core.robot import RobotModel, point_robot_2d
-from app.core.scene import Scene
+from app.core.model.robot import RobotModel, point_robot_2d
+from app.core.collision.scene import Scene
 from app.core.settings import Method, PlannerSettings, with_overrides
-from app.core.validate import validate_path
+from app.core.collision.validate import validate_path
 
 _REASONS = {
     R_LOCAL_MINIMUM: Reason.LOCAL_MINIMUM,
     R_ITERATION_LIMIT: Reason.ITERATION_LIMIT,
     R_TIME_BUDGET: Reason.TIME_BUDGET,
 }
-
-_SKIN = 0.05
-
-
-def relevant_obstacles(robot: RobotModel, scene: Scene, influence: float) -> np.ndarray:
-    """Mask of obstacles the arm could come within ``influence`` (m) of in any configuration.
-
-    Every robot point lies within ``robot.max_reach`` of the first joint's origin, whatever the
-    joints do; an obstacle farther than that plus the influence can never exert a force or be
-    touched, so it costs nothing from here on.
-    """
-    if len(scene) == 0:
-        return np.zeros(0, dtype=bool)
-    centre = robot.chain.placement[0][:3, 3]
-    a, b, r = scene.capsules[:, 0:3], scene.capsules[:, 3:6], scene.capsules[:, 6]
-    ab = b - a
-    denom = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(denom > 0, np.einsum("ij,ij->i", centre - a, ab) / np.where(denom > 0, denom, 1), 0)
-    t = np.clip(t, 0.0, 1.0)
-    dist = np.linalg.norm(a + t[:, None] * ab - centre, axis=1) - r
-    return dist <= robot.max_reach + influence + _SKIN
-
-
-def min_clearance(robot: RobotModel, scene: Scene, q: np.ndarray) -> float:
-    """Smallest link-obstacle clearance at ``q``, metres (inf without obstacles)."""
-    if len(scene) == 0:
-        return float("inf")
-    return float(clearances(robot.chain, scene, q)[0].min())
-
 
 def _probes(seed: int, count: int, n: int) -> np.ndarray:
     """Escape probe directions from a private generator (reproducible from the seed)."""
@@ -307,4 +278,4 @@ def _certify(robot: RobotModel, scene: Scene, qa: np.ndarray, qb: np.ndarray) ->
     )
 
 
-__all__ = ["plan", "warm_up", "relevant_obstacles", "NOT_REACHED"]
+__all__ = ["plan", "warm_up", "NOT_REACHED"]

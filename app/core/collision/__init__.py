@@ -1,0 +1,1 @@
+"""Collision: the PSE scene, capsule distances, the certification kernel and coal validation."""

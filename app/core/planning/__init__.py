@@ -1,0 +1,1 @@
+"""Planning: the potential fields, the compiled APF/IAPF loop, ``plan`` and the RRT fallback."""
