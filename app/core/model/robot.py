@@ -17,7 +17,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from app.core.collision.environment import Environment
 from app.core.errors import JointLimitError, NonFiniteError, ShapeError
+from app.core.model.acm import HELD_FRUIT, read_srdf
 
 ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
 """Where the shipped robot descriptions live (package data, ``robots/`` at the repository's top
@@ -88,6 +90,28 @@ def _motion_bound(chain_without_reach: dict) -> np.ndarray:
     return reach
 
 
+def capsule_reach(placement: np.ndarray, joint_type: np.ndarray, cap_joint: np.ndarray,
+                  cap_a: np.ndarray, cap_b: np.ndarray, cap_radius: np.ndarray) -> np.ndarray:
+    """(k, n): a bound on how fast capsule k's points move per unit speed of joint j.
+
+    The same argument as ``_motion_bound``, per capsule: zero for the joints after the one
+    carrying the capsule (they do not move it), the hop length along the chain plus the
+    capsule's extent for a revolute joint before it, 1 for a prismatic one. Summing
+    ``R[k, j] |dq_j|`` bounds how far capsule k moves along a straight joint move; summed over
+    only the joints between two links, it bounds how far one moves relative to the other.
+    """
+    n = len(joint_type)
+    hop = np.array([np.linalg.norm(placement[j][:3, 3]) for j in range(1, n)] + [0.0])
+    out = np.zeros((len(cap_joint), n))
+    for k, (c, a, b, r) in enumerate(zip(cap_joint, cap_a, cap_b, cap_radius)):
+        for j in range(int(c) + 1):
+            if joint_type[j] == PRISMATIC:
+                out[k, j] = 1.0
+            else:
+                out[k, j] = hop[j:c].sum() + max(np.linalg.norm(a), np.linalg.norm(b)) + r
+    return out
+
+
 def _axis_of(joint: pin.JointModel) -> tuple[int, np.ndarray]:
     short = joint.shortname()
     table = {
@@ -147,6 +171,20 @@ class RobotModel:
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
         self.chain = self._build_chain()
         self.max_reach = self._max_reach()
+        self.capsule_links = [model.frames[o.parentFrame].name if o.parentFrame < model.nframes
+                              else model.names[o.parentJoint] for o in geom.geometryObjects]
+        """The link carrying each collision capsule (chain order)."""
+        self.capsule_names = [o.name for o in geom.geometryObjects]
+        """Each capsule's name: the URDF's ``<collision name>`` where it gives one."""
+        self.disabled_pairs: dict[frozenset, str] = {}
+        """Link pairs never checked against each other (``robots/<name>.srdf``), with the
+        reason; every other pair of links is checked for self-collision."""
+        self.environment = Environment()
+        """The robot's fixed surroundings (``[[environment]]`` of ``robots/<name>.toml``)."""
+        tool_joint = model.frames[self.tool_frame_id].parentJoint
+        self.tool_capsules = [k for k, o in enumerate(geom.geometryObjects)
+                              if o.parentJoint == tool_joint]
+        """Capsules of the body that carries the tool frame (the gripper)."""
 
     @property
     def nq(self) -> int:
@@ -166,6 +204,25 @@ class RobotModel:
             self.acceleration_limit = acc
         for name, q in table.get("presets", {}).items():
             self.presets[name] = self.check_configuration(q, f"{source}: presets.{name}")
+        if "environment" in table:
+            self.environment = Environment.parse(table["environment"], f"{source}: environment")
+            for entry in self.environment.entries:
+                for name in entry.exempt:
+                    if name not in self.capsule_names:
+                        raise ValueError(f"{source}: {entry.name} exempts {name!r}, which is no"
+                                         f" capsule of {self.name} ({self.capsule_names})")
+
+    def self_pairs(self, held: bool = False) -> np.ndarray:
+        """(p, 2) capsule index pairs checked for self-collision: every pair of capsules on
+        different links whose link pair the SRDF does not disable. With ``held``, the held
+        fruit is capsule ``len(capsule_names)`` (pseudo-link ``held_fruit``)."""
+        links = list(self.capsule_links) + ([HELD_FRUIT] if held else [])
+        out = []
+        for a in range(len(links)):
+            for b in range(a + 1, len(links)):
+                if links[a] != links[b] and frozenset((links[a], links[b])) not in self.disabled_pairs:
+                    out.append((a, b))
+        return np.array(out, dtype=np.int64).reshape(-1, 2)
 
     def _max_reach(self) -> float:
         """Bound (m) on the distance of any robot point from joint 1's origin, any q."""
@@ -265,11 +322,29 @@ def load_urdf(path: Path, tool_frame: str = "tool") -> RobotModel:
     path = Path(path)
     model = pin.buildModelFromUrdf(str(path))
     geom = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION)
+    _name_collisions(path, model, geom)
     robot = RobotModel(model, geom, tool_frame, path.stem)
+    srdf = path.with_suffix(".srdf")
+    if srdf.exists():
+        robot.disabled_pairs = read_srdf(srdf)
     extra = path.with_suffix(".toml")
     if extra.exists():
         robot.set_motion_settings(tomllib.loads(extra.read_text()), source=str(extra))
     return robot
+
+
+def _name_collisions(path: Path, model: pin.Model, geom: pin.GeometryModel) -> None:
+    """Give each geometry object its URDF ``<collision name>`` (Pinocchio names them
+    ``<link>_<i>``), so messages say "gripper" rather than "link6_0"."""
+    import xml.etree.ElementTree as ET
+
+    names = {}
+    for link in ET.parse(path).getroot().iter("link"):
+        for i, col in enumerate(link.findall("collision")):
+            if col.get("name"):
+                names[f"{link.get('name')}_{i}"] = col.get("name")
+    for obj in geom.geometryObjects:
+        obj.name = names.get(obj.name, obj.name)
 
 
 def shipped_robots() -> list[str]:
