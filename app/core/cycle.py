@@ -56,7 +56,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -76,7 +76,8 @@ from app.core.errors import (
 from app.core.motion.approach import ApproachPlan, plan_approach
 from app.core.model.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration, vector3
 from app.core.motion.pipeline import MotionOptions, time_path
-from app.core.collision.geometry import min_clearance
+from app.core.collision.environment import Environment
+from app.core.collision.world import collision_model
 from app.core.planning.planner import plan
 from app.core.result import PlanMetrics, PlanResult, Reason, Status
 from app.core.model.robot import RobotModel
@@ -532,8 +533,14 @@ def plan_cycle(
     fruit_obstacles: bool = True,
     clamp_tol: float = 1e-6,
     options: MotionOptions | None = None,
+    environment: Environment | None = None,
 ) -> CycleResult:
     """Plan the picking cycle of every fruit: picking, releasing, initialization motions.
+
+    Every motion is judged for the whole robot: the tree, the robot's surroundings
+    (``environment``, default the robot's: the mounting plane, the vehicle, the storage box's
+    walls) and its own links; on the releasing motion (and the retreat) the picked fruit is
+    held in the gripper and checked like a link.
 
     ``options`` (default ``MotionOptions()``): with an approach distance, the picking motion
     ends at the pre-grasp pose, the gripper moves straight into the fruit and back
@@ -564,18 +571,18 @@ def plan_cycle(
     pre = cycle_presets(robot, presets)
     n = len(fruit_list)
     scenes = _CycleScenes(scene, fruit_list, fruit_obstacles)
-    everything = scenes.scene(range(n), [])
-    c = min_clearance(robot, everything, q_start)
-    if c <= 0.0:
+    everything = collision_model(robot, scenes.scene(range(n), []), environment,
+                                 influence=np.inf)
+    if not everything.clearance(q_start) > 0.0:
         raise StartInCollisionError(
-            f"the start configuration touches the tree or a fruit (clearance {c * 1000:.1f} mm)",
+            f"the start configuration is in collision: {everything.describe_contact(q_start)}",
             field="start",
         )
     for name in ("release", "initial"):
-        c = min_clearance(robot, everything, getattr(pre, name))
-        if c <= 0.0:
+        q = getattr(pre, name)
+        if not everything.clearance(q) > 0.0:
             raise GoalInCollisionError(
-                f"the {name} preset touches the tree or a fruit (clearance {c * 1000:.1f} mm)",
+                f"the {name} preset is in collision: {everything.describe_contact(q)}",
                 field=f"presets.{name}",
             )
 
@@ -603,12 +610,13 @@ def plan_cycle(
                     robot, sc, f.position, f.approach, current,
                     distance=distance, fruit_radius=f.radius,
                     velocity_scale=options.velocity_scale,
-                    acceleration_scale=options.acceleration_scale,
+                    acceleration_scale=options.acceleration_scale, environment=environment,
                 )
                 pick_goal = approach.q_pregrasp
             else:
                 picking = picking_configuration(robot, sc, f.position, f.approach, start=current,
-                                                fruit_radius=f.radius, seed=settings.loop.seed)
+                                                fruit_radius=f.radius, seed=settings.loop.seed,
+                                                environment=environment)
                 pick_goal = picking.goal
         except (FruitUnreachableError, GoalInCollisionError) as exc:
             ik_ms = (time.perf_counter() - t_ik) * 1e3
@@ -621,17 +629,29 @@ def plan_cycle(
         q_from = current
         for kind, goal in ((MotionKind.PICKING, pick_goal), (MotionKind.RELEASING, pre.release),
                            (MotionKind.INITIALIZATION, pre.initial)):
+            held = f.radius if kind == MotionKind.RELEASING else None
             try:
-                res = plan(robot, sc, q_from, goal, settings, clamp_tol=clamp_tol)
+                res = plan(robot, sc, q_from, goal, settings, clamp_tol=clamp_tol,
+                           environment=environment, held_radius=held,
+                           validate=not options.timing)
+                traj = None
+                if res.reached and options.timing:
+                    traj = time_path(robot, sc, res.waypoints, options, environment=environment,
+                                     held_radius=held)[0]
             except (StartInCollisionError, GoalInCollisionError) as exc:
                 failure = (exc.reason, f"{kind.value}: {exc.message}", kind)
                 break
+            except PlannerInputError as exc:
+                if isinstance(exc, SettingsError):
+                    raise
+                # no timed motion passed coal's check: never returned as reached
+                res = replace(res, status=Status.NOT_REACHED, reason=Reason.VALIDATION_FAILED,
+                              waypoints=np.zeros((0, robot.nq)))
             if not res.reached:
                 motions.append(CycleMotion(kind, i, sc, res))
                 reason = res.reason.value if res.reason is not None else Reason.LOCAL_MINIMUM.value
                 failure = (reason, f"the {kind.value} motion did not reach ({reason})", kind)
                 break
-            traj = time_path(robot, sc, res.waypoints, options)[0] if options.timing else None
             motions.append(CycleMotion(kind, i, sc, res, traj))
             # with an approach, the retreat brings the arm back to where the picking motion
             # ended, so the releasing motion starts there

@@ -14,17 +14,26 @@ import numpy as np
 from app.core.collision.geometry import link_segments
 from app.core.model.robot import load_robot
 from app.core.collision.scene import Scene
+from app.core.collision.environment import Environment
 from app.core.collision.validate import CollisionChecker
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """A planning problem: scene, start and goal configurations (radians)."""
+    """A planning problem: scene, start and goal configurations (radians).
+
+    ``without``: names of the robot's surroundings (``robot.environment``) the problem is
+    posed without, when the case predates them (``environment``)."""
 
     name: str
     scene: Scene
     start: np.ndarray
     goal: np.ndarray
+    without: tuple[str, ...] = ()
+
+    def environment(self, robot) -> Environment:
+        """The robot's surroundings less the entries this case is posed without."""
+        return robot.environment.merge([{"name": n, "enabled": False} for n in self.without])
 
 
 PAPER_OBSTACLE_RADIUS = 0.12
@@ -41,6 +50,13 @@ def paper_table6() -> Scenario:
     mirror images (400, -100, 300) and (400, -100, 500), a second column of foliage. With that
     reading the straight joint-space line from start to goal passes 0.14 m deep through the
     spheres, and the goal has 37 mm of clearance: a fruit close to the canopy.
+
+    The paper models no surroundings. The case is valid in the robot's world except beneath
+    the arm: at the start the wrist hangs 17 mm above the mounting plane, and the route the
+    field takes around the spheres passes 75 mm below it (through the vehicle). So the case
+    is posed without the plane and the deck (``without``); the rest of the surroundings and
+    self-collision stay checked. With them, the field stalls and the fallback finds a route
+    over the vehicle instead (``docs/table6.md``).
     """
     centres = [(0.4, 0.1, z) for z in (0.30, 0.40, 0.45, 0.50, 0.55)]
     centres += [(0.4, -0.1, 0.30), (0.4, -0.1, 0.50)]
@@ -50,6 +66,7 @@ def paper_table6() -> Scenario:
         scene=Scene.from_primitives(spheres),
         start=np.zeros(6),
         goal=np.array([math.pi / 3, -math.pi / 2, math.pi / 3, 0.0, 0.0, 0.0]),
+        without=("mounting_plane", "vehicle_deck"),
     )
 
 
@@ -165,8 +182,9 @@ def _sample_ends(
     """Rejection-sample a goal (tool at a fruit in the canopy) and a start (tool outside).
 
     Candidates are drawn uniformly in ``WORK_RANGES`` (clipped to the URDF limits). A
-    candidate is rejected when any link capsule's axis dips below the base plane (z < 0) or
-    when coal finds no more than ``min_clearance`` between the arm and an obstacle. The goal
+    candidate is rejected when any link capsule's axis dips below the base plane (z < 0), when
+    coal finds no more than ``min_clearance`` between the arm and an obstacle of the canopy,
+    or when the arm is not free in the robot's own world (its surroundings and itself). The goal
     (drawn first) also needs the tool point, the fruit's centre, inside ``box`` and within
     ``fruit_distance`` of an obstacle surface: a fruit hanging among the leaves. The start
     needs the tool point outside ``box`` and at least ``start_standoff`` from every obstacle.
@@ -179,7 +197,9 @@ def _sample_ends(
     ranges = np.array(WORK_RANGES, dtype=float)
     lo = np.maximum(robot.lower, ranges[:, 0])
     hi = np.minimum(robot.upper, ranges[:, 1])
-    checker = CollisionChecker(robot, scene)
+    # the canopy alone decides clearance and blocking; the robot's world only validity
+    checker = CollisionChecker(robot, scene, environment=Environment(), self_collision=False)
+    world = CollisionChecker(robot, Scene.empty())
     data = robot.model.createData()
     moving = robot.chain.cap_joint >= 0
 
@@ -194,7 +214,7 @@ def _sample_ends(
                 return None
         elif _in_box(tool, box) or _point_clearance(scene, tool) < start_standoff:
             return None
-        if checker.clearance(q) <= min_clearance:
+        if checker.clearance(q) <= min_clearance or world.clearance(q) <= 0.0:
             return None
         return q
 

@@ -129,6 +129,10 @@ class LoopSettings:
     """Iteration limit; reaching it ends the plan with reason ``iteration_limit``."""
     safety_margin: float = 0.005
     """Minimum clearance a step may leave between any link and any obstacle, metres."""
+    self_influence: float = 0.005
+    """Two of the arm's own links repel each other within this distance, metres (the field's
+    d_0 for self pairs). Small on purpose: the EC63's wrist holds two enabled pairs 8 mm and
+    one 3.5 mm apart by construction, and a larger influence would push on them constantly."""
     max_backtracks: int = 6
     """How many times a step that would violate ``safety_margin`` is halved before a stall."""
     stall_window: int = 15
@@ -159,6 +163,7 @@ class LoopSettings:
         _check("goal_tolerance", self.goal_tolerance, 0.0, 1.0, lo_open=True)
         _check("max_iterations", self.max_iterations, 1, 1_000_000)
         _check("safety_margin", self.safety_margin, 0.0, 0.5)
+        _check("self_influence", self.self_influence, 0.0, 0.5)
         _check("max_backtracks", self.max_backtracks, 0, 30)
         _check("stall_window", self.stall_window, 2, 10_000)
         _check("stall_progress", self.stall_progress, 0.0, 10.0)
@@ -263,22 +268,6 @@ class PlannerSettings:
     def influence(self) -> float:
         """The active method's obstacle influence distance d_0, metres."""
         return self.apf.d_0 if self.method == Method.APF else self.iapf.d_0
-
-    def pack(self) -> np.ndarray:
-        """The numbers the compiled loop reads, in the order ``app.core.planning.loop`` unpacks them."""
-        a, i, lp = self.apf, self.iapf, self.loop
-        return np.array(
-            [
-                float(self.method),
-                a.k_a, a.k_r, a.d_0,
-                i.k_a, i.u_a_max, i.k_a1, i.k_a2, i.goal_blend, i.u_r_max, i.k_r1, i.k_r2, i.d_0,
-                lp.eta, lp.max_step, lp.goal_tolerance, float(lp.max_iterations),
-                lp.safety_margin, float(lp.max_backtracks), float(lp.stall_window),
-                lp.stall_progress, 1.0 if lp.escape else 0.0, float(lp.escape_iterations),
-                lp.escape_gain, float(lp.max_escapes), self.time_budget_s, lp.escape_distance,
-            ],
-            dtype=np.float64,
-        )
 
 
 def apf_defaults() -> PlannerSettings:

@@ -20,6 +20,7 @@ from app.core.scenarios import (
     paper_table6,
     random_canopy,
 )
+from app.core.collision.environment import Environment
 from app.core.collision.validate import CollisionChecker
 
 SEEDS = (0, 1, 2, 7)
@@ -41,19 +42,22 @@ def line_min_clearance(robot: RobotModel, sc: Scenario, step: float = 0.002) -> 
     Samples are spaced so that no point of the arm moves more than ``step`` metres between
     two of them (``Chain.reach`` bounds the motion).
     """
-    checker = CollisionChecker(robot, sc.scene)
+    checker = CollisionChecker(robot, sc.scene, environment=Environment(), self_collision=False)
     travel = float(robot.chain.reach @ np.abs(sc.goal - sc.start))
     n = max(2, math.ceil(travel / step) + 1)
     return min(checker.clearance(sc.start + t * (sc.goal - sc.start)) for t in np.linspace(0, 1, n))
 
 
 def assert_ends_valid(robot: RobotModel, sc: Scenario, min_clearance: float) -> None:
-    checker = CollisionChecker(robot, sc.scene)
+    """Both ends keep ``min_clearance`` from the canopy and are free in the robot's world."""
+    canopy = CollisionChecker(robot, sc.scene, environment=Environment(), self_collision=False)
+    world = CollisionChecker(robot, sc.scene, environment=sc.environment(robot))
     for name, q in (("start", sc.start), ("goal", sc.goal)):
         assert q.shape == (robot.nq,), name
         assert np.all(np.isfinite(q)), name
         assert np.all(q >= robot.lower) and np.all(q <= robot.upper), f"{name} outside the limits"
-        assert checker.clearance(q) > min_clearance, f"{name} clearance not above {min_clearance} m"
+        assert canopy.clearance(q) > min_clearance, f"{name} clearance not above {min_clearance} m"
+        assert world.clearance(q) > 0.0, f"{name} collides with the robot's world"
 
 
 # -- paper Table 6 ------------------------------------------------------------------------------

@@ -193,3 +193,192 @@ def min_clearance(robot: RobotModel, scene: Scene, q: np.ndarray) -> float:
     if len(scene) == 0:
         return float("inf")
     return float(clearances(robot.chain, scene, q)[0].min())
+
+
+# -- boxes and the mounting plane -------------------------------------------------------------
+
+
+@njit(cache=True)
+def _box_terms(a0, a1, a2, u0, u1, u2, h0, h1, h2, t):
+    """Squared distance from the box-frame point a + t u to the box [-h, h] and its derivative
+    in t (the squared distance to a convex set is C1, so the derivative is continuous)."""
+    f, g = 0.0, 0.0
+    x = a0 + t * u0
+    e = abs(x) - h0
+    if e > 0.0:
+        f += e * e
+        g += 2.0 * e * (u0 if x > 0.0 else -u0)
+    x = a1 + t * u1
+    e = abs(x) - h1
+    if e > 0.0:
+        f += e * e
+        g += 2.0 * e * (u1 if x > 0.0 else -u1)
+    x = a2 + t * u2
+    e = abs(x) - h2
+    if e > 0.0:
+        f += e * e
+        g += 2.0 * e * (u2 if x > 0.0 else -u2)
+    return f, g
+
+
+@njit(cache=True)
+def _candidate(j, a0, a1, a2, u0, u1, u2, h0, h1, h2):
+    """Breakpoint j (0..7) of the pieces: 0 and 1, then where x_i(t) = -h_i or +h_i (-1 when
+    it is not inside (0, 1))."""
+    if j == 0:
+        return 0.0
+    if j == 1:
+        return 1.0
+    i = (j - 2) // 2
+    sgn = -1.0 if (j - 2) % 2 == 0 else 1.0
+    a = a0 if i == 0 else (a1 if i == 1 else a2)
+    u = u0 if i == 0 else (u1 if i == 1 else u2)
+    h = h0 if i == 0 else (h1 if i == 1 else h2)
+    if abs(u) <= 1e-15:
+        return -1.0
+    t = (sgn * h - a) / u
+    return t if 0.0 < t < 1.0 else -1.0
+
+
+@njit(cache=True)
+def _inside_depth(a0, a1, a2, u0, u1, u2, h0, h1, h2, t):
+    """Signed distance (<= 0 inside) of the box-frame point a + t u, the face axis and side."""
+    depth, axis, sgn = -np.inf, 0, 1.0
+    for i in range(3):
+        a = a0 if i == 0 else (a1 if i == 1 else a2)
+        u = u0 if i == 0 else (u1 if i == 1 else u2)
+        h = h0 if i == 0 else (h1 if i == 1 else h2)
+        x = a + t * u
+        e = abs(x) - h
+        if e > depth:
+            depth, axis, sgn = e, i, (1.0 if x >= 0.0 else -1.0)
+    return depth, axis, sgn
+
+
+@njit(cache=True)
+def segment_box(ax, ay, az, bx, by, bz, boxes, i):
+    """Closest approach of segment a-b (world, m) to an oriented box.
+
+    ``boxes[i]`` is a row ``[cx, cy, cz, R (9, row-major, box to world), hx, hy, hz]``. Returns
+    ``(d, t, px, py, pz, nx, ny, nz)``: ``d`` the distance from the segment to the box's
+    surface (negative inside: an estimate of the depth, exact in sign), ``t`` in [0, 1] the
+    segment parameter of the closest point, ``p`` that point (world), ``n`` the world unit
+    direction in which moving it increases ``d``.
+
+    Exact outside: in the box frame the squared distance ``f(t) = sum_i (|x_i(t)| - h_i)_+^2``
+    is a convex, C1, piecewise quadratic of ``t`` whose pieces change where ``x_i(t) = +-h_i``.
+    Its derivative is monotone, so the piece holding the minimum lies between the last
+    breakpoint where ``f' <= 0`` and the first where ``f' > 0``, and the minimum on that piece is
+    closed-form: no iteration, no sorting, no allocation.
+    """
+    c0, c1, c2 = boxes[i, 0], boxes[i, 1], boxes[i, 2]
+    h0, h1, h2 = boxes[i, 12], boxes[i, 13], boxes[i, 14]
+    px0, py0, pz0 = ax - c0, ay - c1, az - c2
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    # into the box frame: x = R^T (p - c)
+    a0 = boxes[i, 3] * px0 + boxes[i, 6] * py0 + boxes[i, 9] * pz0
+    a1 = boxes[i, 4] * px0 + boxes[i, 7] * py0 + boxes[i, 10] * pz0
+    a2 = boxes[i, 5] * px0 + boxes[i, 8] * py0 + boxes[i, 11] * pz0
+    u0 = boxes[i, 3] * ux + boxes[i, 6] * uy + boxes[i, 9] * uz
+    u1 = boxes[i, 4] * ux + boxes[i, 7] * uy + boxes[i, 10] * uz
+    u2 = boxes[i, 5] * ux + boxes[i, 8] * uy + boxes[i, 11] * uz
+    t_lo, t_hi = 0.0, 1.0
+    for j in range(8):
+        t = _candidate(j, a0, a1, a2, u0, u1, u2, h0, h1, h2)
+        if t < 0.0:
+            continue
+        _f, g = _box_terms(a0, a1, a2, u0, u1, u2, h0, h1, h2, t)
+        if g <= 0.0:
+            if t > t_lo:
+                t_lo = t
+        elif t < t_hi:
+            t_hi = t
+    if t_hi < t_lo:  # f' <= 0 everywhere up to 1: the minimum is at the end
+        t_hi = t_lo
+    # the piece (t_lo, t_hi): its active faces are fixed; minimise the quadratic
+    tm = 0.5 * (t_lo + t_hi)
+    num, den = 0.0, 0.0
+    for axis in range(3):  # not ``i``: that is the box's row
+        a = a0 if axis == 0 else (a1 if axis == 1 else a2)
+        u = u0 if axis == 0 else (u1 if axis == 1 else u2)
+        h = h0 if axis == 0 else (h1 if axis == 1 else h2)
+        x = a + tm * u
+        if x > h:
+            num += (a - h) * u
+            den += u * u
+        elif x < -h:
+            num += (a + h) * u
+            den += u * u
+    t = tm if den <= 0.0 else min(max(-num / den, t_lo), t_hi)
+    f, _g = _box_terms(a0, a1, a2, u0, u1, u2, h0, h1, h2, t)
+    for tc in (t_lo, t_hi):
+        fc, _g = _box_terms(a0, a1, a2, u0, u1, u2, h0, h1, h2, tc)
+        if fc < f:
+            f, t = fc, tc
+    n0, n1, n2 = 0.0, 0.0, 0.0
+    if f > 1e-24:
+        d = math.sqrt(f)
+        x0, x1, x2 = a0 + t * u0, a1 + t * u1, a2 + t * u2
+        n0 = (x0 - min(max(x0, -h0), h0)) / d
+        n1 = (x1 - min(max(x1, -h1), h1)) / d
+        n2 = (x2 - min(max(x2, -h2), h2)) / d
+    else:
+        # inside (or on) the box: the least deep of the candidates, pushed out through the
+        # face nearest to it (the depth is an estimate; its sign is exact)
+        d, axis, sgn = _inside_depth(a0, a1, a2, u0, u1, u2, h0, h1, h2, t)
+        for j in range(8):
+            tc = _candidate(j, a0, a1, a2, u0, u1, u2, h0, h1, h2)
+            if tc < 0.0:
+                continue
+            dc, ac, sc = _inside_depth(a0, a1, a2, u0, u1, u2, h0, h1, h2, tc)
+            if dc < d:
+                d, axis, sgn, t = dc, ac, sc, tc
+        d = min(d, 0.0)
+        if axis == 0:
+            n0 = sgn
+        elif axis == 1:
+            n1 = sgn
+        else:
+            n2 = sgn
+    px, py, pz = ax + t * ux, ay + t * uy, az + t * uz
+    nx = boxes[i, 3] * n0 + boxes[i, 4] * n1 + boxes[i, 5] * n2
+    ny = boxes[i, 6] * n0 + boxes[i, 7] * n1 + boxes[i, 8] * n2
+    nz = boxes[i, 9] * n0 + boxes[i, 10] * n1 + boxes[i, 11] * n2
+    return d, t, px, py, pz, nx, ny, nz
+
+
+@njit(cache=True)
+def capsule_box_bound(ax, ay, az, bx, by, bz, r, boxes, i):
+    """A cheap lower bound (m) on the clearance of capsule a-b (radius r) to ``boxes[i]``: the
+    gap between the segment's box-frame bounding box and the box, less ``r``."""
+    c0, c1, c2 = boxes[i, 0], boxes[i, 1], boxes[i, 2]
+    s = 0.0
+    for k in range(3):
+        ea = boxes[i, 3 + k] * (ax - c0) + boxes[i, 6 + k] * (ay - c1) + boxes[i, 9 + k] * (az - c2)
+        eb = boxes[i, 3 + k] * (bx - c0) + boxes[i, 6 + k] * (by - c1) + boxes[i, 9 + k] * (bz - c2)
+        h = boxes[i, 12 + k]
+        gap = max(min(ea, eb) - h, -h - max(ea, eb), 0.0)
+        s += gap * gap
+    return math.sqrt(s) - r
+
+
+@njit(cache=True)
+def capsule_box(ax, ay, az, bx, by, bz, r, boxes, i):
+    """Signed clearance (m) of capsule a-b (radius r) to the oriented box ``boxes[i]``, with the point of the
+    capsule's surface nearest to the box and the direction that increases the clearance:
+    ``(clearance, px, py, pz, nx, ny, nz)``, as ``pair_scalar``."""
+    d, _t, px, py, pz, nx, ny, nz = segment_box(ax, ay, az, bx, by, bz, boxes, i)
+    return d - r, px - r * nx, py - r * ny, pz - r * nz, nx, ny, nz
+
+
+@njit(cache=True)
+def capsule_plane(ax, ay, az, bx, by, bz, r, height):
+    """Signed clearance (m) of capsule a-b (radius r) above the plane z = ``height`` (the
+    half-space below it is solid), as ``(clearance, px, py, pz, nx, ny, nz)``."""
+    if az < bz:
+        px, py, pz = ax, ay, az
+    elif bz < az:
+        px, py, pz = bx, by, bz
+    else:
+        px, py, pz = 0.5 * (ax + bx), 0.5 * (ay + by), az
+    return pz - r - height, px, py, pz - r, 0.0, 0.0, 1.0

@@ -1,16 +1,19 @@
-"""The PSE scene: spheres for the canopy, line segments for the branches near the fruit.
+"""The PSE scene: spheres for the canopy, line segments for the branches near the fruit, and
+boxes (crates, posts, trellis frames).
 
-Both primitives are stored in one array of capsules: a sphere is a segment of zero length. The
-distance kernel then has one case (segment to segment), and the scene compiles once per
-request into the contiguous ``(N, 7)`` array ``[ax, ay, az, bx, by, bz, radius]`` (metres).
+Spheres and segments are stored in one array of capsules: a sphere is a segment of zero
+length, so the distance kernel has one case for both, and the scene compiles once per request
+into the contiguous ``(N, 7)`` array ``[ax, ay, az, bx, by, bz, radius]`` (metres). Boxes are
+``(B, 15)`` rows ``[centre (3), rotation (9, row-major, box to world), half-extents (3)]``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from app.core.collision.environment import box_row
 from app.core.errors import InvalidGeometryError, NonFiniteError, ShapeError
 
 MAX_PRIMITIVES = 2000
@@ -30,6 +33,7 @@ class Scene:
 
     capsules: np.ndarray
     n_spheres: int
+    boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 15)))
 
     @property
     def n_segments(self) -> int:
@@ -43,20 +47,25 @@ class Scene:
         return Scene(np.zeros((0, 7)), 0)
 
     @staticmethod
-    def from_primitives(spheres=(), segments=()) -> "Scene":
-        """Check and compile spheres ``(centre[3], radius)`` and segments ``(a[3], b[3], radius)``.
+    def from_primitives(spheres=(), segments=(), boxes=()) -> "Scene":
+        """Check and compile spheres ``(centre[3], radius)``, segments ``(a[3], b[3], radius)``
+        and boxes ``(centre[3], half_extents[3], quaternion[4] [x, y, z, w] or None)``.
 
         Accepts arrays of shape (S, 4) and (G, 7), or sequences of such rows. Raises
         ``ShapeError``, ``NonFiniteError`` or ``InvalidGeometryError`` naming the first bad
-        primitive (``spheres[3].radius``).
+        primitive (``spheres[3].radius``, ``boxes[0].half_extents[2]``).
         """
         sph = _as_rows(spheres, 4, "spheres")
         seg = _as_rows(segments, 7, "segments")
-        if len(sph) + len(seg) > MAX_PRIMITIVES:
+        if len(sph) + len(seg) + len(boxes) > MAX_PRIMITIVES:
             raise InvalidGeometryError(
-                f"{len(sph) + len(seg)} primitives exceed the maximum of {MAX_PRIMITIVES}",
+                f"{len(sph) + len(seg) + len(boxes)} primitives exceed the maximum of"
+                f" {MAX_PRIMITIVES}",
                 field="scene",
             )
+        rows = [box_row(*(tuple(b) + (None,) * (3 - len(b))), f"boxes[{i}]")
+                for i, b in enumerate(boxes)]
+        box_rows = np.array(rows, dtype=float).reshape(-1, 15)
         for name, rows, rcol in (("spheres", sph, 3), ("segments", seg, 6)):
             _check_rows(rows, name, rcol)
         caps = np.empty((len(sph) + len(seg), 7))
@@ -64,7 +73,7 @@ class Scene:
         caps[: len(sph), 3:6] = sph[:, 0:3]
         caps[: len(sph), 6] = sph[:, 3]
         caps[len(sph) :] = seg
-        return Scene(np.ascontiguousarray(caps), len(sph))
+        return Scene(np.ascontiguousarray(caps), len(sph), np.ascontiguousarray(box_rows))
 
     def without(self, index: int) -> "Scene":
         """The scene with primitive ``index`` removed (e.g. a fruit once it is picked)."""
@@ -73,7 +82,7 @@ class Scene:
         index = range(len(self))[index]
         keep = np.ones(len(self), dtype=bool)
         keep[index] = False
-        return Scene(self.capsules[keep], self.n_spheres - int(index < self.n_spheres))
+        return Scene(self.capsules[keep], self.n_spheres - int(index < self.n_spheres), self.boxes)
 
     def spheres(self) -> np.ndarray:
         """Spheres as (S, 4) rows ``[cx, cy, cz, r]``."""

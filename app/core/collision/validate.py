@@ -1,8 +1,13 @@
 """Independent path validation with coal on the URDF's collision geometry.
 
-The planning loop certifies its own steps with its own capsule kernel; this module checks the
-result again with a second geometry engine (coal, through Pinocchio's ``computeDistances``)
-before anything is returned as a success.
+The planner certifies its own steps with its own kernel (``collision.certify``); this module
+checks the result again with a second geometry engine (coal, through Pinocchio's
+``computeDistances``) before anything is returned as a success. It checks the full model: the
+URDF's link geometry against the scene (capsules, spheres, boxes), against the robot's
+surroundings (the mounting plane as a coal half-space, the vehicle and storage box as boxes)
+and against itself (every link pair the SRDF leaves enabled), a held fruit included. Only
+which pairs to check is shared with the kernel (data: the allowed-collision matrix and the
+exemptions); the shapes, placements and distances are coal's.
 
 **How a segment is certified.** Along a straight joint move ``q_a -> q_b`` no point of the arm
 travels farther than ``B = sum_j reach_j |q_b,j - q_a,j|`` (``Chain.reach``: for a revolute
@@ -29,9 +34,12 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from app.core.collision.geometry import chain_arrays, link_capsules
-from app.core.model.robot import RobotModel
+from app.core.collision import certify as K
+from app.core.collision.environment import Environment
+from app.core.collision.geometry import link_capsules
 from app.core.collision.scene import Scene
+from app.core.collision.world import CollisionModel, collision_model
+from app.core.model.robot import RobotModel
 
 
 _FILTER_SKIN = 0.05
@@ -46,7 +54,7 @@ class ValidationReport:
     waypoints: np.ndarray
     """The (thinned) path that was certified, (W, n) radians."""
     min_clearance: float
-    """Smallest coal clearance among the configurations evaluated, metres."""
+    """Smallest coal clearance (any kind) at the path's configurations, metres."""
     checked: int
     """How many configurations coal evaluated."""
     failure: str | None = None
@@ -99,98 +107,213 @@ def _swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
             keep[i] = inside
 
 
-def _obstacle_object(index: int, row: np.ndarray) -> pin.GeometryObject:
+def _obstacle_object(name: str, row: np.ndarray) -> pin.GeometryObject:
     a, b, r = row[0:3], row[3:6], float(row[6])
     axis = b - a
     length = float(np.linalg.norm(axis))
     if length < 1e-12:
-        return pin.GeometryObject(f"obstacle_{index}", 0, pin.SE3(np.eye(3), a.copy()), coal.Sphere(r))
+        return pin.GeometryObject(name, 0, pin.SE3(np.eye(3), a.copy()), coal.Sphere(r))
     z = axis / length
     rot = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), z).matrix()
     placement = pin.SE3(rot, 0.5 * (a + b))
-    return pin.GeometryObject(f"obstacle_{index}", 0, placement, coal.Capsule(r, length))
+    return pin.GeometryObject(name, 0, placement, coal.Capsule(r, length))
+
+
+def _box_object(name: str, row: np.ndarray) -> pin.GeometryObject:
+    rot = row[3:12].reshape(3, 3)
+    return pin.GeometryObject(name, 0, pin.SE3(rot, row[0:3].copy()), coal.Box(2.0 * row[12:15]))
 
 
 class CollisionChecker:
-    """Coal distances between the robot's collision geometry and a scene's obstacles.
+    """Coal distances over the full collision model of one request.
 
-    Built per request from a copy of the robot's ``GeometryModel`` (the shared one is never
-    mutated). ``obstacle_mask`` restricts it to the obstacles that can matter. ``allowed``:
-    indices of scene primitives (the fruit being picked, its stem) that may touch the tool's
-    body (the collision geometry on the link carrying the tool frame: the gripper) and must
-    keep clear of every other link.
+    Built from a ``CollisionModel`` (which pairs to check: the exemptions and the
+    allowed-collision matrix) or, for convenience, from a bare ``Scene`` with the robot's
+    default surroundings (``environment``: pass ``Environment()`` for none; ``self_collision``
+    False leaves the arm's own pairs out). ``obstacle_mask`` (over the model's capsule
+    obstacles, or the scene's rows when a scene is given) restricts the capsule obstacles that
+    are checked, ``box_mask`` the boxes (a pre-filter's verdict: these cannot come near). The
+    robot's shared ``GeometryModel`` is copied, never mutated. ``allowed``:
+    scene indices (the fruit being picked, its stem) that may touch the gripper and nothing
+    else.
     """
 
-    def __init__(self, robot: RobotModel, scene: Scene, obstacle_mask: np.ndarray | None = None,
-                 *, allowed=()):
+    def __init__(self, robot: RobotModel, scene: Scene | CollisionModel,
+                 obstacle_mask: np.ndarray | None = None, *, allowed=(),
+                 environment: Environment | None = None, self_collision: bool = True,
+                 box_mask: np.ndarray | None = None):
+        if isinstance(scene, CollisionModel):
+            model = scene
+        else:
+            ignored = () if obstacle_mask is None else np.flatnonzero(~np.asarray(obstacle_mask))
+            model = collision_model(robot, scene, environment, influence=np.inf,
+                                    allowed=allowed, ignored=ignored,
+                                    self_collision=self_collision)
+            obstacle_mask = None
+        w = model.world
         self.robot = robot
-        self.reach = robot.chain.reach
+        self.model = model
+        self.reach = w.reach
         self.geom = robot.geom.copy()
-        n_robot = robot.geom.ngeoms
-        rows = np.arange(len(scene)) if obstacle_mask is None else np.flatnonzero(obstacle_mask)
+        n_arm = robot.geom.ngeoms
+        arm = list(range(n_arm))
+        if len(w.cap_radius) > n_arm:  # the held fruit, a sphere at the tool point
+            tool = robot.model.frames[robot.tool_frame_id]
+            self.geom.addGeometryObject(pin.GeometryObject(
+                "held_fruit", tool.parentJoint, tool.placement, coal.Sphere(float(w.cap_radius[-1]))))
+            arm.append(n_arm)
+        rows = (np.arange(len(w.obstacles)) if obstacle_mask is None
+                else np.flatnonzero(obstacle_mask))
+        pairs, kinds, slots = [], [], []
         for i in rows:
-            self.geom.addGeometryObject(_obstacle_object(int(i), scene.capsules[i]))
-        # every link against every obstacle, set in one call (one Python call per pair costs
-        # more than the distances themselves on small scenes)
-        pairs = np.zeros((self.geom.ngeoms, self.geom.ngeoms), dtype=bool)
-        pairs[:n_robot, n_robot:] = True
-        allowed = set(int(i) for i in allowed)
-        if allowed:
-            tool_joint = robot.model.frames[robot.tool_frame_id].parentJoint
-            tool_body = [g for g, obj in enumerate(robot.geom.geometryObjects)
-                         if obj.parentJoint == tool_joint]
-            for k, i in enumerate(rows):
-                if int(i) in allowed:
-                    pairs[tool_body, n_robot + k] = False
-        self.geom.setCollisionPairs(pairs)
+            g = self.geom.addGeometryObject(_obstacle_object(model.obstacle_names[i], w.obstacles[i]))
+            for k in arm:
+                if not (int(w.obstacle_skip[i]) >> k) & 1:
+                    pairs.append((k, g))
+                    kinds.append(int(w.obstacle_kind[i]))
+                    slots.append(k)
+        for i in range(len(w.boxes)):
+            if box_mask is not None and not box_mask[i]:
+                continue
+            g = self.geom.addGeometryObject(_box_object(model.box_names[i], w.boxes[i]))
+            for k in arm:
+                if not (int(w.box_skip[i]) >> k) & 1:
+                    pairs.append((k, g))
+                    kinds.append(int(w.box_kind[i]))
+                    slots.append(k)
+        if np.isfinite(w.plane[0]):
+            plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), float(w.plane[0]))
+            g = self.geom.addGeometryObject(
+                pin.GeometryObject(model.plane_name or "plane", 0, pin.SE3.Identity(), plane))
+            for k in arm:
+                if not (int(w.plane_skip[0]) >> k) & 1:
+                    pairs.append((k, g))
+                    kinds.append(K.ENVIRONMENT)
+                    slots.append(k)
+        ncap = len(w.cap_radius)
+        for a, b in pairs:
+            self.geom.addCollisionPair(pin.CollisionPair(a, b))
+        # the arm against itself in a model of its own: its dozen distances are read one by
+        # one (each pair has its own motion bound), while of the hundreds of obstacle pairs only
+        # the least is read (computeDistances returns its index; reading them all back into
+        # Python would cost three times the distances themselves)
+        self.geom_self = robot.geom.copy()
+        if len(arm) > n_arm:
+            self.geom_self.addGeometryObject(self.geom.geometryObjects[n_arm].copy())
+        for k1, k2 in w.self_pairs:
+            self.geom_self.addCollisionPair(pin.CollisionPair(int(k1), int(k2)))
+        self.kinds = np.array(kinds + [K.SELF] * len(w.self_pairs), dtype=np.int64)
+        self.n_obstacle_pairs = len(pairs)
+        self.n_self_pairs = len(w.self_pairs)
+        self.pairs = pairs + [(int(k1), int(k2)) for k1, k2 in w.self_pairs]
         self.n_obstacles = len(rows)
-        self.n_pairs = int(pairs.sum())
+        self.n_pairs = len(self.pairs)
+        self.n_slots = 1 + self.n_self_pairs
+        """Coal's slots: every obstacle pair in one (the global motion bound), then each self
+        pair in its own (its relative bound, the kernel's)."""
+        self.weight = np.vstack([w.reach[None, :], w.slot_weight[ncap:]])
         self.data = robot.model.createData()
         self.gdata = self.geom.createData()
+        self.data_self = robot.model.createData()
+        self.gdata_self = self.geom_self.createData()
+        # the results vector is updated in place: proxies taken once read it without building a
+        # Python list of wrappers per evaluation
+        self._results = list(self.gdata.distanceResults)
+        self._results_self = list(self.gdata_self.distanceResults)
         self.evaluations = 0
+        self.last_clearance = np.inf
+        """The least clearance (m) of the last ``slacks`` evaluation, all kinds."""
+
+    def _evaluate(self, q: np.ndarray) -> tuple[float, np.ndarray]:
+        """(least obstacle distance, each self pair's distance) at ``q``, metres."""
+        self.evaluations += 1
+        q = np.asarray(q, dtype=float)
+        obstacle = np.inf
+        if self.n_obstacle_pairs:
+            k = pin.computeDistances(self.robot.model, self.data, self.geom, self.gdata, q)
+            obstacle = self._results[k].min_distance
+        own = np.empty(self.n_self_pairs)
+        if self.n_self_pairs:
+            pin.computeDistances(self.robot.model, self.data_self, self.geom_self,
+                                 self.gdata_self, q)
+            for i, r in enumerate(self._results_self):
+                own[i] = r.min_distance
+        return obstacle, own
+
+    def distances(self, q: np.ndarray) -> np.ndarray:
+        """Signed distance (m) of every checked pair at ``q`` (order of ``pairs``)."""
+        self._evaluate(q)
+        obstacles = np.fromiter((r.min_distance for r in self._results), dtype=float,
+                                count=len(self._results))
+        return np.concatenate([obstacles, [r.min_distance for r in self._results_self]])
 
     def clearance(self, q: np.ndarray) -> float:
-        """Smallest signed distance (m) over the checked link-obstacle pairs at ``q`` (inf when
-        there are none)."""
-        self.evaluations += 1
-        if self.n_pairs == 0:
+        """Smallest signed distance (m) over the checked pairs at ``q`` (inf when there are
+        none)."""
+        obstacle, own = self._evaluate(q)
+        return float(min(obstacle, own.min(initial=np.inf)))
+
+    def clearance_by_kind(self, q: np.ndarray) -> dict[str, float]:
+        """Smallest signed distance (m) per kind (``scene``, ``environment``, ``self``)."""
+        d = self.distances(q)
+        return {name: float(d[self.kinds == i].min()) if np.any(self.kinds == i) else np.inf
+                for i, name in enumerate(K.KIND_NAMES)}
+
+    def slacks(self, q: np.ndarray, margin: float = 0.0, *,
+               self_margin: float = 0.0) -> np.ndarray:
+        """Per slot, the least clearance less its margin (m): ``margin`` for the scene and the
+        surroundings, ``self_margin`` (default none: coal checks that the arm's own links do not
+        touch) for self pairs. Sets ``last_clearance``."""
+        obstacle, own = self._evaluate(q)
+        self.last_clearance = float(min(obstacle, own.min(initial=np.inf)))
+        out = np.empty(self.n_slots)
+        out[0] = obstacle - margin
+        out[1:] = own - self_margin
+        return out
+
+    def slack(self, q: np.ndarray, margin: float = 0.0, *, self_margin: float = 0.0) -> float:
+        """The least of ``slacks`` (m): positive when every pair keeps its margin."""
+        return float(self.slacks(q, margin, self_margin=self_margin).min(initial=np.inf))
+
+    def _piece(self, sa: np.ndarray, sb: np.ndarray, dq: np.ndarray) -> float:
+        finite = np.isfinite(sa) & np.isfinite(sb)
+        if not finite.any():
             return np.inf
-        k = pin.computeDistances(self.robot.model, self.data, self.geom, self.gdata,
-                                 np.asarray(q, dtype=float))
-        return float(self.gdata.distanceResults[k].min_distance)
+        bound = self.weight[finite] @ np.abs(dq)
+        return float(np.min(0.5 * (sa[finite] + sb[finite] - bound)))
 
     def certify(self, qa: np.ndarray, qb: np.ndarray, margin: float = 0.0, *,
-                ca: float | None = None, cb: float | None = None,
-                max_depth: int = 24) -> float | None:
-        """A certified lower bound (> ``margin``) on the clearance along the straight move
-        ``qa -> qb``, or None when there is none (contact, or ``max_depth`` halvings).
+                ca: np.ndarray | None = None, cb: np.ndarray | None = None,
+                max_depth: int = 24, self_margin: float = 0.0) -> float | None:
+        """A certified lower bound (> 0) on every pair's slack with ``margin`` along the
+        straight move ``qa -> qb``, or None when there is none (contact, or ``max_depth``
+        halvings).
 
-        Bisection on the motion bound (module docstring): a piece whose end clearances satisfy
-        ``(c_a + c_b - sum_j reach_j |dq_j|) / 2 > margin`` keeps more than that everywhere;
-        otherwise its midpoint is evaluated. ``ca``/``cb``: the end clearances when known.
+        The kernel's rule (``collision.certify``) on coal's distances: a piece whose end slacks
+        satisfy ``(s_a + s_b - B_slot) / 2 > 0`` in every slot keeps its margins everywhere;
+        otherwise its midpoint is evaluated. ``ca``/``cb``: the end slack vectors (``slacks``
+        with these margins) when known.
         """
-        ca = self.clearance(qa) if ca is None else ca
-        cb = self.clearance(qb) if cb is None else cb
-        if ca <= margin or cb <= margin:
+        sa = self.slacks(qa, margin, self_margin=self_margin) if ca is None else np.asarray(ca)
+        sb = self.slacks(qb, margin, self_margin=self_margin) if cb is None else np.asarray(cb)
+        if not (np.all(sa > 0.0) and np.all(sb > 0.0)):
             return None
-        if np.isinf(ca) and np.isinf(cb):
-            return np.inf
         lowest = np.inf
-        stack = [(qa, ca, qb, cb, 0)]
+        stack = [(qa, sa, qb, sb, 0)]
         while stack:
-            qa, ca, qb, cb, depth = stack.pop()
-            lb = 0.5 * (ca + cb - float(self.reach @ np.abs(qb - qa)))
-            if lb > margin:
+            qa, sa, qb, sb, depth = stack.pop()
+            lb = self._piece(sa, sb, qb - qa)
+            if lb > 0.0:
                 lowest = min(lowest, lb)
                 continue
             if depth >= max_depth:
                 return None
             qm = 0.5 * (qa + qb)
-            cm = self.clearance(qm)
-            if cm <= margin:
+            sm = self.slacks(qm, margin, self_margin=self_margin)
+            if not np.all(sm > 0.0):
                 return None
-            stack.append((qm, cm, qb, cb, depth + 1))
-            stack.append((qa, ca, qm, cm, depth + 1))
+            stack.append((qm, sm, qb, sb, depth + 1))
+            stack.append((qa, sa, qm, sm, depth + 1))
         return lowest
 
 
@@ -290,7 +413,7 @@ def _thin(path, lower_bound, reach_norm, tolerance, min_clearance, kept):
 
 def validate_path(
     robot: RobotModel,
-    scene: Scene,
+    scene: Scene | CollisionModel,
     path: np.ndarray,
     *,
     tolerance: float = 0.005,
@@ -307,53 +430,71 @@ def validate_path(
 
     Every configuration of ``path`` is evaluated with coal; each segment between consecutive
     ones is certified by the motion bound, bisected with further coal evaluations where the
-    end clearances do not suffice. A configuration passes when its clearance exceeds
-    ``min_clearance`` metres (0: no contact). The report's ``waypoints`` are a subset of
+    end clearances do not suffice. A configuration passes when its clearance to the scene and
+    the surroundings exceeds ``min_clearance`` metres (0: no contact) and the arm's own links
+    do not touch. ``scene``: the request's ``CollisionModel`` (a bare ``Scene`` is checked with
+    the robot's default surroundings and self-collision). The report's ``waypoints`` are a subset of
     ``path`` (first and last kept exactly) whose chords are certified as well (``_thin``).
     """
     path = np.ascontiguousarray(path, dtype=float)
-    reach = robot.chain.reach
+    model = scene if isinstance(scene, CollisionModel) else collision_model(
+        robot, scene, influence=np.inf)
+    w = model.world
+    reach = w.reach
     if spacing > 0.0 and len(path) > 2:
         # half the tolerance for the candidates, half for the thinning below
         chosen = np.empty(len(path), dtype=np.int64)
         path = path[chosen[: _spaced(path, reach, spacing, 0.5 * tolerance, chosen)]]
         tolerance *= 0.5
-    keep = np.zeros(len(scene), dtype=bool)
-    if len(scene):
+    obstacles = w.obstacles
+    keep = np.zeros(len(obstacles), dtype=bool)
+    if len(obstacles):
         # An obstacle the filter drops is never seen by coal, so its margin must cover what
         # is asked of the path (min_clearance) and how far a thinned chord may stray from the
         # iterates (up to |reach|_2 * tolerance m of arm motion, see _thin); a fixed skin
         # alone let a chord through an obstacle beyond it, or a too-close one pass.
         margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
-        _swept_filter(chain_arrays(robot.chain), robot.chain.cap_radius, reach, path,
-                      scene.capsules, margin, keep)
-    checker = CollisionChecker(robot, scene, keep)
-    clear = np.array([checker.clearance(q) for q in path])
+        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+        _swept_filter(arm, w.cap_radius, reach, path, obstacles, margin, keep)
+    keep_boxes = np.zeros(len(w.boxes), dtype=bool)
+    if len(w.boxes):
+        # a box enters the filter as its bounding sphere (centre, |half-extents|)
+        spheres = np.hstack([w.boxes[:, 0:3], w.boxes[:, 0:3],
+                             np.linalg.norm(w.boxes[:, 12:15], axis=1)[:, None]])
+        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+        margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
+        _swept_filter(arm, w.cap_radius, reach, path, np.ascontiguousarray(spheres), margin,
+                      keep_boxes)
+    checker = CollisionChecker(robot, model, keep, box_mask=keep_boxes)
+    slack = np.empty((len(path), checker.n_slots))
+    least = np.inf
+    for i, q in enumerate(path):
+        slack[i] = checker.slacks(q, min_clearance)
+        least = min(least, checker.last_clearance)
+    clear = slack.min(axis=1, initial=np.inf)
 
     def report(failure: str | None, waypoints=None) -> ValidationReport:
         return ValidationReport(
             valid=failure is None,
             waypoints=path[:0] if waypoints is None else waypoints,
-            min_clearance=float(clear.min()) if len(clear) else np.inf,
+            min_clearance=float(least),
             checked=checker.evaluations,
             failure=failure,
         )
 
-    bad = np.flatnonzero(clear <= min_clearance)
+    bad = np.flatnonzero(clear <= 0.0)
     if len(bad):
-        return report(f"configuration {bad[0]} is in collision (coal clearance {clear[bad[0]]:.4f} m)")
+        return report(f"configuration {bad[0]} is in collision (coal slack {clear[bad[0]]:.4f} m)")
     if len(path) < 2:
         return report(None, path.copy())
-    travel = np.abs(np.diff(path, axis=0)) @ reach
-    with np.errstate(invalid="ignore"):  # inf - inf where a stretch has no obstacle near
-        lower = 0.5 * (clear[:-1] + clear[1:] - travel)
-    lower[~np.isfinite(lower)] = np.inf
-    for k in np.flatnonzero(lower <= min_clearance):
-        lb = checker.certify(path[k], path[k + 1], min_clearance, ca=clear[k], cb=clear[k + 1],
+    lower = np.array([checker._piece(slack[k], slack[k + 1], path[k + 1] - path[k])
+                      for k in range(len(path) - 1)])
+    for k in np.flatnonzero(lower <= 0.0):
+        lb = checker.certify(path[k], path[k + 1], min_clearance, ca=slack[k], cb=slack[k + 1],
                              max_depth=max_depth)
         if lb is None:
             return report(f"segment {k}-{k + 1} could not be certified collision-free (coal)")
         lower[k] = lb
     kept = np.empty(len(path), dtype=np.int64)
-    count = _thin(path, lower, float(np.linalg.norm(reach)), tolerance, min_clearance, kept)
+    count = _thin(path, lower, float(np.linalg.norm(reach)), tolerance, 0.0, kept)
     return report(None, path[kept[:count]])

@@ -532,6 +532,7 @@ def picking_configuration(
     start=None,
     fruit_radius: float = DEFAULT_FRUIT_RADIUS,
     seed: int = 0,
+    environment=None,
 ) -> PickingSolution:
     """The configurations that pick the fruit at ``position`` (metres, base frame).
 
@@ -540,7 +541,9 @@ def picking_configuration(
     sorted by joint distance to it and ``chosen`` is the nearest collision-free one.
     ``fruit_radius`` (m): primitives entirely inside the fruit's sphere are not obstacles.
     ``seed``: for the numerical solver (robots without the closed form; the EC63's closed form is
-    deterministic and does not use it).
+    deterministic and does not use it). A candidate is collision-free when the whole robot is:
+    against the scene, its surroundings (``environment``, default the robot's) and itself (a
+    grasp in self-collision is no candidate); coal decides.
 
     Raises ``NonFiniteError``/``ShapeError`` (fields ``fruit.position``, ``fruit.approach``,
     ``start``), ``InvalidGeometryError`` (a zero approach, a bad ``fruit.radius``),
@@ -559,11 +562,8 @@ def picking_configuration(
     start = np.zeros(robot.nq) if start is None else robot.check_configuration(start, "start")
     configs = solve_pose(robot, target, start=start, seed=seed)
     mask = _obstacle_mask(robot, scene, configs, target.translation, radius)
-    if mask.any():
-        checker = CollisionChecker(robot, scene, mask)
-        free = np.array([checker.clearance(q) > 0.0 for q in configs])
-    else:
-        free = np.ones(len(configs), dtype=bool)
+    checker = CollisionChecker(robot, scene, mask, environment=environment)
+    free = np.array([checker.clearance(q) > 0.0 for q in configs])
     if not free.any():
         raise GoalInCollisionError(
             f"all {len(configs)} configurations that pick the fruit touch an obstacle",

@@ -46,7 +46,8 @@ from app.core.model.robot import RobotModel
 from app.core.collision.scene import Scene
 from app.core.model.ik import levenberg_marquardt
 from app.core.model.kinematics import tool_positions
-from app.core.motion.timing import MotionChecker, Trajectory, time_parameterize
+from app.core.collision.environment import Environment
+from app.core.motion.timing import MotionChecker, Trajectory, motion_is_free, time_parameterize
 
 DEFAULT_APPROACH_DISTANCE = 0.08
 """Metres from the pre-grasp tool position to the fruit's centre, along the approach."""
@@ -314,6 +315,7 @@ def plan_approach(
     alternative_azimuths: int = 8,
     velocity_scale: float = 1.0,
     acceleration_scale: float = 1.0,
+    environment: Environment | None = None,
 ) -> ApproachPlan:
     """The straight approach into the fruit at ``fruit`` (3,) m and the retreat from it.
 
@@ -324,9 +326,11 @@ def plan_approach(
     parts. Candidates are tried in order: every collision-free IK branch at the requested
     direction, then the same at each alternative direction (``alternative_tilts_deg`` from the
     requested one, ``alternative_azimuths`` around it; ``()`` for none). A candidate is taken
-    when its grasp configuration, its straight line (every segment certified with coal to keep
-    ``min_clearance``) and its pre-grasp configuration are free, the line can be followed within
-    ``max_deviation`` m and the timed motions stay within it too.
+    when its grasp configuration, its straight line (every segment certified to keep
+    ``min_clearance``) and its pre-grasp configuration are free of the scene, the robot's
+    surroundings (``environment``, default the robot's) and its own links, the line can be
+    followed within ``max_deviation`` m, the timed motions stay within it too, and the retreat
+    is free with the fruit held in the gripper.
 
     Raises ``FruitUnreachableError`` (field ``fruit.position``) when no direction has an IK
     solution within the joint limits, ``GoalInCollisionError`` (field ``fruit.position``) when
@@ -349,8 +353,12 @@ def plan_approach(
     q_start = np.zeros(robot.nq) if start is None else robot.check_configuration(start, "start")
     calyx = _inside_sphere(scene, centre, radius)
     touching = MotionChecker(robot, scene, allowed=allowed, ignored=calyx,
-                             influence=clear_min + 0.05)
-    strict = MotionChecker(robot, scene, ignored=calyx, influence=0.05)
+                             influence=clear_min + 0.05, environment=environment)
+    # after the gripper closes the fruit moves with it: the retreat carries it
+    holding = MotionChecker(robot, scene, allowed=allowed, ignored=calyx,
+                            influence=clear_min + 0.05, environment=environment,
+                            held_radius=radius)
+    strict = MotionChecker(robot, scene, ignored=calyx, influence=0.05, environment=environment)
 
     directions = _directions(z_req, alternative_tilts_deg, int(alternative_azimuths))
     rejected: list[str] = []
@@ -385,14 +393,18 @@ def plan_approach(
                 continue
             path = back[::-1].copy()
             clear = [touching.clearance(q) for q in path]
+            slack = [touching.slacks(q, clear_min) for q in path]
             if any(touching.certify(a, b, clear_min, ca=ca, cb=cb) is None
-                   for a, b, ca, cb in zip(path[:-1], path[1:], clear[:-1], clear[1:])):
+                   for a, b, ca, cb in zip(path[:-1], path[1:], slack[:-1], slack[1:])):
                 rejected.append(f"{where}: the straight line is blocked")
                 continue
             timed = _time_line(robot, path, touching, pre.translation, target.translation, dev,
                                clear_min, velocity_scale, acceleration_scale)
             if timed is None:
                 rejected.append(f"{where}: the timed motion leaves the line or its clearance")
+                continue
+            if not motion_is_free(timed[0], holding, clear_min):
+                rejected.append(f"{where}: the retreat with the fruit held is blocked")
                 continue
             forward, backward, line_dev = timed
             path.setflags(write=False)

@@ -16,14 +16,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from app.core.motion.approach import DEFAULT_APPROACH_DISTANCE, ApproachPlan, plan_approach
-from app.core.errors import SettingsError
+from app.core.collision.environment import Environment
+from app.core.errors import PlannerInputError, SettingsError
 from app.core.model.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration
 from app.core.planning.planner import plan
-from app.core.result import PlanResult
+from app.core.result import PlanResult, Reason, Status
 from app.core.model.robot import RobotModel
 from app.core.collision.scene import Scene
 from app.core.settings import PlannerSettings
-from app.core.motion.timing import Trajectory, smooth_path, time_parameterize
+from app.core.motion.timing import MotionChecker, Trajectory, smooth_path, time_parameterize
 
 
 @dataclass(frozen=True)
@@ -97,12 +98,20 @@ class Motion:
 
 
 def time_path(robot: RobotModel, scene: Scene, waypoints: np.ndarray,
-              options: MotionOptions) -> tuple[Trajectory, float, float]:
-    """``(trajectory, smoothing_ms, timing_ms)`` of a validated path, at rest at both ends."""
+              options: MotionOptions, *, environment: Environment | None = None,
+              held_radius: float | None = None) -> tuple[Trajectory, float, float]:
+    """``(trajectory, smoothing_ms, timing_ms)`` of a certified path, at rest at both ends.
+
+    The smoothing and the timing judge motions in one model of the arm, its surroundings
+    (``environment``, default the robot's) and the scene, a fruit held at the tool with
+    ``held_radius``; coal checks the timed motion that is returned (``time_parameterize``).
+    Raises ``PlannerInputError`` (field ``waypoints``) if no timed motion passes."""
     t0 = time.perf_counter()
-    path = smooth_path(robot, scene, waypoints) if options.smooth else waypoints
+    checker = MotionChecker(robot, scene, environment=environment, held_radius=held_radius,
+                            influence=0.06)
+    path = smooth_path(robot, checker, waypoints) if options.smooth else waypoints
     t1 = time.perf_counter()
-    traj = time_parameterize(robot, path, scene=scene, velocity_scale=options.velocity_scale,
+    traj = time_parameterize(robot, path, checker=checker, velocity_scale=options.velocity_scale,
                              acceleration_scale=options.acceleration_scale)
     t2 = time.perf_counter()
     return traj, (t1 - t0) * 1e3, (t2 - t1) * 1e3
@@ -119,8 +128,13 @@ def plan_motion(
     options: MotionOptions | None = None,
     clamp_tol: float = 1e-6,
     seed: int = 0,
+    environment: Environment | None = None,
 ) -> Motion:
     """Plan from ``start`` to ``goal`` (radians) or to ``fruit``, and time the result.
+
+    Every stage judges the whole robot: the scene, its surroundings (``environment``, default
+    the robot's; a request's entries merged by the caller) and its own links. With timing on,
+    coal checks the timed motion (what the controller executes) instead of the planner's path.
 
     For a fruit with ``options.approach_distance > 0`` the planner goes to the pre-grasp
     configuration of ``plan_approach`` (which tries every IK branch and tilted approach
@@ -139,20 +153,33 @@ def plan_motion(
                 robot, scene, fruit.position, fruit.approach, q_start,
                 allowed=fruit.allowed_contacts, distance=options.approach_distance,
                 fruit_radius=fruit.radius, velocity_scale=options.velocity_scale,
-                acceleration_scale=options.acceleration_scale,
+                acceleration_scale=options.acceleration_scale, environment=environment,
             )
             goal = approach.q_pregrasp
         else:
             picking = picking_configuration(robot, scene, fruit.position, fruit.approach,
-                                            start=q_start, fruit_radius=fruit.radius, seed=seed)
+                                            start=q_start, fruit_radius=fruit.radius, seed=seed,
+                                            environment=environment)
             goal = picking.goal
         ik_ms = (time.perf_counter() - t_ik) * 1e3
         left = settings.time_budget_s - ik_ms / 1e3
         if left <= 0.0:
             left = 1e-3  # the planner then answers time_budget at once
         settings = replace(settings, time_budget_s=left)
-    result = plan(robot, scene, q_start, goal, settings, clamp_tol=clamp_tol)
+    result = plan(robot, scene, q_start, goal, settings, clamp_tol=clamp_tol,
+                  environment=environment, validate=not options.timing)
     if not result.reached or not options.timing:
         return Motion(result, None, approach, picking, ik_ms)
-    traj, smooth_ms, timing_ms = time_path(robot, scene, result.waypoints, options)
-    return Motion(result, traj, approach, picking, ik_ms, smooth_ms, timing_ms)
+    try:
+        traj, smooth_ms, timing_ms = time_path(robot, scene, result.waypoints, options,
+                                               environment=environment)
+    except PlannerInputError as exc:
+        if isinstance(exc, SettingsError):
+            raise
+        # no timed motion passed coal's check: never returned as reached
+        failed = replace(result, status=Status.NOT_REACHED, reason=Reason.VALIDATION_FAILED,
+                         waypoints=np.zeros((0, robot.nq)))
+        return Motion(failed, None, approach, picking, ik_ms)
+    metrics = replace(result.metrics, min_clearance_m=float(traj.min_clearance))
+    return Motion(replace(result, metrics=metrics), traj, approach, picking, ik_ms, smooth_ms,
+                  timing_ms)

@@ -43,9 +43,11 @@ waypoint is a knot and a grid point, so the motion passes through it exactly at 
 shortcutting (``bench/bench_timing.py``). Each shortcut is a straight joint move certified
 with coal to keep ``clearance`` (default 5 mm, the planner's safety margin).
 
-``MotionChecker`` is the coal clearance both use: the arm against the obstacles, where
-obstacles listed as ``allowed`` (the fruit being picked, its stem) may touch the tool's body and
-nothing else.
+``MotionChecker`` is the check both use: the request's collision model (the arm against the
+scene, its surroundings and itself; obstacles listed as ``allowed``, the fruit being picked and
+its stem, may touch the tool's body and nothing else) through the one certification kernel.
+Once the kernel has accepted a timed motion, coal checks that same motion independently, chord
+by chord (``MotionChecker.coal``); a piece coal refuses is refined like any other.
 """
 
 from __future__ import annotations
@@ -59,13 +61,13 @@ import toppra
 import toppra.algorithm
 import toppra.constraint
 
-from app.core.errors import InvalidGeometryError, PlannerInputError, SettingsError, ShapeError
+from app.core.collision.environment import Environment
 from app.core.collision.geometry import chain_arrays
-from app.core.planning.loop import certify_segment
-from app.core.collision.geometry import relevant_obstacles
-from app.core.model.robot import RobotModel
 from app.core.collision.scene import Scene
 from app.core.collision.validate import CollisionChecker, _swept_filter
+from app.core.collision.world import CollisionModel, collision_model
+from app.core.errors import PlannerInputError, SettingsError, ShapeError
+from app.core.model.robot import RobotModel
 
 STOP_AND_GO = "stop_and_go"
 """``Trajectory.method`` when the motion stops at every waypoint (straight segments)."""
@@ -85,37 +87,61 @@ _RESOLVE_ABOVE = 1.01  # time scale above which the grid is refined and TOPP-RA 
 # -- collision checks with allowed contacts -------------------------------------------------------
 
 
-class MotionChecker(CollisionChecker):
-    """Coal clearance between the arm and a scene, and certification of straight joint moves.
+class MotionChecker:
+    """The request's collision model for judging motions: kernel certification, coal on demand.
 
     ``allowed``: indices of scene primitives (the fruit being picked, its stem) that may touch
     the gripper and must keep clear of every other link; ``ignored``: primitives left out
     altogether. Obstacles that no configuration can bring within ``influence`` metres of the
-    arm are dropped (``planner.relevant_obstacles``). Bad indices raise
-    ``InvalidGeometryError`` (field ``allowed_contacts`` / ``ignored``).
+    arm are dropped (``collision.geometry.relevant_obstacles``). ``environment``: the robot's
+    surroundings (default ``robot.environment``); ``held_radius`` (m): a fruit held at the
+    tool. Bad indices raise ``InvalidGeometryError`` (field ``allowed_contacts`` / ``ignored``).
     """
 
-    def __init__(self, robot: RobotModel, scene: Scene, *, allowed=(), ignored=(),
-                 influence: float = 0.05):
-        allowed_set = self._indices(scene, allowed, "allowed_contacts")
-        ignored_set = self._indices(scene, ignored, "ignored")
-        self.allowed = tuple(sorted(allowed_set - ignored_set))
-        keep = relevant_obstacles(robot, scene, influence) if len(scene) else np.zeros(0, bool)
-        keep[list(ignored_set)] = False
-        super().__init__(robot, scene, keep, allowed=self.allowed)
+    def __init__(self, robot: RobotModel, scene: Scene | CollisionModel, *, allowed=(),
+                 ignored=(), influence: float = 0.05, environment: Environment | None = None,
+                 held_radius: float | None = None):
+        if isinstance(scene, CollisionModel):
+            self.model = scene
+        else:
+            self.model = collision_model(robot, scene, environment, influence=influence,
+                                         allowed=allowed, ignored=ignored,
+                                         held_radius=held_radius)
+        self.robot = robot
+        self.reach = self.model.world.reach
+        self._coal: CollisionChecker | None = None
 
-    @staticmethod
-    def _indices(scene: Scene, values, name: str) -> set[int]:
-        out = set()
-        for i in values:
-            try:
-                out.add(range(len(scene))[int(i)])
-            except (IndexError, TypeError, ValueError):
-                raise InvalidGeometryError(
-                    f"{i!r} is not the index of a scene primitive (0..{len(scene) - 1})",
-                    field=name,
-                ) from None
-        return out
+    def clearance(self, q) -> float:
+        """Least clearance (m) at ``q`` over every checked pair."""
+        return self.model.clearance(q)
+
+    def slacks(self, q, margin: float = 0.0, *, self_margin: float = 0.0) -> np.ndarray:
+        """Per slot, clearance less margin (m), the kernel's slacks (``collision.certify``);
+        the arm's own pairs keep the model's self margin, which must cover ``self_margin``."""
+        self._own(self_margin)
+        return self.model.slacks(q, margin)
+
+    def slack(self, q, margin: float = 0.0) -> float:
+        """The least slack (m) at ``q``."""
+        return self.model.slack(q, margin)
+
+    def certify(self, qa, qb, margin: float = 0.0, *, ca: float | None = None,
+                cb: float | None = None, self_margin: float = 0.0) -> float | None:
+        """Certified lower bound on the slack along ``qa -> qb`` with ``margin``, or None.
+        ``ca``/``cb``: end slack vectors (``slacks``) with the same margins, when known."""
+        self._own(self_margin)
+        return self.model.certify(qa, qb, margin, sa=ca, sb=cb)
+
+    def _own(self, self_margin: float) -> None:
+        if self_margin > self.model.world.self_margin[0]:
+            raise ValueError(f"self margin {self_margin} m exceeds the model's"
+                             f" {self.model.world.self_margin[0]} m")
+
+    def coal(self) -> CollisionChecker:
+        """Coal's checker of the same pairs (built once)."""
+        if self._coal is None:
+            self._coal = CollisionChecker(self.robot, self.model)
+        return self._coal
 
 
 # -- input checks ---------------------------------------------------------------------------------
@@ -163,41 +189,16 @@ def _limits(robot: RobotModel, velocity_scale,
 # -- smoothing ------------------------------------------------------------------------------------
 
 
-class _KernelCertifier:
-    """The planning loop's compiled certification (``loop.certify_segment``, the capsule kernel
-    tested against coal) against the obstacles grown by ``margin``: a move it certifies keeps
-    more than ``margin`` metres from every real obstacle at every point."""
-
-    def __init__(self, robot: RobotModel, scene: Scene, margin: float):
-        ch = robot.chain
-        keep = relevant_obstacles(robot, scene, margin) if len(scene) else np.zeros(0, bool)
-        grown = np.array(scene.capsules[keep], dtype=float)
-        grown[:, 6] += margin
-        self.obstacles = np.ascontiguousarray(grown)
-        self.args = (chain_arrays(ch), ch.cap_radius, ch.reach, self.obstacles)
-        n, k = robot.nq, len(ch.cap_radius)
-        self.buffers = (
-            np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((k, 3)), np.empty((k, 3)),
-            np.empty(3), np.empty(3), np.empty(3), np.zeros(n), np.empty(k),
-            np.empty(max(len(grown), 1), dtype=np.int64),
-        )
-
-    def free(self, qa: np.ndarray, qb: np.ndarray) -> bool:
-        if len(self.obstacles) == 0:
-            return True
-        return bool(certify_segment(*self.args, qa, qb, 1e-9, 24, *self.buffers))
-
-
-def smooth_path(robot: RobotModel, scene: Scene | None, waypoints, *,
+def smooth_path(robot: RobotModel, scene: Scene | MotionChecker | None, waypoints, *,
                 clearance: float = 0.005) -> np.ndarray:
     """A shorter path through a subset of ``waypoints``, every new segment certified free.
 
     Greedy shortcutting: from the current waypoint, the farthest later one that a straight
     joint move reaches while keeping more than ``clearance`` metres from every obstacle becomes
     the next, found by doubling then bisecting the index (the straight move to the goal is
-    tried first). The check is the planning loop's compiled certification against obstacles
-    grown by ``clearance`` (``_KernelCertifier``); ``time_parameterize`` re-checks the timed
-    motion with coal. Segments that are kept are the input's own (certified by the planner's
+    tried first). The check is the one certification kernel with margin ``clearance`` on the
+    request's collision model (``scene``: a ``MotionChecker``, or a bare scene checked with the
+    robot's surroundings); ``time_parameterize`` re-checks the timed motion with coal. Segments that are kept are the input's own (certified by the planner's
     validator). Returns a (W', n) array, W' <= W, first and last waypoints unchanged; without
     a scene the path is the straight move start-goal.
     """
@@ -207,11 +208,14 @@ def smooth_path(robot: RobotModel, scene: Scene | None, waypoints, *,
         return path
     if scene is None:
         return path[[0, -1]].copy()
-    cert = _KernelCertifier(robot, scene, margin)
+    checker = scene if isinstance(scene, MotionChecker) else MotionChecker(
+        robot, scene, influence=margin)
+    slack = [checker.slacks(q, margin) for q in path]
     n = len(path)
 
     def free(i: int, j: int) -> bool:
-        return j == i + 1 or cert.free(path[i], path[j])
+        return j == i + 1 or checker.certify(path[i], path[j], margin,
+                                             ca=slack[i], cb=slack[j]) is not None
 
     keep = [0]
     i = 0
@@ -467,38 +471,53 @@ def _position_violations(coef, breaks, lower, upper) -> np.ndarray:
     return np.flatnonzero(bad)
 
 
-def _collision_failures(checker: MotionChecker, coef, breaks, min_clearance, gap):
-    """Pieces that cannot be certified free, and the smallest coal clearance evaluated.
+def _collision_failures(checker, coef, breaks, min_clearance, gap):
+    """Pieces that cannot be certified free, and the smallest clearance evaluated.
 
     Piece p is sampled at m points so that the spline is within ``gap`` metres of arm motion of
     the chords between samples (``sum_j reach_j h^2/8 max|q_j''|``); each chord must keep
-    ``min_clearance + gap``, so the spline keeps ``min_clearance``.
+    ``min_clearance + g`` from obstacles and ``g`` more than its own margin between the arm's
+    links (``g <= gap``, the piece's own deviation), so the spline keeps ``min_clearance``.
+    ``checker``: a ``MotionChecker`` (the kernel) or a ``CollisionChecker`` (coal).
     """
     reach = checker.reach
     M = _second_derivative_bound(coef, breaks)
     lengths = np.diff(breaks)
     failed = []
     lowest = math.inf
-    c_prev = None
     for p in range(len(lengths)):
         G = float(reach @ M[p])
         m = 1 if G <= 0.0 else max(1, int(math.ceil(lengths[p] / math.sqrt(8.0 * gap / G))))
         g = G * (lengths[p] / m) ** 2 / 8.0
         sig = np.linspace(0.0, lengths[p], m + 1)[:, None]
         qs = ((coef[0][p] * sig + coef[1][p]) * sig + coef[2][p]) * sig + coef[3][p]
-        clear = [c_prev if c_prev is not None else checker.clearance(qs[0])]
-        clear += [checker.clearance(q) for q in qs[1:]]
-        c_prev = clear[-1]
-        lowest = min(lowest, min(clear))
+        # the chord's deviation g applies to every pair, the arm's own too
+        slack = [checker.slacks(q, min_clearance + g, self_margin=g) for q in qs]
+        lowest = min(lowest, min(checker.clearance(qs[0]), checker.clearance(qs[-1])))
         ok = True
         for k in range(m):
-            lb = checker.certify(qs[k], qs[k + 1], min_clearance + g, ca=clear[k], cb=clear[k + 1])
+            lb = checker.certify(qs[k], qs[k + 1], min_clearance + g, ca=slack[k], cb=slack[k + 1],
+                                 self_margin=g)
             if lb is None:
                 ok = False
                 break
         if not ok:
             failed.append(p)
     return failed, lowest
+
+
+def motion_is_free(traj: "Trajectory", checker: MotionChecker, min_clearance: float = 0.0,
+                   gap: float = 0.001) -> bool:
+    """Whether the timed motion ``traj`` is free in ``checker``'s model, by the kernel and
+    then by coal (e.g. a retreat checked again with the fruit held)."""
+    for c in (checker, checker.coal()):
+        if traj.method == STOP_AND_GO:
+            path = traj.waypoints
+            if any(c.certify(a, b, min_clearance) is None for a, b in zip(path[:-1], path[1:])):
+                return False
+        elif _collision_failures(c, traj.coef, traj.breaks, min_clearance, gap)[0]:
+            return False
+    return True
 
 
 # -- timing ---------------------------------------------------------------------------------------
@@ -615,9 +634,10 @@ def time_parameterize(
     in closed form on every grid interval (see the module docstring). The geometric path is a
     natural cubic spline through the waypoints and knots inserted at most ``knot_spacing`` rad
     apart along them, refined until it is within ``max_deviation`` rad of the polyline and
-    inside the joint limits; with ``scene`` (or a prepared ``checker``, e.g. one that allows the
-    fruit to touch the gripper) it is also certified with coal to keep ``min_clearance`` m
-    (chords between samples keep ``min_clearance + gap``). When ``max_refinements`` rounds do not
+    inside the joint limits; with ``scene`` (checked with the robot's surroundings and its own
+    links) or a prepared ``checker`` (e.g. one that allows the fruit to touch the gripper) it
+    is certified by the kernel, then by coal, to keep ``min_clearance`` m from obstacles and
+    its links apart (chords between samples keep ``gap`` more). When ``max_refinements`` rounds do not
     suffice, or toppra fails, the motion stops at every waypoint instead (``method``
     ``stop_and_go``; ask for it with ``method="stop_and_go"``: the path followed exactly).
     ``grid_step`` (rad of s) is TOPP-RA's grid spacing; when an interval's interior exceeds a
@@ -657,7 +677,7 @@ def time_parameterize(
             waypoints=given, times=np.zeros(len(given)), duration=0.0, velocity_limit=vlim,
             acceleration_limit=alim, peak_velocity_ratio=0.0, peak_acceleration_ratio=0.0,
             time_scale=1.0, deviation_bound=0.0,
-            min_clearance=checker.clearance(path[0]) if checker else math.inf,
+            min_clearance=checker.coal().clearance(path[0]) if checker else math.inf,
             method=TOPPRA_SPLINE, refinements=0,
             parameterization_ms=(time.perf_counter() - t0) * 1e3,
             breaks=np.array([0.0, 1.0]), coef=zero, grid_s=np.array([0.0, 1.0]),
@@ -682,6 +702,10 @@ def time_parameterize(
         bad |= set(_position_violations(coef, breaks, robot.lower, robot.upper).tolist())
         if not bad and checker is not None:
             failed, clearance = _collision_failures(checker, coef, breaks, clear_min, gap_m)
+            if not failed:
+                # what the kernel accepted, coal checks independently: the executed motion
+                failed, clearance = _collision_failures(checker.coal(), coef, breaks,
+                                                        clear_min, gap_m)
             bad = set(failed)
         if not bad:
             result = (breaks, spline, coef, float(dev.max()))
@@ -726,13 +750,14 @@ def time_parameterize(
     else:
         if checker is not None:
             clearance = math.inf
+            coal_checker = checker.coal()
             for a, b in zip(path[:-1], path[1:]):
-                ca, cb = checker.clearance(a), checker.clearance(b)
-                if checker.certify(a, b, clear_min, ca=ca, cb=cb) is None:
-                    raise PlannerInputError(
-                        "the path's own segments are not collision-free in the scene",
-                        field="waypoints")
-                clearance = min(clearance, ca, cb)
+                for c in (checker, coal_checker):  # the kernel, then coal on what it accepted
+                    if c.certify(a, b, clear_min) is None:
+                        raise PlannerInputError(
+                            "the path's own segments are not collision-free in the scene",
+                            field="waypoints")
+                clearance = min(clearance, coal_checker.clearance(a), coal_checker.clearance(b))
         breaks, coef, grid, piece, knot_at, x, u, t = _stop_and_go(path, vlim, alim)
         method, dev_bound = STOP_AND_GO, 0.0
         times = t[knot_at]
@@ -776,5 +801,5 @@ def time_parameterize(
     return traj
 
 
-__all__ = ["MotionChecker", "Trajectory", "smooth_path", "time_parameterize",
+__all__ = ["MotionChecker", "Trajectory", "motion_is_free", "smooth_path", "time_parameterize",
            "STOP_AND_GO", "TOPPRA_SPLINE"]

@@ -142,3 +142,14 @@ def iapf_repulsive_potential(
 def iapf_k_r3(u_max: float, k_r1: float, k_r2: float, d_0: float) -> float:
     """The constant ``k_r3`` that makes U_r(d_0) = 0 (Table 3: 50, 4, 8, 5 give ~100)."""
     return u_max * d_0 - u_max * float(_softplus(k_r1 * d_0 - k_r2)) / k_r1
+
+
+# ---------------------------------------------------------------------------------------------
+# The temporary force that escapes a local minimum (section 3.3)
+
+
+@njit(cache=True)
+def temporary_force(attraction_norm: float, gain: float) -> float:
+    """|F_t| = gain |Gamma_a|: perpendicular to the attraction, applied for a few iterations
+    after a stall. The paper makes the two equal (gain 1)."""
+    return gain * attraction_norm

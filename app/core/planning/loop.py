@@ -1,110 +1,142 @@
 """The potential-field planning loop, compiled: one loop for APF and IAPF, the arm and the plane.
 
-Per iteration: forward kinematics, clearance of every link capsule to every obstacle that can
-matter, repulsion mapped through ``J_Pm^T``, attraction (APF: at every frame origin through
-``J_Oi^T``; IAPF: directly on the joint error), the temporary force on stalls, and a capped
-gradient step that is only accepted when the move to it is certified collision-free. The body
-is whatever ``Chain`` describes: the EC63 (six revolute joints) or the paper's point on a plane
-(two prismatic joints), so the 2-D experiments run this very code.
+Per iteration: forward kinematics, clearance of every link capsule to everything it is checked
+against (``collision.certify.evaluate``: the scene, the robot's surroundings, its own links),
+repulsion mapped through ``J_Pm^T`` at each near pair's nearest point, attraction (APF: at every
+frame origin through ``J_Oi^T``; IAPF: directly on the joint error), the temporary force on
+stalls, and a capped gradient step that is only accepted when the move to it is free by the
+one certification rule (``collision.certify``). The body is whatever the ``World`` describes:
+the EC63 (six revolute joints) or the paper's point on a plane (two prismatic joints), so the
+2-D experiments run this very code.
 
-The settings arrive packed (``PlannerSettings.pack``); the indices below are that order.
+The method's numbers arrive as a ``LoopParams`` named tuple (``loop_params``), never by index.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, objmode
 
-from app.core.planning.fields import apf_repulsive_force, iapf_attractive_force, iapf_repulsive_force
-from app.core.collision.geometry import link_capsules, pair_scalar
+from app.core.collision import certify as K
 from app.core.model.kinematics import add_jacobian_transpose, forward, to_world
+from app.core.planning.fields import (
+    apf_attractive_force,
+    apf_repulsive_force,
+    iapf_attractive_force,
+    iapf_repulsive_force,
+    temporary_force,
+)
 
 # Status and reason codes shared with app.core.planning.planner.
 REACHED, NOT_REACHED = 0, 1
 R_NONE, R_LOCAL_MINIMUM, R_ITERATION_LIMIT, R_TIME_BUDGET = 0, 1, 2, 3
 
-# Packed settings indices (see PlannerSettings.pack).
-_METHOD, _APF_KA, _APF_KR, _APF_D0 = 0, 1, 2, 3
-_I_KA, _I_UAMAX, _I_KA1, _I_KA2, _I_BLEND, _I_URMAX, _I_KR1, _I_KR2, _I_D0 = range(4, 13)
-_ETA, _MAXSTEP, _TOL, _MAXIT, _MARGIN, _BACKTRACK, _WINDOW, _PROGRESS = range(13, 21)
-_ESCAPE, _ESC_IT, _ESC_GAIN, _MAX_ESC, _BUDGET, _ESC_DIST = range(21, 27)
-
-_SKIN = 0.05
-"""Verlet skin (m): obstacles farther than d_0 + skin are skipped until the arm has moved that far."""
+SKIN = 0.05
+"""Verlet skin (m): scene obstacles farther than d_0 + skin are skipped until the arm has moved
+that far (by the motion bound) from where the near list was built."""
 
 _OSCILLATION = 0.2
 """A window whose net motion is below this share of the distance travelled is a stall."""
 
-_TRACE_FIXED = 4
+TRACE_FIXED = 4
 """Trace columns before the per-capsule clearances: joint error, |Gamma_a|, |Gamma_r|, and
 whether the temporary force acted on the step from that iterate (1.0) or not (0.0)."""
 
 
-@njit(cache=True)
-def _bound(reach, dq):
-    """Upper bound (m) on how far any robot point moves along the straight joint move dq."""
-    s = 0.0
-    for j in range(dq.shape[0]):
-        s += reach[j] * abs(dq[j])
-    return s
+class LoopParams(NamedTuple):
+    """The numbers the compiled loop reads (``PlannerSettings`` flattened by ``loop_params``).
+
+    Distances in metres (the plane's units in 2-D), joint quantities in radians."""
+
+    method: int
+    """0: classic APF, 1: IAPF."""
+    apf_k_a: float
+    apf_k_r: float
+    d_0: float
+    """The active method's influence distance."""
+    iapf_k_a: float
+    iapf_u_a_max: float
+    iapf_k_a1: float
+    iapf_k_a2: float
+    iapf_blend: float
+    iapf_u_r_max: float
+    iapf_k_r1: float
+    iapf_k_r2: float
+    eta: float
+    max_step: float
+    goal_tolerance: float
+    max_iterations: int
+    safety_margin: float
+    max_backtracks: int
+    stall_window: int
+    stall_progress: float
+    escape: bool
+    escape_iterations: int
+    escape_gain: float
+    max_escapes: int
+    escape_distance: float
+    self_influence: float
+    """Distance (m) within which two of the arm's links repel each other."""
+    budget_s: float
+    """Seconds the loop may run (read every 32 iterations)."""
+
+
+def loop_params(settings, budget_s: float) -> LoopParams:
+    """``settings`` (a ``PlannerSettings``) as the loop's named numbers, with ``budget_s``."""
+    a, i, lp = settings.apf, settings.iapf, settings.loop
+    return LoopParams(
+        method=int(settings.method), apf_k_a=a.k_a, apf_k_r=a.k_r, d_0=settings.influence,
+        iapf_k_a=i.k_a, iapf_u_a_max=i.u_a_max, iapf_k_a1=i.k_a1, iapf_k_a2=i.k_a2,
+        iapf_blend=i.goal_blend, iapf_u_r_max=i.u_r_max, iapf_k_r1=i.k_r1, iapf_k_r2=i.k_r2,
+        eta=lp.eta, max_step=lp.max_step, goal_tolerance=lp.goal_tolerance,
+        max_iterations=int(lp.max_iterations), safety_margin=lp.safety_margin,
+        max_backtracks=int(lp.max_backtracks), stall_window=int(lp.stall_window),
+        stall_progress=lp.stall_progress, escape=bool(lp.escape),
+        escape_iterations=int(lp.escape_iterations), escape_gain=lp.escape_gain,
+        max_escapes=int(lp.max_escapes), escape_distance=lp.escape_distance,
+        self_influence=lp.self_influence, budget_s=float(budget_s),
+    )
 
 
 @njit(cache=True)
-def _repulsion(method, prm, d):
-    if method == 0:
-        d0 = prm[_APF_D0]
-        return apf_repulsive_force(d if d > 1e-4 else 1e-4, prm[_APF_KR], d0)
-    return iapf_repulsive_force(d, prm[_I_URMAX], prm[_I_KR1], prm[_I_KR2], prm[_I_D0])
+def _repulsion(prm, d):
+    if prm.method == 0:
+        return apf_repulsive_force(d if d > 1e-4 else 1e-4, prm.apf_k_r, prm.d_0)
+    return iapf_repulsive_force(d, prm.iapf_u_r_max, prm.iapf_k_r1, prm.iapf_k_r2, prm.d_0)
 
 
 @njit(cache=True)
-def _evaluate(ch, cap_radius, obstacles, near, n_near_in, full, d_infl, method, prm, q,
-              rot, pos, ca, cb, pt, nrm, force, tau_r, cap_min):
-    """Clearances and repulsive torque at ``q``.
+def _field(world, ws, prm, q, full, d_infl, tau_r, cap_min, slack):
+    """Clearance and repulsive torque at ``q`` (``tau_r``; per-capsule minima to ``cap_min``,
+    per-slot slacks to ``slack``).
 
-    With ``full`` every obstacle is visited and the near list rebuilt (obstacles within
-    ``d_infl`` of the arm); otherwise only the near list is. Returns (min clearance over the
-    visited pairs, new near count). ``cap_min[k]`` gets each capsule's own minimum.
-    """
-    link_capsules(ch, q, rot, pos, ca, cb)
-    placement, joint_type, axis, cap_joint, cap_a, cap_b = ch
-    ncap = ca.shape[0]
+    With ``full`` every scene obstacle is visited and the near list rebuilt (those within
+    ``d_infl``); otherwise only the near list is. Returns the least clearance over the
+    visited pairs and the least slack. Obstacle slacks are capped at d_0 less the margin:
+    exact as far as the step's certification needs, because an obstacle off the near list is
+    farther than d_0."""
+    c = K.evaluate(world, ws, q, K.ALL if full else K.NEAR, prm.d_0, prm.self_influence,
+                   d_infl if full else -1.0)
     for j in range(tau_r.shape[0]):
         tau_r[j] = 0.0
-    for k in range(ncap):
-        cap_min[k] = np.inf
-    cmin = np.inf
-    count = obstacles.shape[0] if full else n_near_in
-    n_near = 0
-    d0 = prm[_APF_D0] if method == 0 else prm[_I_D0]
-    for ii in range(count):
-        i = ii if full else near[ii]
-        cx, cy, cz = obstacles[i, 0], obstacles[i, 1], obstacles[i, 2]
-        dx, dy, dz, r2 = obstacles[i, 3], obstacles[i, 4], obstacles[i, 5], obstacles[i, 6]
-        omin = np.inf
-        for k in range(ncap):
-            d, px, py, pz, nx, ny, nz = pair_scalar(
-                ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], cap_radius[k],
-                cx, cy, cz, dx, dy, dz, r2,
-            )
-            if d < omin:
-                omin = d
-            if d < cap_min[k]:
-                cap_min[k] = d
-            if d <= d0 and cap_joint[k] >= 0:
-                f = _repulsion(method, prm, d)
-                pt[0], pt[1], pt[2] = px, py, pz
-                force[0], force[1], force[2] = f * nx, f * ny, f * nz
-                add_jacobian_transpose(rot, pos, joint_type, axis, cap_joint[k], pt, force, tau_r)
-        if omin < cmin:
-            cmin = omin
-        if full and omin <= d_infl:
-            near[n_near] = i
-            n_near += 1
-    return cmin, (n_near if full else n_near_in)
+    for e in range(ws.counts[K.C_CONTACTS]):
+        row = ws.contacts[e]
+        k = int(row[1])
+        joint = world.cap_joint[k]
+        if joint < 0:
+            continue
+        f = _repulsion(prm, row[0])
+        # the contact row's direction scaled in place: [d, k, p (3), f n (3)]
+        row[5], row[6], row[7] = f * row[5], f * row[6], f * row[7]
+        add_jacobian_transpose(ws.rot, ws.pos, world.joint_type, world.axis, joint, row[2:5],
+                               row[5:8], tau_r)
+    for k in range(cap_min.shape[0]):
+        cap_min[k] = ws.cap_min[k]
+    return c, K.slacks_of(world, ws, prm.safety_margin, prm.d_0, slack)
 
 
 @njit(cache=True)
@@ -160,98 +192,27 @@ def _orthogonal(probe, a, r, out):
     return True
 
 
-@njit(cache=True)
-def certify_segment(ch, cap_radius, reach, obstacles, q_a, q_b, margin, max_depth,
-                    rot, pos, ca, cb, pt, nrm, force, tau, cap_min, near):
-    """True if the straight joint move q_a -> q_b keeps every link clear of every obstacle.
-
-    Bisection on the motion bound: a sub-segment whose end clearances sum to more than the
-    bound of any point's travel along it is free (no point can close both gaps at once);
-    otherwise its midpoint is evaluated. Every evaluation visits every obstacle. Ends and
-    midpoints must keep ``margin``; false after ``max_depth`` halvings.
-    """
-    n = q_a.shape[0]
-    prm = np.zeros(_ESC_DIST + 1)
-    prm[_APF_D0] = -1.0  # no repulsion needed, clearances only
-    c_a, _ = _evaluate(ch, cap_radius, obstacles, near, 0, True, -1.0, 0, prm, q_a,
-                       rot, pos, ca, cb, pt, nrm, force, tau, cap_min)
-    c_b, _ = _evaluate(ch, cap_radius, obstacles, near, 0, True, -1.0, 0, prm, q_b,
-                       rot, pos, ca, cb, pt, nrm, force, tau, cap_min)
-    if c_a < margin or c_b < margin:
-        return False
-    stack_t = np.empty((2 * max_depth + 4, 2))
-    stack_c = np.empty((2 * max_depth + 4, 2))
-    stack_d = np.empty(2 * max_depth + 4, dtype=np.int64)
-    top = 0
-    stack_t[0, 0], stack_t[0, 1] = 0.0, 1.0
-    stack_c[0, 0], stack_c[0, 1] = c_a, c_b
-    stack_d[0] = 0
-    top = 1
-    dq = np.empty(n)
-    qm = np.empty(n)
-    while top > 0:
-        top -= 1
-        t0, t1 = stack_t[top, 0], stack_t[top, 1]
-        c0, c1 = stack_c[top, 0], stack_c[top, 1]
-        depth = stack_d[top]
-        for j in range(n):
-            dq[j] = (t1 - t0) * (q_b[j] - q_a[j])
-        if c0 + c1 > _bound(reach, dq):
-            continue
-        if depth >= max_depth:
-            return False
-        tm = 0.5 * (t0 + t1)
-        for j in range(n):
-            qm[j] = q_a[j] + tm * (q_b[j] - q_a[j])
-        cm, _ = _evaluate(ch, cap_radius, obstacles, near, 0, True, -1.0, 0, prm, qm,
-                          rot, pos, ca, cb, pt, nrm, force, tau, cap_min)
-        if cm < margin:
-            return False
-        stack_t[top, 0], stack_t[top, 1] = t0, tm
-        stack_c[top, 0], stack_c[top, 1] = c0, cm
-        stack_d[top] = depth + 1
-        top += 1
-        stack_t[top, 0], stack_t[top, 1] = tm, t1
-        stack_c[top, 0], stack_c[top, 1] = cm, c1
-        stack_d[top] = depth + 1
-        top += 1
-    return True
 
 
 @njit(cache=True)
-def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles,
-        q_start, q_goal, prm, probes, full_trace, path, trace, clear):
+def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal, probes,
+        full_trace, path, trace, clear):
     """Plan from ``q_start`` to ``q_goal``; fills ``path`` (waypoints), ``trace``, ``clear``.
 
     Returns ``(status, reason, n_waypoints, iterations, escapes, field_error)`` where
     ``field_error`` is the joint error norm (rad) at which the field stopped, before any exact
-    finish. ``clear[w]`` is the certified lower bound on clearance at waypoint ``w``.
+    finish. ``clear[w]`` is a lower bound on the least clearance at waypoint ``w`` (capped at
+    d_0: the near list only knows that much). ``point_joint``/``point_local``: the points classic APF pulls.
     """
     n = q_start.shape[0]
-    ncap = cap_radius.shape[0]
-    method = int(prm[_METHOD])
-    d0 = prm[_APF_D0] if method == 0 else prm[_I_D0]
-    eta, max_step, tol = prm[_ETA], prm[_MAXSTEP], prm[_TOL]
-    max_it = int(prm[_MAXIT])
-    margin = prm[_MARGIN]
-    n_bt = int(prm[_BACKTRACK])
-    window = int(prm[_WINDOW])
-    progress = prm[_PROGRESS]
-    escape_on = prm[_ESCAPE] > 0.5
-    esc_it = int(prm[_ESC_IT])
-    esc_dist = prm[_ESC_DIST]
-    esc_gain = prm[_ESC_GAIN]
-    max_esc = int(prm[_MAX_ESC])
-    budget = prm[_BUDGET]
-    d_infl = d0 + _SKIN
+    ncap = world.cap_radius.shape[0]
+    method = prm.method
+    d0 = prm.d_0
+    max_step, tol = prm.max_step, prm.goal_tolerance
+    window = prm.stall_window
+    progress = prm.stall_progress
+    d_infl = d0 + SKIN
 
-    rot = np.empty((n, 3, 3))
-    pos = np.empty((n, 3))
-    ca = np.empty((ncap, 3))
-    cb = np.empty((ncap, 3))
-    pt = np.empty(3)
-    nrm = np.empty(3)
-    force = np.empty(3)
     tau_r = np.zeros(n)
     tau_r_try = np.zeros(n)
     tau_a = np.zeros(n)
@@ -259,7 +220,9 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
     u = np.zeros(n)
     cap_min = np.empty(ncap)
     cap_min_try = np.empty(ncap)
-    near = np.empty(obstacles.shape[0], dtype=np.int64)
+    slots = world.slot_weight.shape[0]
+    s_cur = np.empty(slots)
+    s_try = np.empty(slots)
     q = q_start.copy()
     q_try = np.empty(n)
     q_ref = q_start.copy()
@@ -269,26 +232,25 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
     hist_len = np.zeros(window)
     hist_err = np.zeros(window)
     probe = np.zeros(n)
+    force = np.empty(3)
 
     # APF's attraction targets: every attraction point where it sits at the goal.
     npts = point_joint.shape[0]
     goal_pts = np.empty((npts, 3))
-    forward(ch[0], ch[1], ch[2], q_goal, rot, pos)
+    forward(world.placement, world.joint_type, world.axis, q_goal, ws.rot, ws.pos)
     for p in range(npts):
-        to_world(rot, pos, point_joint[p], point_local[p], goal_pts[p])
+        to_world(ws.rot, ws.pos, point_joint[p], point_local[p], goal_pts[p])
     xp = np.empty(3)
 
     t_start = 0.0
     with objmode(t_start="float64"):
         t_start = time.perf_counter()
 
-    c, n_near = _evaluate(ch, cap_radius, obstacles, near, 0, True, d_infl, method, prm, q,
-                          rot, pos, ca, cb, pt, nrm, force, tau_r, cap_min)
-    c_eff = min(c, d0)
+    c, _least = _field(world, ws, prm, q, True, d_infl, tau_r, cap_min, s_cur)
     path[0] = q
     clear[0] = c
     for k in range(ncap):
-        trace[0, _TRACE_FIXED + k] = cap_min[k]
+        trace[0, TRACE_FIXED + k] = cap_min[k]
     n_path = 1
     escape_travel = 0.0
     status, reason = NOT_REACHED, R_ITERATION_LIMIT
@@ -297,7 +259,7 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
     since_reset = 0
     it = 0
     err = 0.0
-    while it < max_it:
+    while it < prm.max_iterations:
         for j in range(n):
             dq[j] = q[j] - q_goal[j]
         err = _norm(dq)
@@ -310,26 +272,30 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
             now = 0.0
             with objmode(now="float64"):
                 now = time.perf_counter()
-            if now - t_start > budget:
+            if now - t_start > prm.budget_s:
                 reason = R_TIME_BUDGET
                 break
         it += 1
 
-        # attraction
+        # attraction: APF at every frame origin through J^T (Cartesian), IAPF on the joint
+        # error directly (joint space), each with its magnitude from app.core.planning.fields
         for j in range(n):
             tau_a[j] = 0.0
         if method == 0:
-            forward(ch[0], ch[1], ch[2], q, rot, pos)
-            ka = prm[_APF_KA]
+            forward(world.placement, world.joint_type, world.axis, q, ws.rot, ws.pos)
             for p in range(npts):
-                to_world(rot, pos, point_joint[p], point_local[p], xp)
-                force[0] = -ka * (xp[0] - goal_pts[p, 0])
-                force[1] = -ka * (xp[1] - goal_pts[p, 1])
-                force[2] = -ka * (xp[2] - goal_pts[p, 2])
-                add_jacobian_transpose(rot, pos, ch[1], ch[2], point_joint[p], xp, force, tau_a)
+                to_world(ws.rot, ws.pos, point_joint[p], point_local[p], xp)
+                ex, ey, ez = goal_pts[p, 0] - xp[0], goal_pts[p, 1] - xp[1], goal_pts[p, 2] - xp[2]
+                dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+                if dist <= 0.0:
+                    continue
+                f = apf_attractive_force(dist, prm.apf_k_a)
+                force[0], force[1], force[2] = f * ex / dist, f * ey / dist, f * ez / dist
+                add_jacobian_transpose(ws.rot, ws.pos, world.joint_type, world.axis,
+                                       point_joint[p], xp, force, tau_a)
         else:
-            f = iapf_attractive_force(err, prm[_I_KA], prm[_I_UAMAX], prm[_I_KA1], prm[_I_KA2],
-                                      prm[_I_BLEND])
+            f = iapf_attractive_force(err, prm.iapf_k_a, prm.iapf_u_a_max, prm.iapf_k_a1,
+                                      prm.iapf_k_a2, prm.iapf_blend)
             for j in range(n):
                 tau_a[j] = -f * dq[j] / err
         for j in range(n):
@@ -340,14 +306,15 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
         trace[n_path - 1, 3] = 1.0 if escape_left > 0 else 0.0
         if escape_left > 0:
             if _orthogonal(probe, tau_a, tau_r, u):
+                ft = temporary_force(na, prm.escape_gain)
                 for j in range(n):
                     probe[j] = u[j]  # keep the sense from one iteration to the next
-                    tau[j] += esc_gain * na * u[j]
+                    tau[j] += ft * u[j]
             escape_left -= 1
 
         # capped gradient step, halved until the move to it is certified free
         for j in range(n):
-            step[j] = eta * tau[j]
+            step[j] = prm.eta * tau[j]
         # never farther than max_step, nor (IAPF, which aims at the goal) past the goal
         cap = max_step if method == 0 else min(max_step, err)
         ns = _norm(step)
@@ -355,26 +322,28 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
             for j in range(n):
                 step[j] *= cap / ns
         accepted = False
-        for _bt in range(n_bt + 1):
+        c_try = c
+        for _bt in range(prm.max_backtracks + 1):
             for j in range(n):
                 v = q[j] + step[j]
                 q_try[j] = lower[j] if v < lower[j] else (upper[j] if v > upper[j] else v)
                 dq[j] = q_try[j] - q[j]
-            dmove = _bound(reach, dq)
+            dmove = K.motion_bound(world.reach, dq)
             if dmove <= 1e-15:
                 break
             for j in range(n):
                 dq[j] = q_try[j] - q_ref[j]
-            full = full_trace or _bound(reach, dq) > _SKIN
-            c_try, nn = _evaluate(ch, cap_radius, obstacles, near, n_near, full, d_infl, method,
-                                  prm, q_try, rot, pos, ca, cb, pt, nrm, force, tau_r_try,
-                                  cap_min_try)
+            full = full_trace or K.motion_bound(world.reach, dq) > SKIN
+            c_try, least = _field(world, ws, prm, q_try, full, d_infl, tau_r_try, cap_min_try,
+                                  s_try)
             if full:
-                n_near = nn
                 for j in range(n):
                     q_ref[j] = q_try[j]
-            c_try_eff = min(c_try, d0)
-            if c_try >= margin and c_eff + c_try_eff > dmove:
+            # the one rule (collision.certify): in every slot the slack (clearance less
+            # margin) at both ends outweighs that slot's travel
+            for j in range(n):
+                dq[j] = q_try[j] - q[j]
+            if least > 0.0 and K.piece_bound(world, s_cur, s_try, dq) > 0.0:
                 accepted = True
                 break
             for j in range(n):
@@ -384,18 +353,20 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
             for j in range(n):
                 q[j] = q_try[j]
                 tau_r[j] = tau_r_try[j]
-            c, c_eff = c_try, c_try_eff
+            c = c_try
+            for k in range(slots):
+                s_cur[k] = s_try[k]
             for k in range(ncap):
                 cap_min[k] = cap_min_try[k]
             path[n_path] = q
-            clear[n_path] = c_eff if c > d0 else c
+            clear[n_path] = min(c, d0)
             if escape_left > 0:
                 # the escape ends after escape_distance of motion (or escape_iterations)
                 escape_travel += _norm(step)
-                if escape_travel >= esc_dist:
+                if escape_travel >= prm.escape_distance:
                     escape_left = 0
             for k in range(ncap):
-                trace[n_path, _TRACE_FIXED + k] = cap_min[k]
+                trace[n_path, TRACE_FIXED + k] = cap_min[k]
             n_path += 1
         else:
             stalled = True
@@ -429,11 +400,11 @@ def run(ch, cap_radius, reach, point_joint, point_local, lower, upper, obstacles
             hist_err[slot] = err_now
             since_reset += 1
         if stalled:
-            if escape_on and escapes < max_esc:
+            if prm.escape and escapes < prm.max_escapes:
                 for j in range(n):
                     probe[j] = probes[escapes, j]
                 escapes += 1
-                escape_left = esc_it
+                escape_left = prm.escape_iterations
                 escape_travel = 0.0
                 since_reset = 0
             else:

@@ -1,10 +1,13 @@
 """``plan``: from a start to a goal configuration through a PSE scene, checked end to end.
 
-The call checks its input, drops obstacles that cannot matter, runs the compiled field loop
-(``app.core.planning.loop``), finishes exactly on the goal when the remaining straight move is certified
-free, and validates the path with coal (``app.core.collision.validate``) before calling it reached. When
-the field (IAPF) ends short of the goal, the rest of the budget goes to RRT-Connect on the same
-geometry (``app.core.planning.rrt``), whose shortened path is validated the same way.
+The call checks its input, compiles one collision model of the arm, its surroundings and the
+scene (``collision.world``: obstacles that cannot matter dropped), runs the compiled field
+loop (``planning.loop``), finishes exactly on the goal when the remaining straight move is
+certified free, and validates the path with coal (``collision.validate``) before calling it
+reached. When the field (IAPF) ends short of the goal, the rest of the budget goes to
+RRT-Connect on the same model (``planning.rrt``), whose shortened path is validated the same
+way. "Free" means the whole robot: its links against the scene, against its fixed
+surroundings (the mounting plane, the vehicle, the storage box) and against each other.
 """
 
 from __future__ import annotations
@@ -14,26 +17,26 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
+from app.core.collision.environment import Environment
+from app.core.collision.scene import Scene
+from app.core.collision.validate import validate_path
+from app.core.collision.world import DEFAULT_MAX_DEPTH, CollisionModel, collision_model
 from app.core.errors import GoalInCollisionError, StartInCollisionError
-from app.core.planning.rrt import FallbackResult, plan_fallback
-from app.core.planning.rrt import warm_up as fallback_warm_up
-from app.core.collision.geometry import chain_arrays, min_clearance, relevant_obstacles
+from app.core.model.robot import RobotModel, point_robot_2d
 from app.core.planning.loop import (
     NOT_REACHED,
     R_ITERATION_LIMIT,
     R_LOCAL_MINIMUM,
     R_TIME_BUDGET,
     REACHED,
-    _BUDGET,
-    _TRACE_FIXED,
-    certify_segment,
+    TRACE_FIXED,
+    loop_params,
     run,
 )
+from app.core.planning.rrt import FallbackResult, end_margin, plan_fallback
+from app.core.planning.rrt import warm_up as fallback_warm_up
 from app.core.result import PlanMetrics, PlanResult, Reason, Status
-from app.core.model.robot import RobotModel, point_robot_2d
-from app.core.collision.scene import Scene
 from app.core.settings import Method, PlannerSettings, with_overrides
-from app.core.collision.validate import validate_path
 
 _REASONS = {
     R_LOCAL_MINIMUM: Reason.LOCAL_MINIMUM,
@@ -78,36 +81,60 @@ def plan(
     goal,
     settings: PlannerSettings | None = None,
     *,
+    environment: Environment | None = None,
+    held_radius: float | None = None,
     trace: bool = False,
     clamp_tol: float = 1e-6,
     simplify_tolerance: float = 0.005,
+    validate: bool = True,
 ) -> PlanResult:
     """Plan a collision-free joint path from ``start`` to ``goal`` (radians).
 
-    Raises a ``PlannerInputError`` subclass for bad input (wrong length, non-finite, outside
-    the joint limits by more than ``clamp_tol`` rad, start or goal in collision). Otherwise
-    returns a ``PlanResult``: ``reached`` with validated waypoints, or ``not_reached`` with the
-    reason. ``trace=True`` evaluates every obstacle at every iteration so the per-link
-    clearance curves are exact (slower; for plots). ``simplify_tolerance`` (rad) is how far the
-    returned waypoints may deviate from the field's iterates.
+    ``environment``: the robot's fixed surroundings (default ``robot.environment``, merged
+    with a request's by the caller); ``held_radius`` (m): a fruit of that radius is held at the
+    tool and checked like a link. Raises a ``PlannerInputError`` subclass for bad input (wrong
+    length, non-finite, outside the joint limits by more than ``clamp_tol`` rad, start or goal
+    in collision: the message names both bodies). Otherwise returns a ``PlanResult``:
+    ``reached`` with validated waypoints, or ``not_reached`` with the reason. ``trace=True``
+    evaluates every obstacle at every iteration so the per-link clearance curves are exact
+    (slower; for plots). ``simplify_tolerance`` (rad) is how far the returned waypoints may
+    deviate from the field's iterates. ``validate=False`` skips coal's check of the path, for
+    a caller that validates the motion it executes instead (``motion.pipeline``): the path is
+    then certified by the kernel only.
     """
     warm_up()
     t0 = time.perf_counter()
     settings = settings or PlannerSettings()
     q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
     q_goal = robot.check_configuration(goal, "goal", clamp_tol=clamp_tol)
-    mask = relevant_obstacles(robot, scene, settings.influence)
-    active = Scene(np.ascontiguousarray(scene.capsules[mask]), 0)
+    reach_margin = max(settings.influence, settings.rrt.margin, settings.rrt.shortcut_margin)
+    model = collision_model(robot, scene, environment, influence=reach_margin,
+                            held_radius=held_radius)
+    check_ends(model, q_start, q_goal)
+    margin = end_margin(model, q_start, q_goal, settings.loop.safety_margin)
+    if margin < settings.loop.safety_margin:
+        settings = replace(settings, loop=replace(settings.loop, safety_margin=margin))
     falls_back = settings.fallback and settings.method == Method.IAPF
     share = settings.field_budget_share if falls_back else 1.0
-    field = _field_stage(robot, active, q_start, q_goal, settings, t0,
-                         settings.time_budget_s * share, trace, simplify_tolerance)
+    field = _field_stage(robot, model, q_start, q_goal, settings, t0,
+                         settings.time_budget_s * share, trace, simplify_tolerance, validate)
     left = settings.time_budget_s - (time.perf_counter() - t0)
     if field.reached or not falls_back or left <= 0.0:
         return field
-    rrt = plan_fallback(robot, active, q_start, q_goal, settings.rrt, left,
-                        simplify_tolerance=simplify_tolerance)
+    rrt = plan_fallback(robot, model, q_start, q_goal, settings.rrt, left,
+                        simplify_tolerance=simplify_tolerance, validate=validate)
     return _combine(field, rrt, t0)
+
+
+def check_ends(model: CollisionModel, q_start: np.ndarray, q_goal: np.ndarray) -> None:
+    """Refuse a start or goal in collision, naming both bodies ("gripper touches
+    vehicle_deck (clearance -3.0 mm)")."""
+    if not model.clearance(q_start) > 0.0:
+        raise StartInCollisionError(f"the start configuration is in collision: "
+                                    f"{model.describe_contact(q_start)}", field="start")
+    if not model.clearance(q_goal) > 0.0:
+        raise GoalInCollisionError(f"the goal configuration is in collision: "
+                                   f"{model.describe_contact(q_goal)}", field="goal")
 
 
 def _combine(field: PlanResult, rrt: FallbackResult, t0: float) -> PlanResult:
@@ -159,7 +186,7 @@ def _fallback_stage_metrics(rrt: FallbackResult) -> dict:
 
 def _field_stage(
     robot: RobotModel,
-    active: Scene,
+    model: CollisionModel,
     q_start: np.ndarray,
     q_goal: np.ndarray,
     settings: PlannerSettings,
@@ -167,58 +194,50 @@ def _field_stage(
     budget_s: float,
     trace: bool,
     simplify_tolerance: float,
+    validate: bool,
 ) -> PlanResult:
-    """The potential-field plan (APF or IAPF) on the relevant obstacles, validated."""
-
-    # the compiled capsule kernel (tested against coal); the validator re-checks both ends
-    c_start = min_clearance(robot, active, q_start)
-    if c_start <= 0.0:
-        raise StartInCollisionError(
-            f"the start configuration touches an obstacle (clearance {c_start * 1000:.1f} mm)",
-            field="start",
-        )
-    c_goal = min_clearance(robot, active, q_goal)
-    if c_goal <= 0.0:
-        raise GoalInCollisionError(
-            f"the goal configuration touches an obstacle (clearance {c_goal * 1000:.1f} mm)",
-            field="goal",
-        )
-
+    """The potential-field plan (APF or IAPF) in ``model``, validated."""
     ch = robot.chain
     lp = settings.loop
-    packed = settings.pack()
-    packed[_BUDGET] = budget_s - (time.perf_counter() - t0)  # what is left of it
+    prm = loop_params(settings, budget_s - (time.perf_counter() - t0))  # what is left of it
     n_buf = lp.max_iterations + 2
     path = np.empty((n_buf, robot.nq))
-    tr = np.full((n_buf, _TRACE_FIXED + len(ch.cap_radius)), np.nan)
+    ncap = len(model.world.cap_radius)
+    tr = np.full((n_buf, TRACE_FIXED + ncap), np.nan)
     clear = np.empty(n_buf)
     escape_count = lp.max_escapes if lp.escape else 0
     status, reason, n_path, iterations, escapes, field_error = run(
-        chain_arrays(ch), ch.cap_radius, ch.reach, ch.point_joint, ch.point_local,
-        robot.lower, robot.upper, active.capsules, q_start, q_goal, packed,
-        _probes(lp.seed, escape_count, robot.nq), trace, path, tr, clear,
+        model.world, model.ws, prm, ch.point_joint, ch.point_local, robot.lower, robot.upper,
+        q_start, q_goal, _probes(lp.seed, escape_count, robot.nq), trace, path, tr, clear,
     )
     t_loop = time.perf_counter()
     field_end = path[n_path - 1].copy()
     waypoints = path[:n_path]
     exact = False
     if status == REACHED and lp.exact_finish and not np.array_equal(field_end, q_goal):
-        exact = _certify(robot, active, field_end, q_goal)
+        # the same rule and margin as every step of the loop
+        exact = model.certify(field_end, q_goal, lp.safety_margin,
+                              max_depth=DEFAULT_MAX_DEPTH) is not None
         if exact:
             waypoints = np.vstack([waypoints, q_goal])
     t_finish = time.perf_counter()
 
     final_status, final_reason = Status.NOT_REACHED, _REASONS.get(reason)
     report = None
-    if status == REACHED:
-        report = validate_path(robot, active, waypoints, tolerance=simplify_tolerance)
+    if status == REACHED and validate:
+        report = validate_path(robot, model, waypoints, tolerance=simplify_tolerance)
         if report.valid:
             final_status, final_reason = Status.REACHED, None
         else:
             final_reason = Reason.VALIDATION_FAILED
+    elif status == REACHED:
+        final_status, final_reason = Status.REACHED, None
     t_end = time.perf_counter()
 
-    out = report.waypoints if (report is not None and report.valid) else np.zeros((0, robot.nq))
+    if report is not None:
+        out = report.waypoints if report.valid else np.zeros((0, robot.nq))
+    else:
+        out = waypoints.copy() if final_status == Status.REACHED else np.zeros((0, robot.nq))
     end = out[-1] if len(out) else field_end
     err = np.degrees(end - q_goal)
     field_err = np.degrees(field_end - q_goal)
@@ -232,7 +251,8 @@ def _field_stage(
         field_joint_error_deg=field_err.tolist(),
         field_total_error_deg=float(np.linalg.norm(field_err)),
         exact_finish=exact,
-        min_clearance_m=float(report.min_clearance) if report is not None else float(np.min(clear[:n_path])),
+        min_clearance_m=(float(report.min_clearance) if report is not None
+                         else float(np.min(clear[:n_path]))),
         path_length_rad=float(np.linalg.norm(np.diff(out, axis=0), axis=1).sum()) if len(out) else 0.0,
         lmt_escapes=int(escapes),
         checked_configurations=report.checked if report is not None else 0,
@@ -243,7 +263,7 @@ def _field_stage(
         "attraction": tr[:n_path, 1].copy(),
         "repulsion": tr[:n_path, 2].copy(),
         "escape": tr[:n_path, 3] > 0.5,
-        "link_clearance": tr[:n_path, _TRACE_FIXED:].copy(),
+        "link_clearance": tr[:n_path, TRACE_FIXED:].copy(),
     }
     method = "apf" if settings.method == Method.APF else "iapf"
     stage = {"status": final_status.value,
@@ -264,18 +284,4 @@ def _field_stage(
     )
 
 
-def _certify(robot: RobotModel, scene: Scene, qa: np.ndarray, qb: np.ndarray) -> bool:
-    """The kernel's own certification of the straight move qa -> qb (no margin, just free)."""
-    ch = robot.chain
-    n, k = robot.nq, len(ch.cap_radius)
-    return bool(
-        certify_segment(
-            chain_arrays(ch), ch.cap_radius, ch.reach, scene.capsules, qa, qb, 1e-9, 24,
-            np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((k, 3)), np.empty((k, 3)),
-            np.empty(3), np.empty(3), np.empty(3), np.zeros(n), np.empty(k),
-            np.empty(len(scene), dtype=np.int64),
-        )
-    )
-
-
-__all__ = ["plan", "warm_up", "NOT_REACHED"]
+__all__ = ["plan", "check_ends", "warm_up", "NOT_REACHED"]

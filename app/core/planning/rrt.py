@@ -1,22 +1,15 @@
 """Global fallback: bidirectional RRT-Connect in joint space on the certified capsule geometry.
 
 The potential field is local; where it ends ``not_reached`` a sampling planner takes the rest of
-the time budget (issue 8). Everything here runs on the planner's own collision model (the link
-capsules of ``app.core.model.robot.Chain`` against the scene's capsules, ``app.core.planning.loop._evaluate``)
-and nothing is ever assumed free:
+the time budget (issue 8). Everything here runs on the request's collision model
+(``collision.world.CollisionModel``: the arm against the scene, its surroundings and itself)
+and the one certification kernel (``collision.certify``); nothing is ever assumed free:
 
-- a **node** is kept only when its clearance (every link capsule against every obstacle that
-  can matter) is at least ``margin``;
-- an **edge** ``q_a -> q_b`` is kept only when it is certified by the motion bound: along a
-  straight joint move no robot point travels farther than ``B = sum_j reach_j |dq_j|``, so a
-  piece whose end clearances satisfy ``(c_a - margin) + (c_b - margin) > B`` keeps at least
-  ``margin`` everywhere (``docs/planner.md``, "Certifying a move without sampling"); otherwise
-  its midpoint is evaluated and both halves certified in turn (``_edge_free``). The known
-  clearances of the tree nodes are reused, so a short edge in open space costs no evaluation.
-
-A clearance evaluation is ``_evaluate`` restricted to the obstacles that can hold the minimum
-(a bounding-sphere broad phase, exact: 3.2 us instead of 7.5 us on issue 8's canopies), and
-edges are bisected coarse to fine, so a blocked edge is refused after a few evaluations.
+- a **node** is kept only when its slack (every pair's clearance less its margin) is positive;
+- an **edge** ``q_a -> q_b`` is kept only when ``certify`` proves it free with ``margin`` (the
+  motion-bound rule, ``docs/planner.md``, "Certifying a move without sampling"). The known
+  slacks of the tree nodes are reused, so a short edge in open space costs no evaluation, and
+  edges are bisected coarse to fine, so a blocked edge is refused after a few evaluations.
 
 ``rrt_connect`` grows the two trees (Kuffner and LaValle 2000) in one compiled kernel
 (``_grow``): nearest neighbour by a linear scan over the preallocated node arrays (Euclidean in
@@ -39,6 +32,10 @@ from enum import Enum
 import numpy as np
 from numba import njit, objmode
 
+from app.core.collision import certify as K
+from app.core.collision.scene import Scene
+from app.core.collision.validate import validate_path
+from app.core.collision.world import CollisionModel, collision_model
 from app.core.errors import (
     GoalInCollisionError,
     PlannerInputError,
@@ -46,20 +43,16 @@ from app.core.errors import (
     ShapeError,
     StartInCollisionError,
 )
-from app.core.collision.geometry import chain_arrays, link_capsules
-from app.core.planning.loop import _APF_D0, _ESC_DIST, _bound, _evaluate
-from app.core.result import Status
 from app.core.model.robot import RobotModel
+from app.core.result import Status
 from app.core.settings import RRTSettings
-from app.core.collision.scene import Scene
-from app.core.collision.validate import validate_path
 
 # kernel outcome codes
 _CONNECTED, _NEED_SAMPLES, _NODE_LIMIT, _TIME_BUDGET = 0, 1, 2, 3
 # what one extension did
 _TRAPPED, _ADVANCED, _REACHED = 0, 1, 2
-# slots of the kernel's int64 state vector
-_S_ACTIVE, _S_ITER, _S_EVALS, _S_CONN0, _S_CONN1 = range(5)
+# slots of the kernel's int64 state vector (evaluations are counted in the workspace)
+_S_ACTIVE, _S_ITER, _S_CONN0, _S_CONN1 = range(4)
 
 _CHUNK = 512
 """Samples handed to the kernel per call (a chunk costs ~7 us to draw)."""
@@ -117,137 +110,6 @@ class FallbackResult:
 # -- compiled kernels -------------------------------------------------------------------------
 
 
-_QUEUE = 1024
-"""Pieces an edge certification may hold at once; an edge needing more is refused (never
-assumed free)."""
-
-
-@njit(cache=True)
-def _workspace(ch, obstacles, n, ncap, max_depth):
-    """Buffers the kernels reuse: _evaluate's, the broad phase's, the bisection queue, two
-    joint vectors."""
-    prm = np.zeros(_ESC_DIST + 1)
-    prm[_APF_D0] = -1.0  # clearances only, no repulsion
-    nobs = obstacles.shape[0]
-    # bounding spheres: obstacles (centre, half length + radius), link axes (half length)
-    omid = np.empty((max(nobs, 1), 3))
-    orad = np.empty(max(nobs, 1))
-    for i in range(nobs):
-        h = 0.0
-        for a in range(3):
-            omid[i, a] = 0.5 * (obstacles[i, a] + obstacles[i, 3 + a])
-            h += (obstacles[i, 3 + a] - obstacles[i, a]) ** 2
-        orad[i] = 0.5 * math.sqrt(h) + obstacles[i, 6]
-    cap_a, cap_b = ch[4], ch[5]
-    chalf = np.empty(ncap)
-    for k in range(ncap):
-        h = 0.0
-        for a in range(3):
-            h += (cap_b[k, a] - cap_a[k, a]) ** 2
-        chalf[k] = 0.5 * math.sqrt(h)
-    return (
-        np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((ncap, 3)), np.empty((ncap, 3)),
-        np.empty(3), np.empty(3), np.empty(3), np.zeros(n), np.empty(ncap),
-        np.empty(max(nobs, 1), dtype=np.int64), prm,
-        np.empty((_QUEUE, 2)), np.empty((_QUEUE, 2)), np.empty(_QUEUE, dtype=np.int64),
-        np.empty(n), np.empty(n), omid, orad, chalf, np.empty(max(nobs, 1)),
-    )
-
-
-@njit(cache=True)
-def _clearance(ch, cap_radius, obstacles, q, ws, counter):
-    """Smallest clearance (m) of any link capsule to any obstacle at ``q`` (inf: none).
-
-    Exact, as ``_evaluate`` over every obstacle, but ``_evaluate`` only visits the obstacles
-    that can hold the minimum: with bounding spheres around each link axis and each obstacle,
-    ``lb_o`` (sphere gap) bounds obstacle o's clearance from below and the gap between the
-    axes' midpoints minus the two radii bounds some clearance from above (``ub``); an obstacle
-    with ``lb_o > ub`` cannot be the nearest and is skipped.
-    """
-    counter[_S_EVALS] += 1
-    nobs = obstacles.shape[0]
-    if nobs == 0:
-        return np.inf
-    rot, pos, ca, cb, near = ws[0], ws[1], ws[2], ws[3], ws[9]
-    omid, orad, chalf, lbs = ws[16], ws[17], ws[18], ws[19]
-    link_capsules(ch, q, rot, pos, ca, cb)
-    ncap = ca.shape[0]
-    ub = np.inf
-    for i in range(nobs):
-        lb = np.inf
-        for k in range(ncap):
-            dx = 0.5 * (ca[k, 0] + cb[k, 0]) - omid[i, 0]
-            dy = 0.5 * (ca[k, 1] + cb[k, 1]) - omid[i, 1]
-            dz = 0.5 * (ca[k, 2] + cb[k, 2]) - omid[i, 2]
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            u = d - cap_radius[k] - obstacles[i, 6]
-            if u < ub:
-                ub = u
-            v = d - chalf[k] - cap_radius[k] - orad[i]
-            if v < lb:
-                lb = v
-        lbs[i] = lb
-    count = 0
-    for i in range(nobs):
-        if lbs[i] <= ub:
-            near[count] = i
-            count += 1
-    c, _ = _evaluate(ch, cap_radius, obstacles, near, count, False, -1.0, 0, ws[10], q,
-                     rot, pos, ca, cb, ws[4], ws[5], ws[6], ws[7], ws[8])
-    return c
-
-
-@njit(cache=True)
-def _edge_free(ch, cap_radius, reach, obstacles, q_a, c_a, q_b, c_b, margin, max_depth, ws,
-               counter):
-    """True if every point of the straight move q_a -> q_b keeps ``margin`` (m) of clearance.
-
-    ``c_a``, ``c_b`` are the known clearances at the ends. Bisection on the motion bound, as
-    ``loop.certify_segment``, with the margin kept along the pieces and not only at the
-    evaluated configurations: a piece is free when ``(c0 - m) + (c1 - m)`` exceeds the bound
-    on any point's travel along it (then no point comes closer than ``m``). The pieces are
-    taken coarse to fine (a FIFO queue), so a blocked edge is usually refused after a few
-    evaluations; an edge that would need more than ``_QUEUE`` pieces at once, or pieces
-    finer than ``max_depth`` halvings, is refused.
-    """
-    if c_a < margin or c_b < margin:
-        return False
-    n = q_a.shape[0]
-    qt, qc, qd, dq, qm = ws[11], ws[12], ws[13], ws[14], ws[15]
-    qt[0, 0], qt[0, 1] = 0.0, 1.0
-    qc[0, 0], qc[0, 1] = c_a, c_b
-    qd[0] = 0
-    head, size = 0, 1
-    while size > 0:
-        t0, t1 = qt[head, 0], qt[head, 1]
-        c0, c1 = qc[head, 0], qc[head, 1]
-        depth = qd[head]
-        head = (head + 1) % _QUEUE
-        size -= 1
-        for j in range(n):
-            dq[j] = (t1 - t0) * (q_b[j] - q_a[j])
-        if (c0 - margin) + (c1 - margin) > _bound(reach, dq):
-            continue
-        if depth >= max_depth or size + 2 > _QUEUE:
-            return False
-        tm = 0.5 * (t0 + t1)
-        for j in range(n):
-            qm[j] = q_a[j] + tm * (q_b[j] - q_a[j])
-        cm = _clearance(ch, cap_radius, obstacles, qm, ws, counter)
-        if cm < margin:
-            return False
-        tail = (head + size) % _QUEUE
-        qt[tail, 0], qt[tail, 1] = t0, tm
-        qc[tail, 0], qc[tail, 1] = c0, cm
-        qd[tail] = depth + 1
-        tail = (tail + 1) % _QUEUE
-        qt[tail, 0], qt[tail, 1] = tm, t1
-        qc[tail, 0], qc[tail, 1] = cm, c1
-        qd[tail] = depth + 1
-        size += 2
-    return True
-
-
 @njit(cache=True)
 def _nearest(nodes, count, q):
     """Index of the node of ``nodes[:count]`` nearest to ``q`` (Euclidean, linear scan)."""
@@ -264,8 +126,8 @@ def _nearest(nodes, count, q):
 
 
 @njit(cache=True)
-def _extend(ch, cap_radius, reach, obstacles, nodes, parent, clear, count, t, near, target,
-            step, halvings, margin, max_depth, max_nodes, ws, counter, q_new):
+def _extend(world, ws, nodes, parent, slack, count, t, near, target, step, halvings, margin,
+            max_depth, max_nodes, q_new, s_new):
     """Grow tree ``t`` from node ``near`` towards ``target`` by at most ``step`` rad.
 
     A move that is not free is retried at half the length, up to ``halvings`` times. Returns
@@ -294,15 +156,14 @@ def _extend(ch, cap_radius, reach, obstacles, nodes, parent, clear, count, t, ne
             for j in range(n):
                 q_new[j] = nodes[t, near, j] + s * (target[j] - nodes[t, near, j])
             outcome = _ADVANCED
-        c_new = _clearance(ch, cap_radius, obstacles, q_new, ws, counter)
-        if c_new >= margin and _edge_free(ch, cap_radius, reach, obstacles, nodes[t, near],
-                                          clear[t, near], q_new, c_new, margin, max_depth, ws,
-                                          counter):
+        if K.slacks(world, ws, q_new, margin, s_new) > 0.0 and K.certify(
+                world, ws, nodes[t, near], slack[t, near], q_new, s_new, margin,
+                max_depth) > -np.inf:
             k = count[t]
             for j in range(n):
                 nodes[t, k, j] = q_new[j]
             parent[t, k] = near
-            clear[t, k] = c_new
+            slack[t, k] = s_new
             count[t] = k + 1
             return outcome, k
         length = 0.5 * min(length, d)
@@ -310,9 +171,8 @@ def _extend(ch, cap_radius, reach, obstacles, nodes, parent, clear, count, t, ne
 
 
 @njit(cache=True)
-def _grow(ch, cap_radius, reach, obstacles, lo, span, nodes, parent, clear, count, state,
-          samples, step, halvings, margin, max_depth, max_nodes, goal_bias, connect, balance,
-          deadline, check_every):
+def _grow(world, ws, lo, span, nodes, parent, slack, count, state, samples, step, halvings,
+          margin, max_depth, max_nodes, goal_bias, connect, balance, deadline, check_every):
     """Run RRT-Connect iterations over ``samples`` (rows of n + 1 uniforms in [0, 1)).
 
     Tree 0 is rooted at the start, tree 1 at the goal; ``state`` carries which tree extends
@@ -322,9 +182,9 @@ def _grow(ch, cap_radius, reach, obstacles, lo, span, nodes, parent, clear, coun
     chunk is used up (call again with the next chunk: the trees are kept in the arrays).
     """
     n = lo.shape[0]
-    ws = _workspace(ch, obstacles, n, cap_radius.shape[0], max_depth)
     target = np.empty(n)
     q_new = np.empty(n)
+    s_new = np.empty(slack.shape[2])
     for i in range(samples.shape[0]):
         it = state[_S_ITER]
         if it % check_every == 0 and it > 0:
@@ -346,18 +206,17 @@ def _grow(ch, cap_radius, reach, obstacles, lo, span, nodes, parent, clear, coun
             for j in range(n):
                 target[j] = lo[j] + span[j] * samples[i, j]
         near = _nearest(nodes[a], count[a], target)
-        res, ka = _extend(ch, cap_radius, reach, obstacles, nodes, parent, clear, count, a,
-                          near, target, step, halvings, margin, max_depth, max_nodes, ws, state,
-                          q_new)
+        res, ka = _extend(world, ws, nodes, parent, slack, count, a, near, target, step,
+                          halvings, margin, max_depth, max_nodes, q_new, s_new)
         if res != _TRAPPED:
             # the other tree goes towards the node just added (or reached)
             for j in range(n):
                 target[j] = nodes[a, ka, j]
             kb = _nearest(nodes[b], count[b], target)
             while True:
-                res_b, kb_new = _extend(ch, cap_radius, reach, obstacles, nodes, parent, clear,
-                                        count, b, kb, target, step, halvings, margin,
-                                        max_depth, max_nodes, ws, state, q_new)
+                res_b, kb_new = _extend(world, ws, nodes, parent, slack, count, b, kb, target,
+                                        step, halvings, margin, max_depth, max_nodes, q_new,
+                                        s_new)
                 kb = kb_new
                 if res_b != _ADVANCED or not connect:
                     break
@@ -371,22 +230,24 @@ def _grow(ch, cap_radius, reach, obstacles, lo, span, nodes, parent, clear, coun
 
 
 @njit(cache=True)
-def _shortcut_kernel(ch, cap_radius, reach, obstacles, path, path_clear, draws, margin,
-                     max_depth, deadline, check_every, out, out_clear, counter):
-    """Random shortcuts on ``path`` (W, n) whose vertex clearances are ``path_clear``.
+def _shortcut_kernel(world, ws, path, path_clear, draws, margin, max_depth, deadline,
+                     check_every, out, out_clear):
+    """Random shortcuts on ``path`` (W, n) whose vertex slot slacks (with ``margin``) are
+    ``path_clear`` (W, slots).
 
     Each draw picks two points (fractions of the path's length); when a vertex lies between
-    them and the chord is shorter than the stretch it replaces and certified free
-    (``_edge_free`` with ``margin``), it is spliced in. Writes the result to ``out`` /
-    ``out_clear`` (capacity W + draws + 2) and returns its number of vertices.
+    them and the chord is shorter than the stretch it replaces and certified free with
+    ``margin``, it is spliced in. Writes the result to ``out`` / ``out_clear`` (capacity
+    W + draws + 2) and returns its number of vertices.
     """
     n = path.shape[1]
     w = path.shape[0]
-    ws = _workspace(ch, obstacles, n, cap_radius.shape[0], max_depth)
     cur = out
     cur_c = out_clear
     tmp = np.empty_like(out)
     tmp_c = np.empty_like(out_clear)
+    c1 = np.empty(out_clear.shape[1])
+    c2 = np.empty(out_clear.shape[1])
     for i in range(w):
         for j in range(n):
             cur[i, j] = path[i, j]
@@ -451,10 +312,17 @@ def _shortcut_kernel(ch, cap_radius, reach, obstacles, path, path_clear, draws, 
         chord = math.sqrt(s)
         if chord >= old - 1e-9:
             continue
-        c1 = _clearance(ch, cap_radius, obstacles, p1, ws, counter) if f1 > 0.0 else cur_c[i1]
-        c2 = _clearance(ch, cap_radius, obstacles, p2, ws, counter) if f2 > 0.0 else cur_c[i2]
-        if not _edge_free(ch, cap_radius, reach, obstacles, p1, c1, p2, c2, margin, max_depth,
-                          ws, counter):
+        if f1 > 0.0:
+            if not K.slacks(world, ws, p1, margin, c1) > 0.0:
+                continue
+        else:
+            c1[:] = cur_c[i1]
+        if f2 > 0.0:
+            if not K.slacks(world, ws, p2, margin, c2) > 0.0:
+                continue
+        else:
+            c2[:] = cur_c[i2]
+        if K.certify(world, ws, p1, c1, p2, c2, margin, max_depth) == -np.inf:
             continue
         # splice: vertices 0..i1, p1 (if inside a segment), p2 (if inside), the rest
         m = 0
@@ -488,44 +356,29 @@ def _shortcut_kernel(ch, cap_radius, reach, obstacles, path, path_clear, draws, 
     return w
 
 
-@njit(cache=True)
-def _certify_path(ch, cap_radius, reach, obstacles, path, margin, max_depth, clear, counter):
-    """Clearance of every vertex into ``clear``; index of the first vertex or segment that
-    does not keep ``margin`` (vertex k: 2k, segment k-k+1: 2k+1), -1 if all are free."""
-    n = path.shape[1]
-    ws = _workspace(ch, obstacles, n, cap_radius.shape[0], max_depth)
-    for i in range(path.shape[0]):
-        clear[i] = _clearance(ch, cap_radius, obstacles, path[i], ws, counter)
-        if clear[i] < margin:
-            return 2 * i
-    for i in range(path.shape[0] - 1):
-        if not _edge_free(ch, cap_radius, reach, obstacles, path[i], clear[i], path[i + 1],
-                          clear[i + 1], margin, max_depth, ws, counter):
-            return 2 * i + 1
-    return -1
-
-
 # -- Python API -------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class _Problem:
-    """What the kernels need for one request: the chain arrays and the obstacles that matter."""
-
-    ch: tuple
-    cap_radius: np.ndarray
-    reach: np.ndarray
-    obstacles: np.ndarray
+def _model(robot: RobotModel, scene, settings: RRTSettings) -> CollisionModel:
+    """The collision model to search in: the caller's, or one built for a bare scene."""
+    if isinstance(scene, CollisionModel):
+        return scene
+    return collision_model(robot, scene, influence=max(settings.margin, settings.shortcut_margin))
 
 
-def _prepare(robot: RobotModel, scene: Scene, margin: float) -> _Problem:
-    # imported here so that app.core.planning.planner can import this module at its top (no cycle)
-    from app.core.collision.geometry import relevant_obstacles
-
-    mask = relevant_obstacles(robot, scene, margin)
-    obstacles = np.ascontiguousarray(scene.capsules[mask], dtype=np.float64)
-    ch = robot.chain
-    return _Problem(chain_arrays(ch), ch.cap_radius, ch.reach, obstacles)
+def end_margin(model: CollisionModel, q_start: np.ndarray, q_goal: np.ndarray,
+               margin: float) -> float:
+    """``margin`` lowered to half the obstacle clearance of an end that is closer (but clear),
+    so a path can leave it; the self margin likewise (``model.world.self_margin``)."""
+    ends = []
+    for q in (q_start, q_goal):
+        by_kind = model.clearance_by_kind(q)
+        ends.append((min(by_kind["scene"], by_kind["environment"]), by_kind["self"]))
+    obstacle = min(e[0] for e in ends)
+    own = min(e[1] for e in ends)
+    if own < 2.0 * model.world.self_margin[0]:
+        model.world.self_margin[0] = max(0.5 * own, 0.0)
+    return min(margin, 0.5 * obstacle)
 
 
 def _length(path: np.ndarray) -> float:
@@ -549,46 +402,38 @@ def _trace(nodes: np.ndarray, parent: np.ndarray, k: int) -> list[np.ndarray]:
     return out
 
 
-def _search(robot, prob, q_start, q_goal, settings, deadline, counter):
+def _search(robot, model, q_start, q_goal, settings, deadline):
     """The search proper: returns (code, path or None, iterations, nodes, margin used)."""
     n = robot.nq
-    ws = _workspace(prob.ch, prob.obstacles, n, len(prob.cap_radius), settings.max_depth)
-    c_start = _clearance(prob.ch, prob.cap_radius, prob.obstacles, q_start, ws, counter)
-    if c_start <= 0.0:
-        raise StartInCollisionError(
-            f"the start configuration touches an obstacle (clearance {c_start * 1000:.1f} mm)",
-            field="start",
-        )
-    c_goal = _clearance(prob.ch, prob.cap_radius, prob.obstacles, q_goal, ws, counter)
-    if c_goal <= 0.0:
-        raise GoalInCollisionError(
-            f"the goal configuration touches an obstacle (clearance {c_goal * 1000:.1f} mm)",
-            field="goal",
-        )
-    margin = min(settings.margin, 0.5 * c_start, 0.5 * c_goal)
-    if _edge_free(prob.ch, prob.cap_radius, prob.reach, prob.obstacles, q_start, c_start,
-                  q_goal, c_goal, margin, settings.max_depth, ws, counter):
+    w, ws = model.world, model.ws
+    for q, error, name in ((q_start, StartInCollisionError, "start"),
+                           (q_goal, GoalInCollisionError, "goal")):
+        if not model.clearance(q) > 0.0:
+            raise error(f"the {name} configuration is in collision: "
+                        f"{model.describe_contact(q)}", field=name)
+    margin = end_margin(model, q_start, q_goal, settings.margin)
+    s_start = model.slacks(q_start, margin)
+    s_goal = model.slacks(q_goal, margin)
+    if K.certify(w, ws, q_start, s_start, q_goal, s_goal, margin, settings.max_depth) > -np.inf:
         return _CONNECTED, np.array([q_start, q_goal]), 0, 2, margin
 
     cap = settings.max_nodes
     nodes = np.empty((2, cap, n))
     parent = np.empty((2, cap), dtype=np.int64)
-    clear = np.empty((2, cap))
+    slack = np.empty((2, cap, model.n_slots))
     nodes[0, 0], nodes[1, 0] = q_start, q_goal
     parent[:, 0] = -1
-    clear[0, 0], clear[1, 0] = c_start, c_goal
+    slack[0, 0], slack[1, 0] = s_start, s_goal
     count = np.array([1, 1], dtype=np.int64)
-    state = counter
-    state[_S_ACTIVE] = 0
+    state = np.zeros(4, dtype=np.int64)
     lo, span = _sampling_box(robot, q_start, q_goal, settings.sample_padding)
     rng = np.random.default_rng(settings.seed)
     while True:
         samples = rng.random((_CHUNK, n + 1))
-        code = _grow(prob.ch, prob.cap_radius, prob.reach, prob.obstacles, lo, span, nodes,
-                     parent, clear, count, state, samples, settings.step,
-                     settings.halvings, margin,
-                     settings.max_depth, settings.max_nodes, settings.goal_bias,
-                     settings.connect, settings.balance, deadline, settings.check_every)
+        code = _grow(w, ws, lo, span, nodes, parent, slack, count, state, samples,
+                     settings.step, settings.halvings, margin, settings.max_depth,
+                     settings.max_nodes, settings.goal_bias, settings.connect, settings.balance,
+                     deadline, settings.check_every)
         if code != _NEED_SAMPLES:
             break
     total = int(count[0] + count[1])
@@ -639,24 +484,25 @@ def rrt_connect(
     _check_budget(time_budget_s)
     q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
     q_goal = robot.check_configuration(goal, "goal", clamp_tol=clamp_tol)
-    prob = _prepare(robot, scene, max(settings.margin, settings.shortcut_margin))
-    return _rrt(robot, prob, q_start, q_goal, settings, t0, t0 + time_budget_s)
+    return _rrt(robot, _model(robot, scene, settings), q_start, q_goal, settings, t0,
+                t0 + time_budget_s)
 
 
-def _rrt(robot, prob, q_start, q_goal, settings, t0, deadline) -> FallbackResult:
-    counter = np.zeros(5, dtype=np.int64)
-    code, path, iterations, nodes, margin = _search(robot, prob, q_start, q_goal, settings,
-                                                    deadline, counter)
+def _rrt(robot, model, q_start, q_goal, settings, t0, deadline) -> FallbackResult:
+    evals0 = int(model.ws.counts[K.C_EVALS])
+    code, path, iterations, nodes, margin = _search(robot, model, q_start, q_goal, settings,
+                                                    deadline)
+    evaluations = int(model.ws.counts[K.C_EVALS]) - evals0
     if path is None:
         reason = FallbackReason.NODE_LIMIT if code == _NODE_LIMIT else FallbackReason.TIME_BUDGET
         return _not_reached(reason, robot.nq, t0, settings.seed, iterations, nodes,
-                            int(counter[_S_EVALS]), margin,
+                            evaluations, margin,
                             search_time_ms=(time.perf_counter() - t0) * 1e3)
     ms = (time.perf_counter() - t0) * 1e3
     length = _length(path)
     return FallbackResult(
         status=Status.REACHED, reason=None, path=path, iterations=iterations, nodes=nodes,
-        evaluations=int(counter[_S_EVALS]), planning_time_ms=ms, seed=settings.seed,
+        evaluations=evaluations, planning_time_ms=ms, seed=settings.seed,
         search_time_ms=ms, raw_length_rad=length, path_length_rad=length, margin_m=margin,
     )
 
@@ -687,34 +533,31 @@ def shortcut(
         raise ShapeError(f"expected a (W, {robot.nq}) path, got shape {arr.shape}", field="path")
     if not np.all(np.isfinite(arr)):
         raise PlannerInputError("joint values must be finite numbers", field="path")
-    prob = _prepare(robot, scene, max(settings.margin, settings.shortcut_margin))
-    counter = np.zeros(5, dtype=np.int64)
-    ws = _workspace(prob.ch, prob.obstacles, robot.nq, len(prob.cap_radius), settings.max_depth)
-    ends = min(_clearance(prob.ch, prob.cap_radius, prob.obstacles, arr[0], ws, counter),
-               _clearance(prob.ch, prob.cap_radius, prob.obstacles, arr[-1], ws, counter))
-    margin = min(settings.margin, 0.5 * ends) if ends > 0.0 else settings.margin
-    clear = np.empty(len(arr))
-    bad = _certify_path(prob.ch, prob.cap_radius, prob.reach, prob.obstacles, arr, margin,
-                        settings.max_depth, clear, counter)
+    model = _model(robot, scene, settings)
+    ends = min(model.clearance(arr[0]), model.clearance(arr[-1]))
+    margin = end_margin(model, arr[0], arr[-1], settings.margin) if ends > 0.0 else settings.margin
+    slack = np.empty((len(arr), model.n_slots))
+    bad = K.certify_path(model.world, model.ws, arr, margin, settings.max_depth, slack)
     if bad >= 0:
         what = f"configuration {bad // 2}" if bad % 2 == 0 else f"segment {bad // 2}-{bad // 2 + 1}"
         raise PlannerInputError(f"{what} does not keep {margin * 1000:.1f} mm of clearance",
                                 field="path")
-    return _shortcut(prob, arr, clear, settings, max(margin, settings.shortcut_margin),
-                     t0 + time_budget_s, counter)
+    return _shortcut(model, arr, settings, max(margin, settings.shortcut_margin),
+                     t0 + time_budget_s)
 
 
-def _shortcut(prob, path, clear, settings, margin, deadline, counter) -> np.ndarray:
+def _shortcut(model, path, settings, margin, deadline) -> np.ndarray:
+    """Shortcuts on a certified ``path``; every chord spliced in is free with ``margin``."""
     if len(path) < 3 or settings.shortcut_iterations == 0:
         return path.copy()
+    slack = np.array([model.slacks(q, margin) for q in path])
     rng = np.random.default_rng(np.random.SeedSequence([settings.seed, 1]))
     draws = rng.random((settings.shortcut_iterations, 2))
     cap = len(path) + settings.shortcut_iterations + 2
     out = np.empty((cap, path.shape[1]))
-    out_clear = np.empty(cap)
-    w = _shortcut_kernel(prob.ch, prob.cap_radius, prob.reach, prob.obstacles, path, clear,
-                         draws, margin, settings.max_depth, deadline, settings.check_every, out,
-                         out_clear, counter)
+    out_clear = np.empty((cap, model.n_slots))
+    w = _shortcut_kernel(model.world, model.ws, path, slack, draws, margin, settings.max_depth,
+                         deadline, settings.check_every, out, out_clear)
     result = out[:w].copy()
     result[0], result[-1] = path[0], path[-1]
     return result
@@ -722,7 +565,7 @@ def _shortcut(prob, path, clear, settings, margin, deadline, counter) -> np.ndar
 
 def plan_fallback(
     robot: RobotModel,
-    scene: Scene,
+    scene: Scene | CollisionModel,
     start,
     goal,
     settings: RRTSettings | None = None,
@@ -730,12 +573,15 @@ def plan_fallback(
     *,
     clamp_tol: float = 1e-6,
     simplify_tolerance: float = 0.005,
+    validate: bool = True,
 ) -> FallbackResult:
     """RRT-Connect, then shortcuts, then the independent coal validation (``validate_path``).
 
-    The search and the shortcuts share ``time_budget_s`` less ``validation_reserve_s``; the
-    validation always runs after them (a few milliseconds, not cut by the clock) because
-    nothing unvalidated is returned.
+    ``scene``: a bare scene (checked with the robot's default surroundings) or the request's
+    ``CollisionModel``. The search and the shortcuts share ``time_budget_s`` less
+    ``validation_reserve_s``; the validation always runs after them (a few milliseconds, not cut
+    by the clock) because nothing unvalidated is returned (``validate=False``: the caller
+    validates the motion it executes instead).
     ``reached`` carries the validated (and thinned, within ``simplify_tolerance`` rad) path;
     a path that fails validation comes back ``not_reached`` with ``validation_failed``.
     """
@@ -745,36 +591,36 @@ def plan_fallback(
     _check_budget(time_budget_s)
     q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
     q_goal = robot.check_configuration(goal, "goal", clamp_tol=clamp_tol)
-    prob = _prepare(robot, scene, max(settings.margin, settings.shortcut_margin))
+    model = _model(robot, scene, settings)
     deadline = t0 + max(time_budget_s - settings.validation_reserve_s, 0.5 * time_budget_s)
-    found = _rrt(robot, prob, q_start, q_goal, settings, t0, deadline)
+    found = _rrt(robot, model, q_start, q_goal, settings, t0, deadline)
     if not found.reached:
         return found
     t1 = time.perf_counter()
-    counter = np.zeros(5, dtype=np.int64)
-    clear = np.empty(len(found.path))
-    ws = _workspace(prob.ch, prob.obstacles, robot.nq, len(prob.cap_radius), settings.max_depth)
-    for i, q in enumerate(found.path):
-        clear[i] = _clearance(prob.ch, prob.cap_radius, prob.obstacles, q, ws, counter)
-    short = _shortcut(prob, found.path, clear, settings,
-                      max(found.margin_m, settings.shortcut_margin), deadline, counter)
+    evals0 = int(model.ws.counts[K.C_EVALS])
+    short = _shortcut(model, found.path, settings,
+                      max(found.margin_m, settings.shortcut_margin), deadline)
+    evaluations = found.evaluations + int(model.ws.counts[K.C_EVALS]) - evals0
     t2 = time.perf_counter()
-    report = validate_path(robot, scene, short, tolerance=simplify_tolerance)
+    if validate:
+        report = validate_path(robot, model, short, tolerance=simplify_tolerance)
+        out, min_clear = report.waypoints.copy(), float(report.min_clearance)
+        valid = report.valid
+    else:
+        out, min_clear, valid = short, math.inf, True
     t3 = time.perf_counter()
     times = dict(search_time_ms=found.search_time_ms, shortcut_time_ms=(t2 - t1) * 1e3,
                  validation_time_ms=(t3 - t2) * 1e3)
-    evaluations = found.evaluations + int(counter[_S_EVALS])
-    if not report.valid:
+    if not valid:
         return _not_reached(FallbackReason.VALIDATION_FAILED, robot.nq, t0, settings.seed,
                             found.iterations, found.nodes, evaluations, found.margin_m, **times)
-    out = report.waypoints.copy()
     out[0], out[-1] = q_start, q_goal
     return FallbackResult(
         status=Status.REACHED, reason=None, path=out, iterations=found.iterations,
         nodes=found.nodes, evaluations=evaluations,
         planning_time_ms=(time.perf_counter() - t0) * 1e3, seed=settings.seed,
         raw_length_rad=found.raw_length_rad, path_length_rad=_length(out),
-        min_clearance_m=float(report.min_clearance), margin_m=found.margin_m, **times,
+        min_clearance_m=min_clear, margin_m=found.margin_m, **times,
     )
 
 
@@ -797,22 +643,21 @@ def warm_up() -> None:
 
     body = point_robot_2d()
     scene = Scene.from_primitives([[0.5, 0.0, 0.0, 0.2]])
-    prob = _prepare(body, scene, 0.0)
     settings = RRTSettings(step=0.05, shortcut_iterations=10, sample_padding=2.0, check_every=1)
-    found = _rrt(body, prob, np.array([0.0, 0.0]), np.array([1.0, 0.0]), settings,
+    model = _model(body, scene, settings)
+    found = _rrt(body, model, np.array([0.0, 0.0]), np.array([1.0, 0.0]), settings,
                  time.perf_counter(), time.perf_counter() + 60.0)
     if found.reached:
-        counter = np.zeros(5, dtype=np.int64)
-        clear = np.full(len(found.path), 0.1)
-        _shortcut(prob, found.path, clear, settings, 0.0, time.perf_counter() + 60.0, counter)
-        _certify_path(prob.ch, prob.cap_radius, prob.reach, prob.obstacles, found.path, 0.0,
-                      settings.max_depth, clear, counter)
+        _shortcut(model, found.path, settings, 0.0, time.perf_counter() + 60.0)
+        K.certify_path(model.world, model.ws, found.path, 0.0, settings.max_depth,
+                       np.empty((len(found.path), model.n_slots)))
 
 
 __all__ = [
     "FallbackReason",
     "FallbackResult",
     "RRTSettings",
+    "end_margin",
     "plan_fallback",
     "rrt_connect",
     "shortcut",

@@ -1,7 +1,9 @@
 """Path validation against an independent coal computation and dense sampling.
 
-The reference here never goes through ``app.core.collision.validate``: it places the URDF's capsules with
-``pin.updateGeometryPlacements`` and calls ``coal.distance`` pair by pair.
+The reference here never goes through ``app.core.collision.validate``: it places the URDF's
+capsules with ``pin.updateGeometryPlacements`` and calls ``coal.distance`` pair by pair, for the
+full model: the scene, the robot's surroundings (read from ``robot.environment``: boxes, the
+mounting plane as a half-space) and every link pair the SRDF leaves enabled.
 """
 
 from __future__ import annotations
@@ -11,9 +13,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from app.core.collision.environment import Environment
 from app.core.collision.geometry import link_segments
 from app.core.collision.scene import Scene
 from app.core.collision.validate import CollisionChecker, validate_path
+from app.core.collision.world import collision_model
 
 _REQ = coal.DistanceRequest()
 
@@ -39,22 +43,46 @@ def _coal_obstacle(row):
 
 
 class Reference:
-    """Independent clearance: each URDF capsule against each obstacle, with coal directly."""
+    """Independent clearance of the full model, with coal directly, pair by pair."""
 
-    def __init__(self, robot, scene: Scene):
+    def __init__(self, robot, scene: Scene, *, world: bool = True):
         self.robot = robot
         self.data = robot.model.createData()
         self.gdata = robot.geom.createData()
-        self.obstacles = [_coal_obstacle(row) for row in scene.capsules]
+        names = [o.name for o in robot.geom.geometryObjects]
+        self.obstacles = [(_coal_obstacle(row), ()) for row in scene.capsules]
+        self.self_pairs = []
+        if world:
+            for e in robot.environment.entries:
+                exempt = tuple(names.index(n) for n in e.exempt)
+                if e.type == "plane":
+                    shape = coal.Halfspace(np.array([0.0, 0.0, 1.0]), e.height)
+                    self.obstacles.append(((shape, coal.Transform3s()), exempt))
+                elif e.type == "box":
+                    rot, c, h = e.box[3:12].reshape(3, 3), e.box[0:3], e.box[12:15]
+                    self.obstacles.append(((coal.Box(2 * h), coal.Transform3s(rot, c)), exempt))
+                else:
+                    self.obstacles.append((_coal_obstacle(e.capsule), exempt))
+            # every pair of capsules on different links that the SRDF does not disable
+            links = robot.capsule_links
+            for a in range(len(links)):
+                for b in range(a + 1, len(links)):
+                    if links[a] != links[b] and frozenset((links[a], links[b])) not in robot.disabled_pairs:
+                        self.self_pairs.append((a, b))
 
     def clearance(self, q) -> float:
         pin.updateGeometryPlacements(self.robot.model, self.data, self.robot.geom, self.gdata, np.asarray(q, float))
+        tfs = [coal.Transform3s(m.rotation, m.translation) for m in self.gdata.oMg]
+        objs = self.robot.geom.geometryObjects
         best = np.inf
-        for k, obj in enumerate(self.robot.geom.geometryObjects):
-            m = self.gdata.oMg[k]
-            tf = coal.Transform3s(m.rotation, m.translation)
-            for shape, otf in self.obstacles:
-                best = min(best, coal.distance(obj.geometry, tf, shape, otf, _REQ, coal.DistanceResult()))
+        for k, obj in enumerate(objs):
+            for (shape, otf), exempt in self.obstacles:
+                if k not in exempt:
+                    best = min(best, coal.distance(obj.geometry, tfs[k], shape, otf, _REQ,
+                                                   coal.DistanceResult()))
+        for a, b in self.self_pairs:
+            best = min(best, coal.distance(objs[a].geometry, tfs[a], objs[b].geometry, tfs[b], _REQ,
+                                           coal.DistanceResult()))
         return best
 
     def segment_min(self, qa, qb, samples: int = 300) -> float:
@@ -62,6 +90,12 @@ class Reference:
 
     def path_min(self, path, samples_per_segment: int = 60) -> float:
         return min(self.segment_min(a, b, samples_per_segment) for a, b in zip(path[:-1], path[1:]))
+
+
+def _alone(robot, scene: Scene):
+    """The scene without the robot's surroundings and self-collision: what these tests of the
+    validator's own logic (thinning, filtering, bisection) are about."""
+    return collision_model(robot, scene, Environment(), influence=np.inf, self_collision=False)
 
 
 def _far_scene() -> Scene:
@@ -85,9 +119,9 @@ def test_known_free_path_is_accepted(robot):
     scene = _far_scene()
     path = np.linspace(_q(-0.6), _q(0.6), 40)
     path[:, 1] += 0.05 * np.sin(np.linspace(0, np.pi, 40))  # not a straight line
-    ref = Reference(robot, scene)
+    ref = Reference(robot, scene, world=False)
     assert ref.path_min(path, 20) > 0.02, "the scenario itself must be free"
-    report = validate_path(robot, scene, path)
+    report = validate_path(robot, _alone(robot, scene), path)
     assert report.valid, report.failure
     assert report.failure is None and report.checked > 0
     # the clearance it reports was measured at configurations of the path, so it is no lower
@@ -101,10 +135,10 @@ def test_waypoint_in_collision_is_rejected(robot):
     ca, cb = link_segments(robot.chain, path[12])
     forearm_mid = 0.5 * (ca[2] + cb[2])
     scene = Scene.from_primitives(spheres=[np.concatenate([forearm_mid, [0.02]])])
-    ref = Reference(robot, scene)
+    ref = Reference(robot, scene, world=False)
     assert ref.clearance(path[0]) > 0 and ref.clearance(path[-1]) > 0
     assert ref.clearance(path[12]) < 0
-    report = validate_path(robot, scene, path)
+    report = validate_path(robot, _alone(robot, scene), path)
     assert not report.valid
     assert "collision" in report.failure
     assert len(report.waypoints) == 0
@@ -113,21 +147,21 @@ def test_waypoint_in_collision_is_rejected(robot):
 def test_thin_branch_between_two_free_waypoints_is_rejected(robot):
     scene, mid = _thin_branch_scene(robot)
     qa, qb = _q(-0.45), _q(0.45)
-    ref = Reference(robot, scene)
+    ref = Reference(robot, scene, world=False)
     # both ends are well clear: a validator that only looked at the waypoints would pass it
     assert ref.clearance(qa) > 0.05 and ref.clearance(qb) > 0.05
     # dense sampling shows the straight joint-space move cuts through the branch
     samples = [ref.clearance(qa + t * (qb - qa)) for t in np.linspace(0, 1, 401)]
     assert min(samples) < -0.02
     assert ref.clearance(0.5 * (qa + qb)) < 0
-    report = validate_path(robot, scene, np.array([qa, qb]))
+    report = validate_path(robot, _alone(robot, scene), np.array([qa, qb]))
     assert not report.valid
     assert "segment 0-1" in report.failure, "rejected for the sweep, not for a waypoint"
     assert len(report.waypoints) == 0
     # the same move in coarse steps, every waypoint free: the middle step still crosses it
     coarse = np.array([qa, _q(-0.2), _q(0.2), qb])
     assert min(ref.clearance(q) for q in coarse) > 0.01
-    report = validate_path(robot, scene, coarse)
+    report = validate_path(robot, _alone(robot, scene), coarse)
     assert not report.valid and "segment 1-2" in report.failure
 
 
@@ -148,7 +182,7 @@ def test_thinning_stays_within_tolerance_and_keeps_ends(robot, tolerance):
     wiggle = np.zeros((1, 6))
     wiggle[0, [1, 2, 4]] = (0.03, -0.05, 0.2)
     path = _q(-0.6) + t * (_q(0.6, q4=0.5) - _q(-0.6)) + np.sin(3 * np.pi * t) * wiggle
-    report = validate_path(robot, scene, path, tolerance=tolerance)
+    report = validate_path(robot, _alone(robot, scene), path, tolerance=tolerance)
     assert report.valid, report.failure
     w = report.waypoints
     assert np.array_equal(w[0], path[0]) and np.array_equal(w[-1], path[-1])
@@ -160,12 +194,12 @@ def test_thinning_stays_within_tolerance_and_keeps_ends(robot, tolerance):
     worst = max(_polyline_distance(p, w) for p in path)
     assert worst <= tolerance * (1 + 1e-9)
     # and the returned polyline is collision-free by dense sampling
-    assert Reference(robot, scene).path_min(w, 40) > 0
+    assert Reference(robot, scene, world=False).path_min(w, 40) > 0
 
 
 def test_single_segment_path_keeps_both_ends(robot):
     path = np.array([_q(-0.2), _q(0.2)])
-    report = validate_path(robot, _far_scene(), path)
+    report = validate_path(robot, _alone(robot, _far_scene()), path)
     assert report.valid
     assert np.array_equal(report.waypoints, path)
 
@@ -178,11 +212,11 @@ def test_min_clearance_is_enforced_for_obstacles_beyond_the_filter_skin(robot):
     top = ca[top_k] if ca[top_k, 2] >= cb[top_k, 2] else cb[top_k]
     z_top = top[2] + robot.chain.cap_radius[top_k]
     scene = Scene.from_primitives(spheres=[[top[0], top[1], z_top + 0.07 + 0.03, 0.03]])
-    true_clearance = Reference(robot, scene).clearance(q)
+    true_clearance = Reference(robot, scene, world=False).clearance(q)
     assert 0.06 < true_clearance < 0.1
     path = np.array([q, _q(0.01)])
-    assert validate_path(robot, scene, path, min_clearance=0.05).valid
-    report = validate_path(robot, scene, path, min_clearance=0.1)
+    assert validate_path(robot, _alone(robot, scene), path, min_clearance=0.05).valid
+    report = validate_path(robot, _alone(robot, scene), path, min_clearance=0.1)
     assert not report.valid, "a configuration 70 mm from the sphere passed a 100 mm requirement"
     assert report.min_clearance == pytest.approx(true_clearance, abs=1e-6)
 
@@ -202,10 +236,10 @@ def test_large_tolerance_chord_is_checked_against_every_obstacle(robot):
     # what comes back must be free.
     path = _lift_turn_lower_path()
     scene, _ = _thin_branch_scene(robot)
-    ref = Reference(robot, scene)
+    ref = Reference(robot, scene, world=False)
     assert ref.path_min(path, 6) > 0.05, "the iterates themselves keep well clear"
     assert ref.segment_min(path[0], path[-1], 101) < 0, "the chord between the ends collides"
-    report = validate_path(robot, scene, path, tolerance=1.8)
+    report = validate_path(robot, _alone(robot, scene), path, tolerance=1.8)
     assert report.valid, report.failure
     assert ref.path_min(report.waypoints, 60) > 0, "a returned segment cuts the branch"
 
@@ -223,12 +257,16 @@ def test_checker_clearance_matches_coal(robot):
     mask[[1, 4, 9, 12]] = True
     masked = CollisionChecker(robot, scene, mask)
     ref_masked = Reference(robot, Scene(scene.capsules[mask], 0))
+    alone = CollisionChecker(robot, scene, environment=Environment(), self_collision=False)
+    ref_alone = Reference(robot, scene, world=False)
     signs = set()
     for q in rng.uniform(robot.lower, robot.upper, size=(40, 6)):
         c = checker.clearance(q)
         assert c == pytest.approx(ref.clearance(q), abs=1e-6)
         assert masked.clearance(q) == pytest.approx(ref_masked.clearance(q), abs=1e-6)
+        assert alone.clearance(q) == pytest.approx(ref_alone.clearance(q), abs=1e-6)
         signs.add(c > 0)
     assert signs == {True, False}, "both free and colliding configurations were compared"
     assert checker.evaluations == 40
-    assert CollisionChecker(robot, Scene.empty()).clearance(np.zeros(6)) == np.inf
+    nothing = CollisionChecker(robot, Scene.empty(), environment=Environment(), self_collision=False)
+    assert nothing.clearance(np.zeros(6)) == np.inf

@@ -226,7 +226,12 @@ def test_solutions_beyond_the_elbow_limits_are_dropped(robot):
 
 
 def test_picking_recovers_the_configuration_under_the_roll_convention(robot, random_cases):
-    for q_star, start in random_cases[:20]:
+    # a solution is collision-free when the whole robot is: its surroundings and itself too
+    world = CollisionChecker(robot, Scene.empty())
+    checked = 0
+    for q_star, start in random_cases:
+        if world.clearance(q_star) <= 0.0:
+            continue  # q* itself folds into the arm or under the plane: no grasp to recover
         M = robot.tool_pose(q_star)
         sol = picking_configuration(robot, Scene.empty(), M.translation, M.rotation[:, 2],
                                     start=start)
@@ -237,8 +242,12 @@ def test_picking_recovers_the_configuration_under_the_roll_convention(robot, ran
         q_conv[5] += math.atan2(roll[1, 0], roll[0, 0])
         assert contains(sol.configurations, q_conv)
         check_solutions(robot, sol.configurations, sol.target, start)
-        assert sol.collision_free.all() and sol.chosen == 0
-        np.testing.assert_array_equal(sol.goal, sol.configurations[0])
+        expected = np.array([world.clearance(q) > 0.0 for q in sol.configurations])
+        np.testing.assert_array_equal(sol.collision_free, expected)
+        assert sol.chosen == int(np.flatnonzero(expected)[0])
+        np.testing.assert_array_equal(sol.goal, sol.configurations[sol.chosen])
+        checked += 1
+    assert checked >= 8  # 10 of the 60 random configurations are free in the robot's world
 
 
 def test_chosen_is_the_nearest_collision_free_solution(robot):
@@ -290,13 +299,17 @@ def test_the_fruit_itself_is_not_an_obstacle(robot):
     fruit = [0.4, 0.1, 0.3]
     # the caller forgot to remove the fruit: it lies inside the fruit's sphere and is ignored
     left_in = Scene.from_primitives(spheres=[(*fruit, DEFAULT_FRUIT_RADIUS)])
-    assert picking_configuration(robot, left_in, fruit).collision_free.all()
+    alone = picking_configuration(robot, Scene.empty(), fruit).collision_free
+    assert alone.any() and not alone.all()  # two branches fold into the robot's own world
+    np.testing.assert_array_equal(picking_configuration(robot, left_in, fruit).collision_free,
+                                  alone)
     # a sphere larger than the fruit touches the gripper in every solution ...
     larger = Scene.from_primitives(spheres=[(*fruit, 0.05)])
     with pytest.raises(GoalInCollisionError):
         picking_configuration(robot, larger, fruit)
     # ... unless the fruit is that large
-    assert picking_configuration(robot, larger, fruit, fruit_radius=0.05).collision_free.all()
+    np.testing.assert_array_equal(
+        picking_configuration(robot, larger, fruit, fruit_radius=0.05).collision_free, alone)
 
 
 def test_start_is_checked(robot):

@@ -25,7 +25,9 @@ from app.core.motion.timing import (
     smooth_path,
     time_parameterize,
 )
+from app.core.collision.environment import Environment
 from app.core.collision.validate import CollisionChecker
+from app.core.collision.world import SELF_MARGIN
 
 TOL = 1.001  # the issue's 0.1 %
 DT = 1e-3  # s: the dense sampling of every check
@@ -127,9 +129,10 @@ def polyline_distance(points, poly):
     return best
 
 
-def dense_clearance(robot, scene, traj, travel=0.002):
-    """Coal (the validator's checker) every ``travel`` m of arm motion along the timed path."""
-    checker = CollisionChecker(robot, scene)
+def dense_clearance(robot, scene, traj, travel=0.002, environment=None):
+    """Coal (the validator's checker, the full model) every ``travel`` m of arm motion along
+    the timed path."""
+    checker = CollisionChecker(robot, scene, environment=environment)
     _, q, _, _ = traj.sample_dense(DT)
     moves = np.abs(np.diff(q, axis=0)) @ robot.chain.reach
     lowest = checker.clearance(q[0])
@@ -194,8 +197,9 @@ def test_smoothed_segments_keep_their_clearance(robot, plans):
         assert len(smooth) <= len(wp)
         np.testing.assert_array_equal(smooth[0], wp[0])
         np.testing.assert_array_equal(smooth[-1], wp[-1])
-        # every new segment: coal every 2 mm of arm motion finds the 5 mm (the kept segments
-        # are the planner's own, certified > 0)
+        # every new segment: coal every 2 mm of arm motion finds the 5 mm from obstacles and
+        # the self margin between the arm's links (the kept segments are the planner's own,
+        # certified > 0)
         checker = CollisionChecker(robot, scene)
         rows = {tuple(r) for r in wp}
         index = {tuple(r): i for i, r in enumerate(wp)}
@@ -205,7 +209,7 @@ def test_smoothed_segments_keep_their_clearance(robot, plans):
                 continue
             m = max(2, int(math.ceil(float(robot.chain.reach @ np.abs(b - a)) / 0.002)))
             for s in np.linspace(0.0, 1.0, m + 1):
-                assert checker.clearance(a + s * (b - a)) > 0.005 - 1e-5, name
+                assert checker.slack(a + s * (b - a), 0.005, self_margin=SELF_MARGIN) > -1e-5, name
 
 
 # -- random geometry ------------------------------------------------------------------------------
@@ -381,7 +385,9 @@ def test_allowed_contacts_are_for_the_gripper_only(robot):
     mid = 0.5 * (ca[2] + cb[2])
     on_arm = Scene.from_primitives([[*mid, 0.02]])
     assert MotionChecker(robot, on_arm, allowed=[0]).clearance(q) < 0.0
-    assert MotionChecker(robot, on_arm, ignored=[0]).clearance(q) == math.inf
+    # ignored: only the robot's own world is left
+    assert MotionChecker(robot, on_arm, ignored=[0]).clearance(q) == \
+        MotionChecker(robot, Scene.empty()).clearance(q)
     # the certification agrees with dense coal on a move that sweeps through the sphere
     qa, qb = q.copy(), q.copy()
     qa[0], qb[0] = -0.6, 0.6
@@ -402,12 +408,15 @@ def test_a_spline_cutting_a_corner_through_an_obstacle_is_refined(robot):
     _, q, _, _ = blind.sample_dense(DT)
     cut = q[np.argmax(polyline_distance(q, wp))]
     leaf = Scene.from_primitives([[*robot.tool_pose(cut).translation, 0.01]])
+    # the leaf alone (this motion's wrist dives 0.22 m under the mounting plane: not the point)
+    none = Environment()
     straight = time_parameterize(robot, wp, method=STOP_AND_GO)
-    assert dense_clearance(robot, leaf, straight) > 0.0  # the polyline passes the leaf
-    assert dense_clearance(robot, leaf, blind) < 0.0  # the unchecked spline does not
-    checked = time_parameterize(robot, wp, scene=leaf, **loose)
+    assert dense_clearance(robot, leaf, straight, environment=none) > 0.0  # the polyline passes
+    assert dense_clearance(robot, leaf, blind, environment=none) < 0.0  # the unchecked spline not
+    checked = time_parameterize(robot, wp, checker=MotionChecker(robot, leaf, environment=none),
+                                **loose)
     assert checked.refinements > 0
-    assert dense_clearance(robot, leaf, checked) > 0.0
+    assert dense_clearance(robot, leaf, checked, environment=none) > 0.0
     check_motion(robot, checked, wp)
 
 

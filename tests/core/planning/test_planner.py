@@ -35,16 +35,24 @@ def table6():
 
 
 @pytest.fixture(scope="module")
-def results(robot, table6):
+def world(robot, table6):
+    """Table 6's world: the robot's surroundings less what lies beneath the arm (the paper's
+    route passes below the mounting plane, ``scenarios.paper_table6``)."""
+    return table6.environment(robot)
+
+
+@pytest.fixture(scope="module")
+def results(robot, table6, world):
     return {
-        name: plan(robot, table6.scene, table6.start, table6.goal, settings)
+        name: plan(robot, table6.scene, table6.start, table6.goal, settings, environment=world)
         for name, settings in (("iapf", iapf_defaults()), ("apf", apf_defaults()))
     }
 
 
-def dense_min_clearance(robot, scene, path, step=0.002):
-    """Coal clearance sampled every ``step`` rad along a joint path (independent of the planner)."""
-    checker = CollisionChecker(robot, scene)
+def dense_min_clearance(robot, scene, path, step=0.002, environment=None):
+    """Coal clearance of the full model (scene, ``environment`` or the robot's surroundings,
+    self) sampled every ``step`` rad along a joint path (independent of the planner)."""
+    checker = CollisionChecker(robot, scene, environment=environment)
     lowest = np.inf
     for a, b in zip(path[:-1], path[1:]):
         n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
@@ -59,15 +67,27 @@ def test_table6_straight_line_collides(robot, table6):
 
 
 @pytest.mark.parametrize("method", ["iapf", "apf"])
-def test_table6_both_planners_return_collision_free_paths(robot, table6, results, method):
+def test_table6_both_planners_return_collision_free_paths(robot, table6, world, results, method):
     res = results[method]
     assert res.status == Status.REACHED, res.reason
     wp = res.waypoints
     np.testing.assert_array_equal(wp[0], table6.start)
     np.testing.assert_array_equal(wp[-1], table6.goal)
     assert np.all(wp >= robot.lower) and np.all(wp <= robot.upper)
-    assert dense_min_clearance(robot, table6.scene, wp) > 0.0
+    assert dense_min_clearance(robot, table6.scene, wp, environment=world) > 0.0
     assert res.metrics.min_clearance_m > 0.0
+
+
+def test_table6_in_the_full_world_never_passes_under_the_plane(robot, table6):
+    """With the mounting plane the field's route below it is gone: the field alone stalls
+    (and says so), the fallback goes over the vehicle, and coal finds the answer clear of the
+    plane, the vehicle, the storage box and the arm itself at every 2 mrad."""
+    alone = plan(robot, table6.scene, table6.start, table6.goal,
+                 with_overrides(iapf_defaults(), fallback=False))
+    assert not alone.reached and alone.reason == Reason.LOCAL_MINIMUM
+    res = plan(robot, table6.scene, table6.start, table6.goal, iapf_defaults())
+    assert res.reached and res.planner == "iapf+rrt_connect"
+    assert dense_min_clearance(robot, table6.scene, res.waypoints) > 0.0
 
 
 def test_iapf_needs_fewer_iterations_than_apf(results):
@@ -86,9 +106,9 @@ def test_field_stops_inside_tolerance_and_exact_finish_lands_on_goal(results):
     assert math.isclose(m.total_error_deg, float(np.linalg.norm(m.joint_error_deg)), abs_tol=1e-12)
 
 
-def test_without_exact_finish_the_error_is_the_fields(robot, table6):
+def test_without_exact_finish_the_error_is_the_fields(robot, table6, world):
     s = with_overrides(iapf_defaults(), loop={"exact_finish": False})
-    res = plan(robot, table6.scene, table6.start, table6.goal, s)
+    res = plan(robot, table6.scene, table6.start, table6.goal, s, environment=world)
     assert res.reached and not res.metrics.exact_finish
     assert res.metrics.total_error_deg == pytest.approx(res.metrics.field_total_error_deg)
     assert 0.0 < res.metrics.total_error_deg <= 1.0
@@ -121,13 +141,13 @@ def test_iteration_limit(robot, table6):
     assert res.metrics.iterations == 20
 
 
-def test_failed_validation_is_never_a_success(robot, table6, monkeypatch):
+def test_failed_validation_is_never_a_success(robot, table6, world, monkeypatch):
     def reject(robot, scene, path, **kw):
         return ValidationReport(False, path[:0], 0.0, 1, "forced")
 
     monkeypatch.setattr(planner_module, "validate_path", reject)
     res = plan(robot, table6.scene, table6.start, table6.goal,
-               with_overrides(iapf_defaults(), fallback=False))
+               with_overrides(iapf_defaults(), fallback=False), environment=world)
     assert res.status == Status.NOT_REACHED
     assert res.reason == Reason.VALIDATION_FAILED
     assert len(res.waypoints) == 0
@@ -188,10 +208,10 @@ def test_bad_start(robot, table6, start, error, field):
 def test_encoder_noise_outside_a_limit_is_clamped(robot, table6):
     start = table6.start.copy()
     goal = table6.goal.copy()
-    goal[2] = robot.upper[2] + 5e-7  # elbow limit + float noise
+    goal[0] = robot.upper[0] + 5e-7  # the base joint's limit + float noise
     res = plan(robot, Scene.empty(), start, goal)
     assert res.reached
-    assert res.goal[2] == robot.upper[2]
+    assert res.goal[0] == robot.upper[0]
 
 
 def test_settings_are_validated():

@@ -70,45 +70,8 @@ def test_straight_line_collides(robot, hard, seed):
     assert dense_min_clearance(robot, sc.scene, np.array([sc.start, sc.goal])) < 0.0
 
 
-# -- the clearance the search runs on ----------------------------------------------------------
-
-
-def test_clearance_is_exact_against_all_pairs(robot, hard):
-    """The broad phase in ``_clearance`` never changes the minimum (numpy all-pairs kernel)."""
-    sc = hard[0]
-    prob = fallback._prepare(robot, sc.scene, 0.0)
-    ws = fallback._workspace(prob.ch, prob.obstacles, robot.nq, len(prob.cap_radius), 24)
-    counter = np.zeros(5, dtype=np.int64)
-    rng = np.random.default_rng(3)
-    for q in rng.uniform(-2.5, 2.5, (300, robot.nq)):
-        mine = fallback._clearance(prob.ch, prob.cap_radius, prob.obstacles, q, ws, counter)
-        ref = clearances(robot.chain, sc.scene, q)[0].min()
-        assert mine == pytest.approx(ref, abs=1e-12)
-
-
-def test_certified_edges_keep_the_margin(robot, hard):
-    """Random edges the kernel certifies free keep the margin under dense coal sampling."""
-    sc = hard[5]
-    margin = 0.01
-    prob = fallback._prepare(robot, sc.scene, margin)
-    ws = fallback._workspace(prob.ch, prob.obstacles, robot.nq, len(prob.cap_radius), 24)
-    counter = np.zeros(5, dtype=np.int64)
-    rng = np.random.default_rng(4)
-    certified = refused = 0
-    for _ in range(60):
-        # around the blocked straight line, where the foliage is
-        qa = sc.start + rng.uniform() * (sc.goal - sc.start) + rng.normal(0.0, 0.2, robot.nq)
-        qb = qa + rng.normal(0.0, 0.3, robot.nq)
-        ca = fallback._clearance(prob.ch, prob.cap_radius, prob.obstacles, qa, ws, counter)
-        cb = fallback._clearance(prob.ch, prob.cap_radius, prob.obstacles, qb, ws, counter)
-        if fallback._edge_free(prob.ch, prob.cap_radius, prob.reach, prob.obstacles, qa, ca, qb,
-                               cb, margin, 24, ws, counter):
-            certified += 1
-            assert dense_min_clearance(robot, sc.scene, np.array([qa, qb])) >= margin - 1e-9
-        else:
-            refused += 1
-    assert certified >= 10 and refused >= 5  # both branches were exercised
-
+# The clearance and the edge certification the search runs on are the one kernel's, tested
+# in tests/core/collision/test_certify.py against coal and dense sampling.
 
 # -- rrt_connect --------------------------------------------------------------------------------
 

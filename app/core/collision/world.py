@@ -1,0 +1,244 @@
+"""One request's collision model: the arm, its surroundings and the scene, compiled once.
+
+``collision_model`` builds the ``certify.World`` the kernels read and keeps the names a
+message needs ("gripper touches vehicle_deck"). Everything that judges a configuration or a
+motion for one request uses the same model, so the loop, the fallback, the smoothing, the
+approach and the timing all check the same pairs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.core.collision import certify as K
+from app.core.collision.environment import Environment
+from app.core.collision.geometry import relevant_obstacles
+from app.core.collision.scene import Scene
+from app.core.errors import InvalidGeometryError
+from app.core.model.acm import HELD_FRUIT
+from app.core.model.robot import RobotModel, _motion_bound, capsule_reach
+
+DEFAULT_MAX_DEPTH = 24
+"""Most halvings when certifying one straight move (a move needing more is refused)."""
+
+SELF_MARGIN = 0.002
+"""Metres the arm's own capsules keep from each other. They already cover the housings with
+about 5 mm to spare, and the EC63's wrist holds the elbow offset and wrist 2 at 8 mm by
+construction, so the foliage margins (5-10 mm) cannot apply to self pairs."""
+
+
+@dataclass
+class CollisionModel:
+    """A compiled ``World`` with its names and one workspace (one per request and thread).
+
+    ``capsule_names`` name the arm's capsules (``held_fruit`` last when a fruit is held);
+    ``obstacle_names`` the capsule obstacles (``scene.spheres[3]``, ``scene.segments[0]``, or an
+    environment entry's name), ``box_names`` the boxes.
+    """
+
+    world: K.World
+    ws: K.Workspace
+    capsule_names: list[str]
+    obstacle_names: list[str]
+    box_names: list[str]
+    plane_name: str | None
+
+    # -- queries (Python convenience over the compiled kernel) ------------------------------
+
+    def clearance(self, q) -> float:
+        """Least clearance (m) at ``q`` over every checked pair (inf: nothing checked)."""
+        return float(K.clearance(self.world, self.ws, np.asarray(q, dtype=float)))
+
+    def clearance_by_kind(self, q) -> dict[str, float]:
+        """Least clearance (m) per kind (``scene``, ``environment``, ``self``) at ``q``."""
+        K.evaluate(self.world, self.ws, np.asarray(q, dtype=float), K.ALL, -1.0, -1.0, -1.0)
+        return {name: float(self.ws.kind_min[i]) for i, name in enumerate(K.KIND_NAMES)}
+
+    @property
+    def n_slots(self) -> int:
+        return K.n_slots(self.world)
+
+    def slacks(self, q, margin: float = 0.0) -> np.ndarray:
+        """Each slot's slack (m) at ``q``: clearance less margin (``certify``'s module
+        docstring); all positive when free."""
+        out = np.empty(self.n_slots)
+        K.slacks(self.world, self.ws, np.asarray(q, dtype=float), margin, out)
+        return out
+
+    def slack(self, q, margin: float = 0.0) -> float:
+        """The least slack (m) at ``q``; positive when every pair keeps its margin."""
+        return float(self.slacks(q, margin).min(initial=np.inf))
+
+    def certify(self, qa, qb, margin: float = 0.0, *, sa: np.ndarray | None = None,
+                sb: np.ndarray | None = None,
+                max_depth: int = DEFAULT_MAX_DEPTH) -> float | None:
+        """Certified lower bound (> 0, m) on every pair's slack along the straight move
+        ``qa -> qb`` with ``margin``, or None when the move is not free with it. ``sa``/``sb``:
+        the end slack vectors (``slacks``) with the same margin, when known."""
+        qa = np.asarray(qa, dtype=float)
+        qb = np.asarray(qb, dtype=float)
+        sa = self.slacks(qa, margin) if sa is None else np.asarray(sa, dtype=float)
+        sb = self.slacks(qb, margin) if sb is None else np.asarray(sb, dtype=float)
+        lb = K.certify(self.world, self.ws, qa, sa, qb, sb, margin, max_depth)
+        return None if lb == -np.inf else float(lb)
+
+    def closest(self, q) -> tuple[float, str, str, str]:
+        """``(clearance, body, other, kind)`` of the closest pair at ``q`` (names)."""
+        d = float(K.evaluate(self.world, self.ws, np.asarray(q, dtype=float), K.ALL, -1.0, -1.0, -1.0))
+        kind, k, other = (int(v) for v in self.ws.closest)
+        if not np.isfinite(d):
+            return d, "", "", ""
+        body = self.capsule_names[k]
+        if kind == K.SELF:
+            name = self.capsule_names[other]
+        elif other < len(self.obstacle_names) and self._is_obstacle(d, k, other):
+            name = self.obstacle_names[other]
+        elif other < len(self.box_names) and self._is_box(d, k, other):
+            name = self.box_names[other]
+        else:
+            name = self.plane_name or "plane"
+        return d, body, name, K.KIND_NAMES[kind]
+
+    def _is_obstacle(self, d: float, k: int, i: int) -> bool:
+        from app.core.collision.geometry import pair_scalar
+
+        ca, cb, o = self.ws.ca[k], self.ws.cb[k], self.world.obstacles[i]
+        return abs(pair_scalar(*ca, *cb, self.world.cap_radius[k], *o[:6], o[6])[0] - d) < 1e-9
+
+    def _is_box(self, d: float, k: int, i: int) -> bool:
+        from app.core.collision.geometry import capsule_box
+
+        ca, cb = self.ws.ca[k], self.ws.cb[k]
+        return abs(capsule_box(*ca, *cb, self.world.cap_radius[k], self.world.boxes, i)[0] - d) < 1e-9
+
+    def describe_contact(self, q) -> str:
+        """``"gripper touches vehicle_deck (clearance -3.0 mm)"`` for the closest pair at ``q``."""
+        d, body, other, _kind = self.closest(q)
+        verb = "touches" if d <= 0.0 else "is closest to"
+        return f"{body} {verb} {other} (clearance {d * 1000:.1f} mm)"
+
+
+def _bits(indices) -> int:
+    out = 0
+    for k in indices:
+        out |= 1 << int(k)
+    return out
+
+
+def _indices(scene: Scene, values, name: str) -> set[int]:
+    out = set()
+    for i in values:
+        try:
+            out.add(range(len(scene))[int(i)])
+        except (IndexError, TypeError, ValueError):
+            raise InvalidGeometryError(
+                f"{i!r} is not the index of a scene primitive (0..{len(scene) - 1})", field=name,
+            ) from None
+    return out
+
+
+def _scene_name(scene: Scene, i: int) -> str:
+    if i < scene.n_spheres:
+        return f"scene.spheres[{i}]"
+    return f"scene.segments[{i - scene.n_spheres}]"
+
+
+def collision_model(
+    robot: RobotModel,
+    scene: Scene,
+    environment: Environment | None = None,
+    *,
+    influence: float = 0.05,
+    allowed=(),
+    ignored=(),
+    held_radius: float | None = None,
+    self_collision: bool = True,
+    self_margin: float = SELF_MARGIN,
+) -> CollisionModel:
+    """The collision model of ``robot`` in ``scene`` and its surroundings.
+
+    ``environment``: the robot's fixed surroundings (default ``robot.environment``; pass
+    ``Environment()`` for none). Scene capsules that no configuration brings within
+    ``influence`` metres are dropped (``relevant_obstacles``). ``allowed``: scene indices (the
+    fruit being picked, its stem) that may touch the gripper and nothing else; ``ignored``:
+    scene indices left out. ``held_radius`` (m): a fruit of that radius is held at the tool
+    point, checked against everything but the gripper. ``self_collision``: check the arm's
+    link pairs that the SRDF leaves enabled (off only for a body with one link, or research).
+    """
+    env = robot.environment if environment is None else environment
+    ch = robot.chain
+    allowed_set = _indices(scene, allowed, "allowed_contacts")
+    ignored_set = _indices(scene, ignored, "ignored")
+    cap_joint, cap_a, cap_b, cap_r = ch.cap_joint, ch.cap_a, ch.cap_b, ch.cap_radius
+    reach = ch.reach
+    names = list(robot.capsule_names)
+    held = held_radius is not None
+    if held:
+        tool = robot.model.frames[robot.tool_frame_id]
+        p = np.array(tool.placement.translation)
+        cap_joint = np.append(cap_joint, tool.parentJoint - 1).astype(np.int64)
+        cap_a = np.vstack([cap_a, p])
+        cap_b = np.vstack([cap_b, p])
+        cap_r = np.append(cap_r, float(held_radius))
+        reach = _motion_bound(dict(placement=ch.placement, joint_type=ch.joint_type,
+                                   cap_joint=cap_joint, cap_a=cap_a, cap_b=cap_b,
+                                   cap_radius=cap_r, point_joint=ch.point_joint,
+                                   point_local=ch.point_local))
+        names.append(HELD_FRUIT)
+    gripper = _bits(robot.tool_capsules) | (_bits([len(names) - 1]) if held else 0)
+
+    keep = relevant_obstacles(robot, scene, influence) if len(scene) else np.zeros(0, bool)
+    if ignored_set:
+        keep[list(ignored_set)] = False
+    rows = np.flatnonzero(keep)
+    env_caps = env.capsules
+    obstacles = np.vstack([scene.capsules[rows].reshape(-1, 7)]
+                          + [e.capsule.reshape(1, 7) for e in env_caps])
+    kinds = np.array([K.SCENE] * len(rows) + [K.ENVIRONMENT] * len(env_caps), dtype=np.int64)
+    skip = np.array([gripper if int(i) in allowed_set else 0 for i in rows]
+                    + [0] * len(env_caps), dtype=np.int64)
+    obstacle_names = [_scene_name(scene, int(i)) for i in rows] + [e.name for e in env_caps]
+
+    env_boxes = env.boxes
+    boxes = np.vstack([scene.boxes.reshape(-1, 15)] + [e.box.reshape(1, 15) for e in env_boxes])
+    box_kinds = np.array([K.SCENE] * len(scene.boxes) + [K.ENVIRONMENT] * len(env_boxes),
+                         dtype=np.int64)
+    box_names = [f"scene.boxes[{i}]" for i in range(len(scene.boxes))] + [e.name for e in env_boxes]
+    box_skip = np.array([0] * len(scene.boxes)
+                        + [_bits(names.index(n) for n in e.exempt if n in names) for e in env_boxes],
+                        dtype=np.int64)
+
+    plane = env.plane
+    height = -np.inf if plane is None else plane.height
+    exempt = [names.index(n) for n in plane.exempt if n in names] if plane is not None else []
+
+    pairs = robot.self_pairs(held) if self_collision else np.zeros((0, 2), dtype=np.int64)
+    own = capsule_reach(ch.placement, ch.joint_type, cap_joint, cap_a, cap_b, cap_r)
+    relative = np.zeros((len(pairs), len(ch.joint_type)))
+    for p, (a, b) in enumerate(pairs):
+        if cap_joint[a] > cap_joint[b]:
+            a, b = b, a
+        # link b relative to link a: only the joints between them move it
+        relative[p, int(cap_joint[a]) + 1:int(cap_joint[b]) + 1] = \
+            own[b, int(cap_joint[a]) + 1:int(cap_joint[b]) + 1]
+    world = K.World(
+        placement=ch.placement, joint_type=ch.joint_type, axis=ch.axis,
+        cap_joint=np.ascontiguousarray(cap_joint, dtype=np.int64),
+        cap_a=np.ascontiguousarray(cap_a, dtype=float).reshape(-1, 3),
+        cap_b=np.ascontiguousarray(cap_b, dtype=float).reshape(-1, 3),
+        cap_radius=np.ascontiguousarray(cap_r, dtype=float),
+        reach=np.ascontiguousarray(reach, dtype=float),
+        obstacles=np.ascontiguousarray(obstacles, dtype=float).reshape(-1, 7),
+        obstacle_kind=kinds, obstacle_skip=skip,
+        boxes=np.ascontiguousarray(boxes, dtype=float).reshape(-1, 15),
+        box_kind=box_kinds, box_skip=box_skip,
+        plane=np.array([height], dtype=float),
+        plane_skip=np.array([_bits(exempt)], dtype=np.int64),
+        self_pairs=np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2),
+        self_margin=np.array([self_margin], dtype=float),
+        slot_weight=np.ascontiguousarray(np.vstack([own, relative]), dtype=float),
+    )
+    return CollisionModel(world, K.workspace(world), names, obstacle_names, box_names,
+                          plane.name if plane is not None else None)

@@ -1,0 +1,220 @@
+"""The one certification kernel against independent computations.
+
+Distances are checked against coal (boxes, the plane, capsules), the broad phase against the
+exhaustive evaluation, the motion bound of every slot against dense sampling of the motion it
+bounds, and certified motions (grazing ones included) against dense coal sampling of the full
+model: the scene, the robot's surroundings and every enabled self pair.
+"""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from app.core.collision import certify as K
+from app.core.collision.geometry import capsule_box, capsule_plane, link_segments
+from app.core.collision.scene import Scene
+from app.core.collision.validate import CollisionChecker
+from app.core.collision.world import SELF_MARGIN, collision_model
+from app.core.model.robot import load_robot
+from app.core.scenarios import random_canopy
+
+_REQ = coal.DistanceRequest()
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+@pytest.fixture(scope="module")
+def canopy():
+    return random_canopy(5, 40, 12)
+
+
+def _coal_capsule(a, b, r):
+    length = float(np.linalg.norm(b - a))
+    if length < 1e-12:
+        return coal.Sphere(r), coal.Transform3s(np.eye(3), a.copy())
+    rot = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), (b - a) / length).matrix()
+    return coal.Capsule(r, length), coal.Transform3s(rot, 0.5 * (a + b))
+
+
+def _random_rotation(rng):
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    return pin.Quaternion(q[3], q[0], q[1], q[2]).matrix()
+
+
+# -- the primitive distances -------------------------------------------------------------------
+
+
+def test_capsule_box_distance_agrees_with_coal():
+    rng = np.random.default_rng(7)
+    outside = inside = 0
+    for _ in range(400):
+        rot = _random_rotation(rng)
+        c = rng.uniform(-0.3, 0.3, 3)
+        h = rng.uniform(0.01, 0.3, 3)
+        boxes = np.concatenate([c, rot.reshape(-1), h])[None, :]
+        a = rng.uniform(-0.6, 0.6, 3)
+        b = a + rng.uniform(-0.4, 0.4, 3) * (rng.uniform() > 0.1)  # some spheres too
+        r = rng.uniform(0.005, 0.08)
+        d, px, py, pz, nx, ny, nz = capsule_box(*a, *b, r, boxes, 0)
+        shape, tf = _coal_capsule(a, b, r)
+        ref = coal.distance(shape, tf, coal.Box(2 * h), coal.Transform3s(rot, c), _REQ,
+                            coal.DistanceResult())
+        if ref > 1e-9:
+            outside += 1
+            assert d == pytest.approx(ref, abs=1e-7)
+            # the reported point is on the capsule's surface and the normal a unit vector
+            assert np.linalg.norm([nx, ny, nz]) == pytest.approx(1.0)
+        else:
+            inside += 1
+            assert d <= 1e-9, "a capsule touching the box must not report clearance"
+    assert outside > 100 and inside > 15
+
+
+def test_capsule_plane_distance_agrees_with_coal():
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        a, b = rng.uniform(-0.5, 0.5, 3), rng.uniform(-0.5, 0.5, 3)
+        r, height = rng.uniform(0.01, 0.08), rng.uniform(-0.1, 0.1)
+        d = capsule_plane(*a, *b, r, height)[0]
+        shape, tf = _coal_capsule(a, b, r)
+        ref = coal.distance(shape, tf, coal.Halfspace(np.array([0.0, 0.0, 1.0]), height),
+                            coal.Transform3s(), _REQ, coal.DistanceResult())
+        if ref > 0.0:
+            assert d == pytest.approx(ref, abs=1e-9)
+        else:
+            assert d <= 1e-12
+
+
+# -- the whole model --------------------------------------------------------------------------
+
+
+def test_kernel_clearance_agrees_with_coal_on_the_full_model(robot, canopy):
+    model = collision_model(robot, canopy.scene, influence=np.inf)
+    checker = CollisionChecker(robot, model)
+    rng = np.random.default_rng(9)
+    signs = set()
+    for q in rng.uniform(robot.lower, robot.upper, (150, robot.nq)):
+        mine, ref = model.clearance(q), checker.clearance(q)
+        if ref > 1e-9:
+            # exact where it matters: a box beyond BOX_CAP counts as BOX_CAP
+            assert mine == pytest.approx(min(ref, K.BOX_CAP), abs=1e-7) or mine == pytest.approx(ref, abs=1e-7)
+        else:
+            assert mine <= 1e-9
+        by_kind = model.clearance_by_kind(q)
+        assert min(by_kind.values()) == pytest.approx(mine, abs=1e-12)
+        signs.add(ref > 0)
+    assert signs == {True, False}
+
+
+def test_broad_phase_never_changes_the_minimum(robot, canopy):
+    """``MIN`` mode skips obstacles that cannot hold the least clearance: the result equals the
+    exhaustive ``ALL`` evaluation."""
+    model = collision_model(robot, canopy.scene, influence=np.inf)
+    rng = np.random.default_rng(3)
+    for q in rng.uniform(-2.5, 2.5, (300, robot.nq)):
+        exhaustive = K.evaluate(model.world, model.ws, q, K.ALL, -1.0, -1.0, -1.0)
+        assert K.clearance(model.world, model.ws, q) == pytest.approx(exhaustive, abs=1e-12)
+
+
+def test_every_slot_bound_holds_against_dense_sampling(robot):
+    """The stated motion bounds: a capsule's points move no farther than its slot's bound, and
+    a self pair's distance changes by no more than the relative bound of its slot (the joints
+    between the two links only), along random straight moves sampled 200 times each."""
+    model = collision_model(robot, Scene.empty(), influence=np.inf)
+    w = model.world
+    ncap = len(w.cap_radius)
+    rng = np.random.default_rng(11)
+    tight = 0
+    for _ in range(40):
+        qa = rng.uniform(robot.lower, robot.upper)
+        dq = rng.normal(0.0, 0.4, robot.nq)
+        ca0, cb0 = link_segments(robot.chain, qa)
+        d0 = _pair_distances(model, qa)
+        for t in np.linspace(0.0, 1.0, 200)[1:]:
+            q = qa + t * dq
+            ca, cb = link_segments(robot.chain, q)
+            bound = w.slot_weight @ np.abs(t * dq)
+            moved = np.maximum(np.linalg.norm(ca - ca0, axis=1), np.linalg.norm(cb - cb0, axis=1))
+            assert np.all(moved <= bound[:ncap] + 1e-12)
+            change = np.abs(_pair_distances(model, q) - d0)
+            assert np.all(change <= bound[ncap:] + 1e-12)
+            tight = max(tight, float((change / np.maximum(bound[ncap:], 1e-12)).max()))
+    assert tight > 0.3, "the relative bound is not vacuous"
+
+
+def _pair_distances(model, q):
+    K.evaluate(model.world, model.ws, q, K.ALL, -1.0, -1.0, -1.0)
+    return model.ws.slot_min[len(model.world.cap_radius):].copy()
+
+
+def _dense_slack(checker, qa, qb, margin, step=0.001):
+    """Coal's least slack (obstacles keep ``margin``, self pairs ``SELF_MARGIN``) sampled every
+    ``step`` m of the motion bound along qa -> qb."""
+    n = max(2, int(np.ceil(float(checker.reach @ np.abs(qb - qa)) / step)) + 1)
+    return min(checker.slack(qa + t * (qb - qa), margin, self_margin=SELF_MARGIN)
+               for t in np.linspace(0.0, 1.0, n))
+
+
+def test_certified_motions_keep_their_margins_under_dense_coal(robot, canopy):
+    """Random moves the kernel certifies keep the margin from the canopy and the surroundings
+    and the self margin between the links, every millimetre; grazing moves (an obstacle placed
+    just inside the margin of the motion's midpoint) are refused."""
+    margin = 0.01
+    model = collision_model(robot, canopy.scene, influence=np.inf)
+    checker = CollisionChecker(robot, model)
+    rng = np.random.default_rng(4)
+    certified = refused = 0
+    for _ in range(60):
+        qa = canopy.start + rng.uniform() * (canopy.goal - canopy.start) + rng.normal(0, 0.2, 6)
+        qb = qa + rng.normal(0.0, 0.3, robot.nq)
+        if model.certify(qa, qb, margin) is not None:
+            certified += 1
+            assert _dense_slack(checker, qa, qb, margin) >= -1e-9
+        else:
+            refused += 1
+    assert certified >= 10 and refused >= 5  # both branches were exercised
+
+    # grazing: a sphere just inside the margin of the gripper at the midpoint
+    grazed = 0
+    empty = collision_model(robot, Scene.empty(), influence=np.inf)
+    for _ in range(200):
+        qa = rng.uniform(robot.lower, robot.upper)
+        qb = qa + rng.normal(0.0, 0.2, robot.nq)
+        if empty.certify(qa, qb, margin) is None:
+            continue
+        qm = 0.5 * (qa + qb)
+        ca, cb = link_segments(robot.chain, qm)
+        tip, r = cb[-1], robot.chain.cap_radius[-1]
+        away = np.array([0.0, 0.0, 1.0])
+        for depth, expect_free in ((-0.0005, False), (0.0005, None)):
+            centre = tip + away * (r + 0.01 + margin + depth)
+            scene = Scene.from_primitives([[*centre, 0.01]])
+            graze = collision_model(robot, scene, influence=np.inf)
+            if CollisionChecker(robot, graze).slack(qm, margin) > 0.0005 + 1e-6:
+                continue  # another capsule is nearer the sphere than the tip: not a graze
+            lb = graze.certify(qa, qb, margin)
+            if expect_free is False:
+                assert lb is None, "a move whose midpoint is inside the margin was certified"
+                grazed += 1
+            elif lb is not None:
+                assert _dense_slack(CollisionChecker(robot, graze), qa, qb, margin) >= -1e-9
+        if grazed >= 10:
+            break
+    assert grazed >= 10
+
+
+def test_a_margin_does_not_apply_between_the_links(robot):
+    """The wrist holds the elbow offset 8 mm from wrist 2 by construction: a 10 mm margin for
+    foliage must not make every configuration unfree."""
+    model = collision_model(robot, Scene.empty(), influence=np.inf)
+    q = np.zeros(robot.nq)
+    assert model.clearance_by_kind(q)["self"] == pytest.approx(0.008, abs=1e-6)
+    assert model.slack(q, 0.01) > 0.0
+    assert model.slack(q, 0.02) < 0.0  # the plane is 17 mm below the wrist
