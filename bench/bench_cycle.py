@@ -31,11 +31,11 @@ sys.path.insert(0, str(ROOT / "bench"))
 
 from bench_core import git_commit, load, mp  # noqa: E402
 
-from app.core.cycle import MotionKind, load_cycle_request, plan_cycle_request  # noqa: E402
+from app.api.convert import load_cycle_request, plan_cycle_request, scene  # noqa: E402
+from app.core.cycle import MotionKind  # noqa: E402
 from app.core.motion.pipeline import MotionOptions  # noqa: E402
 from app.core.planning.planner import warm_up  # noqa: E402
 from app.core.model.robot import load_robot  # noqa: E402
-from app.core.settings import iapf_defaults  # noqa: E402
 
 TARGET_CYCLE_MS = 50.0
 EXAMPLE = ROOT / "examples" / "citrus_tree_cycle.json"
@@ -56,19 +56,19 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     robot = load_robot()
     warm_up()
-    request = load_cycle_request(EXAMPLE)
-    settings = iapf_defaults()
-    first = plan_cycle_request(robot, request, settings)
+    request = load_cycle_request(EXAMPLE)  # no planner block: iapf_defaults()
+    tree = scene(request.scene)
+    first = plan_cycle_request(robot, request)
     print(f"warm-up {(time.perf_counter() - t0):.1f} s (robot, kernels, one cycle)")
-    print(f"tree: {request.scene.n_spheres} spheres, {request.scene.n_segments} segments,"
+    print(f"tree: {tree.n_spheres} spheres, {tree.n_segments} segments,"
           f" {len(request.fruits)} fruits, order {request.order}")
 
     # issue 5's figure: the nine transfer plans with their validation (no approach lines, no
     # timing); then the whole motion as the service returns it (issue 7: approach, retreat,
     # every motion timed)
     bare = MotionOptions(approach_distance=0.0, timing=False)
-    plain = [plan_cycle_request(robot, request, settings, bare) for _ in range(max(args.reps, 1))]
-    results = [plan_cycle_request(robot, request, settings) for _ in range(max(args.reps, 1))]
+    plain = [plan_cycle_request(robot, request, options=bare) for _ in range(max(args.reps, 1))]
+    results = [plan_cycle_request(robot, request) for _ in range(max(args.reps, 1))]
     pw = [r.wall_time_ms for r in plain]
     print(f"\nplanning only (nine validated plans + IK, no approach lines, no timing), {len(plain)} runs:")
     print(f"  wall time of plan_cycle   {mp(pw)} ms   target <= {TARGET_CYCLE_MS:g} ms:"

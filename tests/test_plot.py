@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from app.core.cycle import Fruit, load_cycle_request, plan_cycle
+from app.api import convert
+from app.core.cycle import Fruit, plan_cycle
 from app.core.planning.planner import plan
 from app.core.scenarios import paper_table6
 from app.core.settings import iapf_defaults, with_overrides
@@ -46,11 +47,12 @@ def test_plot_plan_draws_a_plan_that_did_not_reach(robot, tmp_path):
 
 
 def test_plot_cycle_writes_a_png_with_a_skipped_fruit(robot, tmp_path):
-    req = load_cycle_request(ROOT / "examples" / "citrus_tree_cycle.json")
-    fruits = [req.fruits[1], Fruit(np.array([1.6, 0.0, 0.6]), None, 0.04)]
-    res = plan_cycle(robot, req.scene, req.start, fruits)
+    req = convert.load_cycle_request(ROOT / "examples" / "citrus_tree_cycle.json")
+    tree = convert.scene(req.scene)
+    fruits = [convert.fruit(req.fruits[1]), Fruit(np.array([1.6, 0.0, 0.6]), None, 0.04)]
+    res = plan_cycle(robot, tree, req.start, fruits)
     assert res.picked == (0,) and res.skipped == (1,)
-    assert_png(plot_cycle(robot, req.scene, res, tmp_path / "cycle.png"))
+    assert_png(plot_cycle(robot, tree, res, tmp_path / "cycle.png"))
 
 
 def test_tool_path_follows_the_forward_kinematics(robot):
@@ -77,8 +79,8 @@ def test_plot_plan_response_draws_a_request_and_its_json_response(robot, tmp_pat
     from app.plot import plot_plan_response
 
     request = json.loads((ROOT / "examples" / "citrus_tree.json").read_text())
-    req = load_cycle_request(ROOT / "examples" / "citrus_tree_cycle.json")
-    scene = req.scene  # the cycle's tree; the /plan file adds the other fruits as spheres
+    req = convert.load_cycle_request(ROOT / "examples" / "citrus_tree_cycle.json")
+    scene = convert.scene(req.scene)  # the cycle's tree; the /plan file adds the other fruits as spheres
     fruit = request["fruit"]
     sol = picking_configuration(robot, scene, fruit["position"], fruit["approach"], start=request["start"])
     res = plan(robot, scene, request["start"], sol.goal, iapf_defaults())

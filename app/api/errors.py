@@ -6,9 +6,11 @@
 - the core's ``PlannerInputError`` subclasses: 422 with their ``reason`` and ``field`` as ``loc``;
 - the pool: 503 ``queue_full``/``queue_timeout``/``unavailable`` with ``Retry-After``,
   500 ``worker_died``, 504 ``worker_timeout``, 500 ``internal_error``;
-- a body over ``max_body_bytes``: 413 ``body_too_large`` (``BodySizeLimit``).
+- a body over ``max_body_bytes``: 413 ``body_too_large`` (built here, sent by
+  ``app.api.middleware.BodySizeLimit``).
 
-The body builders are plain functions so that ``citrus-planner plan`` prints the same JSON.
+The body builders are plain functions so that ``citrus-planner plan`` and the middleware
+(``app.api.middleware``) send the same JSON.
 """
 
 from __future__ import annotations
@@ -23,10 +25,8 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.pool import (
-    current_admission,
     PoolBusy,
     PoolUnavailable,
     QueueTimeout,
@@ -34,7 +34,7 @@ from app.api.pool import (
     WorkerError,
     WorkerTimeout,
 )
-from app.api.logs import REQUEST_ID_HEADER, note, note_scope, request_id
+from app.api.logs import REQUEST_ID_HEADER, note, request_id
 from app.core.errors import PlannerInputError, SettingsError
 
 log = logging.getLogger("citrus_planner.api")
@@ -158,15 +158,21 @@ async def _on_input(request: Request, exc: PlannerInputError) -> JSONResponse:
     return _json(request, 422, core_error_body(exc))
 
 
-async def _on_busy(request: Request, exc: PoolBusy) -> JSONResponse:
-    reason = "queue_timeout" if isinstance(exc, QueueTimeout) else "queue_full"
-    body = error_body([error_item([], str(exc), reason)])
-    return _json(request, 503, body, _retry(exc.retry_after_s))
+def overload(exc: PoolBusy | PoolUnavailable) -> tuple[str, dict, dict[str, str]]:
+    """``(reason, body, headers)`` of the 503 for a pool that cannot take a request: the one
+    builder for the handlers here and for ``app.api.middleware.AdmissionGate``."""
+    if isinstance(exc, QueueTimeout):
+        reason = "queue_timeout"
+    elif isinstance(exc, PoolBusy):
+        reason = "queue_full"
+    else:
+        reason = "unavailable"
+    return reason, error_body([error_item([], str(exc), reason)]), _retry(exc.retry_after_s)
 
 
-async def _on_unavailable(request: Request, exc: PoolUnavailable) -> JSONResponse:
-    body = error_body([error_item([], str(exc), "unavailable")])
-    return _json(request, 503, body, _retry(exc.retry_after_s))
+async def _on_overload(request: Request, exc: PoolBusy | PoolUnavailable) -> JSONResponse:
+    _, body, headers = overload(exc)
+    return _json(request, 503, body, headers)
 
 
 async def _on_died(request: Request, exc: WorkerDied) -> JSONResponse:
@@ -217,8 +223,8 @@ def install_handlers(app: FastAPI) -> None:
     """Register every handler above on ``app``."""
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(PlannerInputError, _on_input)
-    app.add_exception_handler(PoolBusy, _on_busy)
-    app.add_exception_handler(PoolUnavailable, _on_unavailable)
+    app.add_exception_handler(PoolBusy, _on_overload)
+    app.add_exception_handler(PoolUnavailable, _on_overload)
     app.add_exception_handler(WorkerDied, _on_died)
     app.add_exception_handler(WorkerTimeout, _on_timeout)
     app.add_exception_handler(WorkerError, _on_worker_error)
@@ -227,115 +233,6 @@ def install_handlers(app: FastAPI) -> None:
     app.add_exception_handler(Exception, _on_unexpected)
 
 
-# -- the body size limit ------------------------------------------------------------------------
-
-
-class BodySizeLimit:
-    """ASGI middleware: refuse a request body over ``max_bytes`` with 413 ``body_too_large``.
-
-    A declared ``Content-Length`` over the limit is refused before reading; a chunked body is
-    read up to the limit and refused as soon as it passes it. The body read is replayed to the
-    app, so memory stays bounded by ``max_bytes``.
-    """
-
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
-        self.app = app
-        self.max_bytes = max_bytes
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
-            await self.app(scope, receive, send)
-            return
-        length = dict(scope.get("headers") or []).get(b"content-length")
-        if length is not None and length.isdigit() and int(length) > self.max_bytes:
-            await self._refuse(scope, receive, send)
-            return
-        chunks: list[bytes] = []
-        size = 0
-        more = True
-        while more:
-            message = await receive()
-            if message["type"] != "http.request":
-                break  # a disconnect: let the app see it
-            chunk = message.get("body", b"")
-            size += len(chunk)
-            if size > self.max_bytes:
-                await self._refuse(scope, receive, send)
-                return
-            chunks.append(chunk)
-            more = message.get("more_body", False)
-        body = b"".join(chunks)
-        replayed = False
-
-        async def replay() -> Message:
-            nonlocal replayed
-            if not replayed:
-                replayed = True
-                return {"type": "http.request", "body": body, "more_body": False}
-            return await receive()
-
-        await self.app(scope, replay, send)
-
-    async def _refuse(self, scope: Scope, receive: Receive, send: Send) -> None:
-        note_scope(scope, reason="body_too_large")
-        response = JSONResponse(
-            status_code=413,
-            content=body_too_large_body(self.max_bytes),
-            headers={"Connection": "close"},
-        )
-        await response(scope, receive, send)
-
-
 def body_too_large_body(max_bytes: int) -> dict[str, Any]:
     msg = f"request body exceeds {max_bytes} bytes (CITRUS_MAX_BODY_BYTES)"
     return error_body([error_item(["body"], msg, "body_too_large")])
-
-
-# -- shedding load before the body is read --------------------------------------------------------
-
-
-class AdmissionGate:
-    """ASGI middleware: every POST (every planning route) takes its pool admission slot as soon
-    as its body has been read (``BodySizeLimit`` sits outside), before it is parsed or
-    validated; at capacity it gets 503 ``queue_full`` with ``Retry-After`` at once. A burst
-    of requests is then shed for the cost of reading their bodies, and the admitted ones keep
-    their latency. ``WorkerPool.run`` takes the slot over (it finds it in
-    ``current_admission``, so a new planning route needs nothing for it); a request refused
-    before that (422, 413) gives it back here when it ends.
-
-    The slot is taken after the body is complete, so a client that trickles its body in slowly
-    cannot hold one.
-    """
-
-    def __init__(self, app: ASGIApp) -> None:
-        self.app = app
-
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        pool = None
-        if scope["type"] == "http" and scope.get("method") == "POST" and "app" in scope:
-            pool = getattr(scope["app"].state, "pool", None)
-        if pool is None:
-            await self.app(scope, receive, send)
-            return
-        try:
-            admission = pool.admit()
-        except PoolBusy as exc:
-            note_scope(scope, reason="queue_full")
-            body = error_body([error_item([], str(exc), "queue_full")])
-            await JSONResponse(status_code=503, content=body,
-                               headers=_retry(exc.retry_after_s))(scope, receive, send)
-            return
-        except PoolUnavailable as exc:
-            note_scope(scope, reason="unavailable")
-            body = error_body([error_item([], str(exc), "unavailable")])
-            await JSONResponse(status_code=503, content=body,
-                               headers=_retry(exc.retry_after_s))(scope, receive, send)
-            return
-        token = current_admission.set(admission)
-        try:
-            await self.app(scope, receive, send)
-        finally:
-            current_admission.reset(token)
-            if not admission.owned_by_pool:
-                admission.release()
-

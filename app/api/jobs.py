@@ -1,166 +1,116 @@
-"""A validated request as plain data for a worker process (no pydantic, no numpy).
+"""A validated request as a job for a worker process: the request and what the service adds.
 
-The route turns a ``PlanRequest`` into a ``PlanJob``: numbers and lists, the planner options
-already named as the core's settings groups. The worker (``app.api.worker``) does everything
-numeric with it.
+The route turns a ``PlanRequest`` (or a ``CycleRequest``) into a job here: the request itself,
+plus what only the service knows, each computed once in this module: the robot, the time
+budget of each plan after the service's default and cap, the clamp tolerance, the sample cap
+and the hard timeout the pool puts on the job. The worker (``app.api.worker``) maps the
+request onto the core (``app.api.convert``) and plans it.
+
+Light on purpose (pydantic and the settings only): the web process imports it, never the
+numerical core.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from app.api.settings import ServiceSettings
-from app.core.errors import SettingsError
+from app.core.errors import SettingsError, ShapeError
 from app.models import PlanRequest
-
-
-@dataclass(frozen=True)
-class FruitJob:
-    position: list[float]
-    approach: list[float] | None
-    radius: float
-    approach_distance: float = 0.08
-    stem: list[float] | None = None
-    """Row ``[ax, ay, az, bx, by, bz, r]`` of the fruit's own stem, or None."""
+from app.models.cycle import CycleRequest
 
 
 @dataclass(frozen=True, kw_only=True)
-class _PlannerJob:
-    """What every planning job carries: the robot, the start, the scene and the options."""
+class _Job:
+    """What every planning job carries besides its request."""
 
     robot: str
-    start: list[float]
-    spheres: list[list[float]]
-    """Rows ``[cx, cy, cz, r]``."""
-    segments: list[list[float]]
-    """Rows ``[ax, ay, az, bx, by, bz, r]``."""
-    method: str
+    """The shipped robot model the worker plans for."""
     time_budget_s: float
+    """Budget of each plan (IK plus planning), seconds: the request's or the service's default,
+    at most the service's cap."""
     clamp_tol: float
-    seed: int | None = None
-    loop: dict = field(default_factory=dict)
-    """Overrides of ``app.core.settings.LoopSettings`` by field name."""
-    field_overrides: dict = field(default_factory=dict)
-    """Overrides of the method's field settings (``IAPFFieldSettings`` or ``APFFieldSettings``)."""
-    top: dict = field(default_factory=dict)
-    """Overrides of ``PlannerSettings``' own fields (``fallback``)."""
-    motion: dict = field(default_factory=dict)
-    """``MotionSpec`` as a dict: scales, smoothing, derivatives, sampling step."""
+    """Radians: a start or goal this far outside a joint limit is clamped."""
+    max_samples: int
+    """Most dense samples (``motion.sample_dt``) the response may carry."""
+    timeout_s: float
+    """Hard wall-clock timeout of the job in its worker, seconds (the pool kills it after)."""
+    queue_timeout_s: float
+    """Longest the job waits for a free worker, seconds (then 503 ``queue_timeout``)."""
 
 
 @dataclass(frozen=True, kw_only=True)
-class PlanJob(_PlannerJob):
-    """One planning request as the worker receives it (metres, radians, seconds)."""
+class PlanJob(_Job):
+    """One ``/plan`` request as the worker receives it."""
 
-    goal: list[float] | None
-    fruit: FruitJob | None
+    request: PlanRequest
+
+    @property
+    def seed(self) -> int | None:
+        """The request's ``planner.seed`` (None: the default)."""
+        return self.request.planner.seed
 
 
-def _planner_groups(opts, settings: ServiceSettings) -> dict:
-    """A request's ``planner`` options as the core's settings groups, and its budget (s)."""
-    budget_ms = settings.time_budget_ms if opts.time_budget_ms is None else opts.time_budget_ms
+@dataclass(frozen=True, kw_only=True)
+class CycleJob(_Job):
+    """One ``/plan/cycle`` request as the worker receives it (``time_budget_s`` per motion)."""
+
+    request: CycleRequest
+
+    @property
+    def seed(self) -> int | None:
+        return self.request.planner.seed
+
+
+def _time_budget_s(budget_ms: float | None, settings: ServiceSettings) -> float:
+    """The request's budget (ms, None: the service's default) in seconds, or ``SettingsError``
+    past the service's cap."""
+    budget_ms = settings.time_budget_ms if budget_ms is None else budget_ms
     if budget_ms > settings.max_time_budget_ms:
         raise SettingsError(
             f"must be at most {settings.max_time_budget_ms:g} ms on this service,"
             f" got {budget_ms:g}",
             field="time_budget_ms",
         )
-    loop: dict = {}
-    if opts.max_iterations is not None:
-        loop["max_iterations"] = opts.max_iterations
-    if opts.goal_tolerance_deg is not None:
-        loop["goal_tolerance"] = math.radians(opts.goal_tolerance_deg)
-    if opts.max_step is not None:
-        loop["max_step"] = opts.max_step
-    if opts.safety_margin is not None:
-        loop["safety_margin"] = opts.safety_margin
-    if opts.exact_finish is not None:
-        loop["exact_finish"] = opts.exact_finish
-    if opts.seed is not None:
-        loop["seed"] = opts.seed
-    field_overrides = {"d_0": opts.d_0} if opts.d_0 is not None else {}
-    top: dict = {} if opts.fallback is None else {"fallback": opts.fallback}
-    return dict(method=opts.method, time_budget_s=budget_ms / 1000.0, seed=opts.seed, loop=loop,
-                field_overrides=field_overrides, top=top)
-
-
-def _segment_row(seg) -> list[float]:
-    return [*seg.start, *seg.end, seg.radius]
+    return budget_ms / 1000.0
 
 
 def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob:
-    """Map a request onto the core's names. Raises ``SettingsError`` past the service's cap."""
-    groups = _planner_groups(request.planner, settings)
-    fruit = None
-    if request.fruit is not None:
-        stem = request.fruit.stem
-        fruit = FruitJob(
-            position=list(request.fruit.position),
-            approach=list(request.fruit.approach) if request.fruit.approach is not None else None,
-            radius=request.fruit.radius,
-            approach_distance=request.fruit.approach_distance,
-            stem=None if stem is None else _segment_row(stem),
-        )
+    """The job of a ``/plan`` request. Raises ``SettingsError`` past the service's budget cap.
+
+    Its hard timeout is the plan's budget plus ``timeout_margin_ms``.
+    """
+    budget_s = _time_budget_s(request.planner.time_budget_ms, settings)
     return PlanJob(
         robot=settings.robot,
-        start=list(request.start),
-        goal=list(request.goal) if request.goal is not None else None,
-        fruit=fruit,
-        spheres=[[*s.center, s.radius] for s in request.scene.spheres],
-        segments=[_segment_row(g) for g in request.scene.segments],
+        request=request,
+        time_budget_s=budget_s,
         clamp_tol=settings.clamp_tol_rad,
-        motion=request.motion.model_dump(),
-        **groups,
+        max_samples=settings.max_samples,
+        timeout_s=budget_s + settings.timeout_margin_ms / 1000.0,
+        queue_timeout_s=settings.queue_timeout_ms / 1000.0,
     )
 
 
-@dataclass(frozen=True, kw_only=True)
-class CycleJob(_PlannerJob):
-    """One ``/plan/cycle`` request as the worker receives it; ``segments`` are the tree's and
-    then every fruit's stem (obstacles throughout the cycle), ``time_budget_s`` is per motion."""
+def cycle_job_from_request(request: CycleRequest, settings: ServiceSettings) -> CycleJob:
+    """The job of a ``/plan/cycle`` request. Raises ``SettingsError`` past the service's budget
+    cap and ``ShapeError`` (field ``fruits``) past its ``max_fruits``.
 
-    fruits: list[FruitJob]
-    order: str
-    presets: dict
-    fruit_obstacles: bool
-
-
-def cycle_job_from_request(request, settings: ServiceSettings) -> CycleJob:
-    """Map a ``CycleRequest`` onto the core's names (``SettingsError`` past the budget cap)."""
-    groups = _planner_groups(request.planner, settings)
-    fruits = [FruitJob(position=list(f.position),
-                       approach=list(f.approach) if f.approach is not None else None,
-                       radius=f.radius, approach_distance=f.approach_distance)
-              for f in request.fruits]
-    stems = [_segment_row(f.stem) for f in request.fruits if f.stem is not None]
-    presets = {} if request.presets is None else {
-        k: list(v) for k, v in request.presets.model_dump().items() if v is not None}
+    Its hard timeout: three motions' budgets per fruit, ``cycle_fruit_extra_ms`` per fruit
+    (IK, approach line, timing) and ``timeout_margin_ms`` once.
+    """
+    if len(request.fruits) > settings.max_fruits:
+        raise ShapeError(f"{len(request.fruits)} fruits; at most {settings.max_fruits} per "
+                         "request on this service", field="fruits")
+    budget_s = _time_budget_s(request.planner.time_budget_ms, settings)
+    n = len(request.fruits)
     return CycleJob(
         robot=settings.robot,
-        start=list(request.start),
-        fruits=fruits,
-        spheres=[[*s.center, s.radius] for s in request.scene.spheres],
-        segments=[_segment_row(g) for g in request.scene.segments] + stems,
-        order=request.order,
-        presets=presets,
-        fruit_obstacles=request.fruit_obstacles,
+        request=request,
+        time_budget_s=budget_s,
         clamp_tol=settings.clamp_tol_rad,
-        motion=request.motion.model_dump(),
-        **groups,
+        max_samples=settings.max_samples,
+        timeout_s=3 * n * budget_s + n * settings.cycle_fruit_extra_ms / 1000.0
+        + settings.timeout_margin_ms / 1000.0,
+        queue_timeout_s=settings.queue_timeout_ms / 1000.0,
     )
-
-
-def run_cycle_job(job: CycleJob) -> dict:
-    """``app.api.worker.cycle_job`` for the pool (see ``run_plan_job``)."""
-    from app.api.worker import cycle_job
-
-    return cycle_job(job)
-
-
-def run_plan_job(job: PlanJob) -> dict:
-    """``app.api.worker.plan_job`` for the pool: pickled by reference from this light module,
-    so the web process never imports the numeric core (the worker imported it at warm-up)."""
-    from app.api.worker import plan_job
-
-    return plan_job(job)

@@ -15,7 +15,8 @@ from fastapi import FastAPI
 
 from app import __version__
 from app.api.access import OPEN_PATHS, BearerAuth, document_security, install_cors
-from app.api.errors import AdmissionGate, BodySizeLimit, install_handlers
+from app.api.errors import install_handlers
+from app.api.middleware import AdmissionGate, BodySizeLimit
 from app.api.logs import RequestLog, document_request_id, install_access_log
 from app.api.pool import WorkerPool
 from app.api.routes import router

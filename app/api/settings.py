@@ -9,15 +9,12 @@ from __future__ import annotations
 import json
 import re
 from functools import lru_cache
-from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
-ROBOTS_DIR = Path(__file__).resolve().parents[1] / "robots"
-"""Where the shipped robot models live (``app.core.model.robot.ROBOTS_DIR``; not imported here to keep
-the web process free of the numeric core)."""
+from app.core.defaults import CLAMP_TOL, ROBOTS_DIR  # pure Python: the web process stays light
 
 _ROBOT_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 
@@ -69,8 +66,25 @@ class ServiceSettings(BaseSettings):
         description="Largest request body, bytes; beyond it 413 body_too_large.",
     )
     clamp_tol_rad: float = Field(
-        default=1e-6, ge=0.0, le=1e-3,
+        default=CLAMP_TOL, ge=0.0, le=1e-3,
         description="A start or goal outside a joint limit by at most this is clamped, radians.",
+    )
+    max_fruits: int = Field(
+        default=20, ge=1, le=1000,
+        description="Most fruits one /plan/cycle request may carry; beyond it 422 wrong_shape "
+        "on fruits.",
+    )
+    cycle_fruit_extra_ms: float = Field(
+        default=1000.0, gt=0.0, le=600_000.0,
+        description="Hard timeout of a cycle on top of its motions' budgets, per fruit (IK, "
+        "approach line, timing), ms: the cycle's timeout is 3 x fruits x budget + fruits x "
+        "this + timeout_margin_ms.",
+    )
+    max_samples: int = Field(
+        default=20_000, ge=1, le=1_000_000,
+        description="Most dense samples (motion.sample_dt) one motion of a response carries: "
+        "20 s of motion at 1 ms is ~8 MB of JSON; beyond it 422 invalid_settings on "
+        "motion.sample_dt.",
     )
     robot: str = Field(
         default="ec63m",

@@ -21,7 +21,7 @@ _EXPORTS = {
     "plan": "app.core.planning.planner",
     "plan_motion": "app.core.motion.pipeline",
     "MotionOptions": "app.core.motion.pipeline",
-    "FruitTarget": "app.core.motion.pipeline",
+    "Fruit": "app.core.fruit",
     "plan_cycle": "app.core.cycle",
     "load_robot": "app.core.model.robot",
     "RobotModel": "app.core.model.robot",

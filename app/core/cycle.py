@@ -48,39 +48,42 @@ given order; there are no pick-to-pick moves whose order would matter. When ``st
 configurations for the order are solved against the tree and all the other fruits; a fruit
 they find unreachable goes last.
 
+**Requests.** A ``/plan/cycle`` body (a file such as ``examples/citrus_tree_cycle.json``) is
+parsed by one parser, the service's schema ``app.models.cycle.CycleRequest``, and
+``app.api.convert.plan_cycle_request`` plans it with all of its options; this module knows
+only its own types.
+
 Units: metres (positions, radii), radians (configurations), milliseconds (times).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
+from app.core.defaults import CLAMP_TOL
 from app.core.errors import (
     FruitUnreachableError,
     GoalInCollisionError,
-    InvalidGeometryError,
-    NonFiniteError,
     PlannerInputError,
     SettingsError,
     ShapeError,
     StartInCollisionError,
 )
+from app.core.fruit import Fruit, as_fruit
 from app.core.motion.approach import ApproachPlan, plan_approach
-from app.core.model.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration, vector3
+from app.core.model.ik import PickingSolution, picking_configuration
 from app.core.motion.pipeline import MotionOptions, time_path
 from app.core.collision.geometry import min_clearance
 from app.core.planning.planner import plan
 from app.core.result import PlanMetrics, PlanResult, Reason, Status
 from app.core.model.robot import RobotModel
-from app.core.collision.scene import MAX_COORDINATE, Scene
+from app.core.collision.scene import Scene
 from app.core.settings import PlannerSettings, iapf_defaults
 from app.core.motion.timing import Trajectory
 
@@ -106,21 +109,6 @@ class FruitStatus(str, Enum):
     """All three motions reached: the fruit's cycle is executed."""
     SKIPPED = "skipped"
     """IK failed or a motion did not reach: nothing of this fruit is executed."""
-
-
-@dataclass(frozen=True)
-class Fruit:
-    """A fruit to pick: centre (m, base frame), approach direction (or None), radius (m).
-
-    ``approach`` is the direction the gripper moves into the fruit (any non-zero length); None
-    is ``fruit_target``'s default, horizontal from the robot's base towards the fruit.
-    """
-
-    position: np.ndarray
-    approach: np.ndarray | None = None
-    radius: float = DEFAULT_FRUIT_RADIUS
-    approach_distance: float | None = None
-    """Metres of straight approach for this fruit; None: the call's ``MotionOptions``'."""
 
 
 @dataclass(frozen=True)
@@ -295,81 +283,7 @@ class CycleResult:
         raise KeyError(index)
 
 
-@dataclass(frozen=True)
-class CycleRequest:
-    """A ``/plan/cycle`` request body as core objects (``load_cycle_request``)."""
-
-    start: np.ndarray
-    scene: Scene
-    """The tree: spheres and segments, without the fruits."""
-    fruits: tuple[Fruit, ...]
-    order: str = "given"
-    presets: dict[str, np.ndarray] | None = None
-    """Overrides of the robot's presets by name (radians), or None."""
-    fruit_obstacles: bool = True
-    planner: dict = field(default_factory=dict)
-    """The request's ``planner`` options, uninterpreted: the service maps them onto
-    ``PlannerSettings`` as it does for ``/plan``."""
-
-
 # -- input ------------------------------------------------------------------------------------
-
-
-def as_fruit(value, index: int = 0) -> Fruit:
-    """A ``Fruit`` from a ``Fruit``, a ``(position, approach, radius)`` tuple or a request dict.
-
-    Raises ``ShapeError``/``NonFiniteError``/``InvalidGeometryError`` naming
-    ``fruits[index].position``, ``.approach`` or ``.radius``.
-    """
-    name = f"fruits[{index}]"
-    distance = None
-    if isinstance(value, Fruit):
-        position, approach, radius = value.position, value.approach, value.radius
-        distance = value.approach_distance
-    elif isinstance(value, Mapping):
-        unknown = set(value) - {"position", "approach", "radius", "approach_distance"}
-        if unknown:
-            raise ShapeError(f"unknown field(s) {sorted(unknown)}", field=name)
-        if "position" not in value:
-            raise ShapeError("a fruit needs a position", field=f"{name}.position")
-        position = value["position"]
-        approach = value.get("approach")
-        radius = value.get("radius", DEFAULT_FRUIT_RADIUS)
-        distance = value.get("approach_distance")
-    else:
-        try:
-            position, approach, radius = value
-        except (TypeError, ValueError):
-            raise ShapeError("a fruit is (position, approach | None, radius)", field=name) from None
-    p = vector3(position, f"{name}.position")
-    if np.abs(p).max() > MAX_COORDINATE:
-        raise InvalidGeometryError(f"a coordinate exceeds {MAX_COORDINATE} m (units are metres)",
-                                   field=f"{name}.position")
-    a = None
-    if approach is not None:
-        a = vector3(approach, f"{name}.approach")
-        if np.linalg.norm(a) < 1e-9:
-            raise InvalidGeometryError("the approach direction must not be zero",
-                                       field=f"{name}.approach")
-    try:
-        r = float(radius)
-    except (TypeError, ValueError):
-        r = math.nan
-    if not (math.isfinite(r) and 0.0 < r <= 0.25):
-        raise InvalidGeometryError(f"must be a finite radius in (0, 0.25] m, got {radius!r}",
-                                   field=f"{name}.radius")
-    if distance is not None:
-        try:
-            distance = float(distance)
-        except (TypeError, ValueError):
-            distance = math.nan
-        if not (math.isfinite(distance) and 0.0 <= distance <= 0.5):
-            raise InvalidGeometryError(f"must be in [0, 0.5] m, got {distance!r}",
-                                       field=f"{name}.approach_distance")
-    p.setflags(write=False)
-    if a is not None:
-        a.setflags(write=False)
-    return Fruit(p, a, r, distance)
 
 
 def cycle_presets(robot: RobotModel, overrides: Mapping[str, Sequence[float]] | CyclePresets | None = None,
@@ -530,7 +444,7 @@ def plan_cycle(
     presets: Mapping[str, Sequence[float]] | CyclePresets | None = None,
     order: str = "given",
     fruit_obstacles: bool = True,
-    clamp_tol: float = 1e-6,
+    clamp_tol: float = CLAMP_TOL,
     options: MotionOptions | None = None,
 ) -> CycleResult:
     """Plan the picking cycle of every fruit: picking, releasing, initialization motions.
@@ -542,8 +456,9 @@ def plan_cycle(
 
     ``scene``: the tree (metres, base frame), without the fruits. ``start``: the arm's current
     configuration (radians; values outside a limit by at most ``clamp_tol`` rad are clamped).
-    ``fruits``: ``Fruit`` objects, ``(position, approach | None, radius)`` tuples or request
-    dicts. ``settings``: the planner's for every motion (default ``iapf_defaults()``; its
+    ``fruits``: ``Fruit`` objects, ``(position, approach | None, radius)`` tuples or mappings
+    of ``Fruit``'s fields (``as_fruit``); a fruit's ``stem`` is a branch of the tree for the
+    whole cycle (appended after the tree's segments). ``settings``: the planner's for every motion (default ``iapf_defaults()``; its
     ``loop.seed`` also seeds the IK). ``presets``: overrides of the robot's ``initial`` and
     ``release`` presets. ``order``: ``"given"`` or ``"shortest"``. ``fruit_obstacles``: fruits
     still on the tree are spheres in the scene (the fruit rule of the module docstring).
@@ -563,6 +478,9 @@ def plan_cycle(
     fruit_list = tuple(as_fruit(f, i) for i, f in enumerate(fruits))
     pre = cycle_presets(robot, presets)
     n = len(fruit_list)
+    stems = [f.stem for f in fruit_list if f.stem is not None]
+    if stems:
+        scene = Scene.from_primitives(scene.spheres(), [*scene.segments(), *stems])
     scenes = _CycleScenes(scene, fruit_list, fruit_obstacles)
     everything = scenes.scene(range(n), [])
     c = min_clearance(robot, everything, q_start)
@@ -658,77 +576,8 @@ def plan_cycle(
     )
 
 
-# -- request files ----------------------------------------------------------------------------
-
-_REQUEST_KEYS = {"start", "scene", "fruits", "fruit", "order", "presets", "fruit_obstacles", "planner"}
-
-
-def cycle_request_from_dict(payload: Mapping) -> CycleRequest:
-    """A ``/plan/cycle`` body (plain JSON types) as core objects.
-
-    Keys: ``start`` (6 rad), ``scene`` ``{"spheres": [{"center", "radius"}], "segments":
-    [{"start", "end", "radius"}]}`` (metres), ``fruits`` (a list of ``{"position", "approach",
-    "radius"}``; ``fruit`` for a single one), optional ``order`` (``"given"``/``"shortest"``),
-    ``presets`` (``{"initial": [...], "release": [...]}``, either optional), ``fruit_obstacles``
-    (bool) and ``planner`` (kept as given). Unknown keys raise ``ShapeError``.
-    """
-    if not isinstance(payload, Mapping):
-        raise ShapeError("a cycle request is a JSON object", field="body")
-    unknown = set(payload) - _REQUEST_KEYS
-    if unknown:
-        raise ShapeError(f"unknown field(s) {sorted(unknown)}", field="body")
-    if ("fruits" in payload) == ("fruit" in payload):
-        raise ShapeError("give exactly one of 'fruits' and 'fruit'", field="fruits")
-    raw = payload["fruits"] if "fruits" in payload else [payload["fruit"]]
-    fruits = tuple(as_fruit(f, i) for i, f in enumerate(raw))
-    spec = payload.get("scene", {}) or {}
-    if set(spec) - {"spheres", "segments"}:
-        raise ShapeError(f"unknown field(s) {sorted(set(spec) - {'spheres', 'segments'})}",
-                         field="scene")
-    try:
-        spheres = [[*s["center"], s["radius"]] for s in spec.get("spheres", [])]
-        segments = [[*g["start"], *g["end"], g["radius"]] for g in spec.get("segments", [])]
-    except (KeyError, TypeError) as exc:
-        raise ShapeError(f"malformed primitive ({exc})", field="scene") from None
-    presets = payload.get("presets")
-    if presets is not None:
-        presets = {k: np.asarray(v, dtype=float) for k, v in presets.items()}
-    if "start" not in payload:
-        raise ShapeError("a cycle request needs a start configuration", field="start")
-    start = np.asarray(payload["start"], dtype=float)
-    order = payload.get("order", "given")
-    if order not in ORDERS:
-        raise SettingsError(f"must be one of {ORDERS}, got {order!r}", field="order")
-    return CycleRequest(
-        start=start,
-        scene=Scene.from_primitives(spheres, segments),
-        fruits=fruits,
-        order=order,
-        presets=presets,
-        fruit_obstacles=bool(payload.get("fruit_obstacles", True)),
-        planner=dict(payload.get("planner", {}) or {}),
-    )
-
-
-def load_cycle_request(path: Path | str) -> CycleRequest:
-    """``cycle_request_from_dict`` of the JSON file at ``path`` (e.g.
-    ``examples/citrus_tree_cycle.json``). Raises ``OSError``, ``ValueError`` (bad JSON) or the
-    ``PlannerInputError`` of a malformed request."""
-    return cycle_request_from_dict(json.loads(Path(path).read_text(encoding="utf-8")))
-
-
-def plan_cycle_request(robot: RobotModel, request: CycleRequest,
-                       settings: PlannerSettings | None = None,
-                       options: MotionOptions | None = None) -> CycleResult:
-    """``plan_cycle`` with a request's start, tree, fruits, order, presets and fruit rule."""
-    return plan_cycle(robot, request.scene, request.start, request.fruits, settings=settings,
-                      presets=request.presets, order=request.order,
-                      fruit_obstacles=request.fruit_obstacles, options=options)
-
-
 __all__ = [
-    "ORDERS", "CycleMotion", "CyclePresets", "CycleRequest", "CycleResult", "Fruit", "FruitCycle",
-    "FruitStatus", "MotionKind", "as_fruit", "cycle_presets", "cycle_request_from_dict",
-    "load_cycle_request", "plan_cycle", "plan_cycle_request", "run_joint_distance",
+    "ORDERS", "CycleMotion", "CyclePresets", "CycleResult", "Fruit", "FruitCycle",
+    "FruitStatus", "MotionKind", "as_fruit", "cycle_presets", "plan_cycle", "run_joint_distance",
     "shortest_order",
 ]

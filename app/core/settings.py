@@ -3,7 +3,8 @@
 Distances in the workspace are metres, distances in joint space radians. Forces and torques are
 in the field's own units (the paper's ``U_max`` scale); only their ratios and the step law turn
 them into motion. The defaults are tuned for the EC63 on the paper's Table 6 scene and on
-random canopies (see ``docs/parameters.md``); the 2-D experiments use Table 3's values.
+random canopies (``docs/planner.md``, "Defaults for the EC63"; the service-visible ones are
+defined once in ``app.core.defaults``); the 2-D experiments use Table 3's values.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from app.core import defaults
 from app.core.errors import SettingsError
 from app.core.planning.fields import iapf_k_r3
 
@@ -45,7 +47,7 @@ class APFFieldSettings:
     """Attractive gain, force per metre of frame-origin error."""
     k_r: float = 0.003
     """Repulsive gain (force times metre squared)."""
-    d_0: float = 0.04
+    d_0: float = defaults.INFLUENCE_DISTANCE
     """Influence distance of an obstacle, metres (surface to surface)."""
 
     def __post_init__(self) -> None:
@@ -83,7 +85,7 @@ class IAPFFieldSettings:
     """Steepness of the anti-S repulsion, 1/m."""
     k_r2: float = 8.0
     """Offset of the anti-S repulsion (Table 3: 8); half force at k_r2/k_r1 m."""
-    d_0: float = 0.04
+    d_0: float = defaults.INFLUENCE_DISTANCE
     """Influence distance of an obstacle, metres (surface to surface)."""
 
     def __post_init__(self) -> None:
@@ -121,13 +123,13 @@ class LoopSettings:
 
     eta: float = 0.01
     """Step gain, radians per unit of joint torque."""
-    max_step: float = 0.01
+    max_step: float = defaults.MAX_STEP
     """Cap on one step's norm over the joints, radians."""
-    goal_tolerance: float = math.radians(1.0)
+    goal_tolerance: float = defaults.GOAL_TOLERANCE
     """Stop when the joint error norm is at most this, radians (the paper's ~1 deg)."""
-    max_iterations: int = 3000
+    max_iterations: int = defaults.MAX_ITERATIONS
     """Iteration limit; reaching it ends the plan with reason ``iteration_limit``."""
-    safety_margin: float = 0.005
+    safety_margin: float = defaults.SAFETY_MARGIN
     """Minimum clearance a step may leave between any link and any obstacle, metres."""
     max_backtracks: int = 6
     """How many times a step that would violate ``safety_margin`` is halved before a stall."""
@@ -148,9 +150,9 @@ class LoopSettings:
     31 (docs/planner.md), and no variant of duration or count did better."""
     max_escapes: int = 12
     """How many times F_t may be triggered before the plan ends with ``local_minimum``."""
-    exact_finish: bool = True
+    exact_finish: bool = defaults.EXACT_FINISH
     """Finish on the goal exactly when the straight remaining move is certified free."""
-    seed: int = 0
+    seed: int = defaults.SEED
     """Seed of the escape directions' private random generator."""
 
     def __post_init__(self) -> None:
@@ -243,7 +245,7 @@ class PlannerSettings:
     iapf: IAPFFieldSettings = field(default_factory=IAPFFieldSettings)
     loop: LoopSettings = field(default_factory=LoopSettings)
     rrt: RRTSettings = field(default_factory=RRTSettings)
-    fallback: bool = True
+    fallback: bool = defaults.FALLBACK
     """When IAPF ends not reached, spend what is left of the budget on RRT-Connect (on the
     same certified geometry) and return its shortened, validated path. False: the field only,
     as in the paper (for research). Classic APF never falls back: it is the baseline."""

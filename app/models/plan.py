@@ -13,21 +13,23 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
+from app.core import defaults  # pure Python constants: no numerics in the web process
+from app.core.defaults import DEFAULT_FRUIT_RADIUS, MAX_PRIMITIVES  # re-exported by app.models
 from app.models.common import Direction, Joints, Radius, Vec3
 from app.models.examples import PAPER_TABLE6_EXAMPLE
-
-MAX_PRIMITIVES = 2000
-"""Most obstacles (spheres plus segments) one request may carry (``app.core.collision.scene`` agrees)."""
-
-DEFAULT_FRUIT_RADIUS = 0.04
-"""A citrus fruit's radius, metres, when the request gives none (``app.core.model.ik`` agrees)."""
 
 MAX_TIME_BUDGET_MS = 60_000.0
 """Schema bound of ``planner.time_budget_ms``; the service may cap it lower (settings)."""
 
 
+REQUEST_CONFIG = ConfigDict(extra="forbid", strict=True)
+"""Every request model's: unknown fields are errors (a typo such as ``"raduis"`` never passes
+silently), and nothing is coerced (``false`` or ``"0.5"`` is not a number, ``"true"`` not a
+boolean, ``2.0`` not an integer: found by the schema fuzzer, tests/reliability/test_fuzz.py)."""
+
+
 class _Request(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = REQUEST_CONFIG
 
 
 class _Response(BaseModel):
@@ -88,15 +90,15 @@ class Fruit(_Request):
     radius: float = Field(
         default=DEFAULT_FRUIT_RADIUS,
         gt=0.0,
-        le=0.25,
+        le=defaults.MAX_FRUIT_RADIUS,
         allow_inf_nan=False,
-        description="Fruit radius, metres, (0, 0.25].",
+        description=f"Fruit radius, metres, (0, {defaults.MAX_FRUIT_RADIUS:g}].",
     )
 
     approach_distance: float = Field(
-        default=0.08,
+        default=defaults.DEFAULT_APPROACH_DISTANCE,
         ge=0.0,
-        le=0.5,
+        le=defaults.MAX_APPROACH_DISTANCE,
         allow_inf_nan=False,
         description="The arm is planned to a pre-grasp pose this far back along the approach, "
         "metres, then moves in a straight line into the fruit (and retreats along it). "
@@ -133,53 +135,58 @@ class PlannerOptions(_Request):
         ),
     )
     max_iterations: int | None = Field(
-        default=None, ge=1, le=100_000, description="Iteration limit of the field loop (default 3000)."
+        default=None, ge=1, le=100_000,
+        description=f"Iteration limit of the field loop (default {defaults.MAX_ITERATIONS}).",
     )
     goal_tolerance_deg: float | None = Field(
         default=None,
         gt=0.0,
         le=10.0,
         allow_inf_nan=False,
-        description="Stop when the joint error norm is at most this, degrees (default 1).",
+        description="Stop when the joint error norm is at most this, degrees "
+        f"(default {defaults.GOAL_TOLERANCE_DEG:g}).",
     )
     max_step: float | None = Field(
         default=None,
         gt=0.0,
         le=0.1,
         allow_inf_nan=False,
-        description="Cap on one step's joint-space norm, radians (default 0.01).",
+        description=f"Cap on one step's joint-space norm, radians (default {defaults.MAX_STEP:g}).",
     )
     d_0: float | None = Field(
         default=None,
         gt=0.0,
         le=0.5,
         allow_inf_nan=False,
-        description="Obstacle influence distance, metres, surface to surface (default 0.04).",
+        description="Obstacle influence distance, metres, surface to surface "
+        f"(default {defaults.INFLUENCE_DISTANCE:g}).",
     )
     safety_margin: float | None = Field(
         default=None,
         ge=0.0,
         le=0.05,
         allow_inf_nan=False,
-        description="Least clearance a step may leave to any obstacle, metres (default 0.005).",
+        description="Least clearance a step may leave to any obstacle, metres "
+        f"(default {defaults.SAFETY_MARGIN:g}).",
     )
     exact_finish: bool | None = Field(
         default=None,
         description="Finish exactly on the goal when the straight last move is certified free "
-        "(default true).",
+        f"(default {str(defaults.EXACT_FINISH).lower()}).",
     )
     fallback: bool | None = Field(
         default=None,
         description="iapf only: when the field stops short of the goal, spend the rest of the "
-        "time budget on RRT-Connect on the same collision geometry (default true). false: the "
+        "time budget on RRT-Connect on the same collision geometry "
+        f"(default {str(defaults.FALLBACK).lower()}). false: the "
         "field alone, as in the paper (for research). Ignored for apf, the baseline.",
     )
     seed: int | None = Field(
         default=None,
         ge=0,
         le=2**63 - 1,
-        description="Seed of the escape directions and the IK seeds (default 0): same request, "
-        "same seed, same path.",
+        description="Seed of the escape directions and the IK seeds "
+        f"(default {defaults.SEED}): same request, same seed, same path.",
     )
 
 
@@ -217,10 +224,11 @@ class MotionSpec(_Request):
 class PlanRequest(_Request):
     """Plan a collision-free joint path from ``start`` to a fruit (or an explicit goal)."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [PAPER_TABLE6_EXAMPLE]})
+    model_config = ConfigDict(**REQUEST_CONFIG, json_schema_extra={"examples": [PAPER_TABLE6_EXAMPLE]})
 
     start: Joints = Field(description="Current joint configuration, radians (6 values). Values "
-                          "outside a joint limit by at most 1e-6 rad (encoder noise) are clamped.")
+                          "outside a joint limit by at most the service's clamp_tol_rad "
+                          f"(default {defaults.CLAMP_TOL:g} rad, encoder noise) are clamped.")
     fruit: Fruit | None = Field(
         default=None, description="The fruit to pick. Exactly one of fruit and goal."
     )

@@ -4,7 +4,8 @@ The paper plans the three motions of picking "citrus 2", the middle one of three
 the top of its tree, on a PSE model (spheres for the canopy not being picked, segments for the
 branches around the fruits) that it does not publish. The tree here is ours,
 ``examples/citrus_tree_cycle.json`` (``docs/cycle.md`` describes it), and the cycle is the
-service's own ``app.core.cycle.plan_cycle`` with ``iapf_defaults()``: the three fruits in the
+service's own ``app.core.cycle.plan_cycle`` with ``iapf_defaults()`` (the request has no
+``planner`` block), parsed and planned as the service does (``app.api.convert``): the three fruits in the
 given order, so citrus 2 is picked from the initial preset after citrus 1, as in the paper's
 Figure 4. Nothing is tuned here.
 
@@ -22,9 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from app.core.cycle import CycleRequest, CycleResult, MotionKind, load_cycle_request, plan_cycle_request
+from app.api.convert import load_cycle_request, plan_cycle_request, scene
+from app.core.collision.scene import Scene
+from app.core.cycle import CycleResult, MotionKind
 from app.core.model.robot import RobotModel, load_robot
-from app.core.settings import iapf_defaults
+from app.models.cycle import CycleRequest
 from app.plot import plot_cycle
 from app.repro.ec63m import PaperRow
 from app.repro.plotting import new_figure, save
@@ -54,6 +57,9 @@ class CycleRun:
     """The cycle on the example tree: one result for the figures, timed runs' medians."""
 
     request: CycleRequest
+    """The example's request, as the service parses it."""
+    tree: Scene
+    """Its tree, the scene every motion starts from (before the fruits are added)."""
     result: CycleResult
     """The first run after the warm-up (every run is the same plan: the cycle is deterministic)."""
     motion_time_ms: dict
@@ -73,10 +79,9 @@ class CycleRun:
 def run(repeats: int = 5, robot: RobotModel | None = None) -> CycleRun:
     """Plan the example's cycle: one warm-up, ``repeats`` timed runs."""
     robot = robot or load_robot()
-    request = load_cycle_request(EXAMPLE)
-    settings = iapf_defaults()
-    plan_cycle_request(robot, request, settings)  # warm-up: compilation, caches
-    results = [plan_cycle_request(robot, request, settings) for _ in range(max(repeats, 1))]
+    request = load_cycle_request(EXAMPLE)  # no planner block: iapf_defaults()
+    plan_cycle_request(robot, request)  # warm-up: compilation, caches
+    results = [plan_cycle_request(robot, request) for _ in range(max(repeats, 1))]
     first = results[0]
     times = {
         kind: statistics.median(r.fruit(CITRUS).motion(kind).metrics.planning_time_ms
@@ -87,6 +92,7 @@ def run(repeats: int = 5, robot: RobotModel | None = None) -> CycleRun:
     walls = [r.wall_time_ms for r in results]
     return CycleRun(
         request=request,
+        tree=scene(request.scene),
         result=first,
         motion_time_ms=times,
         fruit_time_ms=statistics.median(r.fruit(CITRUS).planning_time_ms for r in results),
@@ -127,7 +133,7 @@ def figure15(out_dir: Path, cycle_run: CycleRun, robot: RobotModel | None = None
     """Our PSE tree with the whole cycle (the analogue of Figures 14b/15f and 16's scene)."""
     robot = robot or load_robot()
     return plot_cycle(
-        robot, cycle_run.request.scene, cycle_run.result, out_dir / FIGURES[0],
+        robot, cycle_run.tree, cycle_run.result, out_dir / FIGURES[0],
         title=("Figures 14-15 (ours): PSE tree, the arm at start and at the three picking"
                " configurations, tool paths of the nine motions"),
     )
@@ -146,7 +152,7 @@ def _errors(values) -> str:
 def render(cycle_run: CycleRun) -> list[str]:
     """The report's section 4.5 as Markdown lines."""
     res = cycle_run.result
-    tree = cycle_run.request.scene
+    tree = cycle_run.tree
     rows = [
         "| process | source | outcome | iterations | run time | joint error where the field"
         " stopped (deg) | total (deg) | after exact finish (deg) | min clearance (mm) |",

@@ -16,7 +16,7 @@ with warnings.catch_warnings():
     from fastapi.testclient import TestClient
 
 from app.api.main import create_app
-from app.api.routes import get_plan_job
+from app.api.deps import get_plan_job
 from app.api.settings import ServiceSettings
 from app.models.examples import PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 

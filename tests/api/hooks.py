@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import time
 
-from app.api.jobs import PlanJob, run_plan_job
+from app.api.jobs import PlanJob
+from app.api.tasks import run_plan_job
 
 SLOW_S = 0.5
 

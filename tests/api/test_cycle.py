@@ -7,6 +7,7 @@ import copy
 import numpy as np
 import pytest
 
+from app.api.settings import ServiceSettings
 from app.core.model.robot import load_robot
 from app.models.examples import CYCLE_EXAMPLE
 
@@ -75,3 +76,12 @@ def test_bad_cycle_requests_are_422_with_a_reason(client, cycle, change, reason)
     response = client.post("/plan/cycle", json=cycle)
     assert response.status_code == 422, response.text
     assert response.json()["reason"] == reason
+
+
+def test_more_fruits_than_the_service_allows_is_a_422_naming_fruits(client, cycle):
+    limit = ServiceSettings().max_fruits
+    cycle["fruits"] = (cycle["fruits"] * limit)[: limit + 1]
+    response = client.post("/plan/cycle", json=cycle)
+    assert response.status_code == 422, response.text
+    body = response.json()
+    assert body["reason"] == "wrong_shape" and body["detail"][0]["loc"] == ["body", "fruits"]

@@ -11,21 +11,22 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from pydantic import ValidationError
+
+from app.api import convert
 from app.core.cycle import (
     CyclePresets,
     Fruit,
     FruitStatus,
     MotionKind,
     cycle_presets,
-    cycle_request_from_dict,
-    load_cycle_request,
     plan_cycle,
-    plan_cycle_request,
     run_joint_distance,
     shortest_order,
 )
@@ -43,6 +44,7 @@ from app.core.planning.planner import plan
 from app.core.collision.scene import Scene
 from app.core.settings import iapf_defaults, with_overrides
 from app.core.collision.validate import CollisionChecker
+from app.models.cycle import CycleRequest
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 CYCLE_FILE = EXAMPLES / "citrus_tree_cycle.json"
@@ -50,14 +52,26 @@ PLAN_FILE = EXAMPLES / "citrus_tree.json"
 KINDS = (MotionKind.PICKING, MotionKind.RELEASING, MotionKind.INITIALIZATION)
 
 
+@dataclass(frozen=True)
+class Inputs:
+    """The example request's inputs as the core's types (through the one mapping)."""
+
+    scene: Scene
+    start: np.ndarray
+    fruits: tuple[Fruit, ...]
+    order: str
+
+
 @pytest.fixture(scope="module")
 def request_():
-    return load_cycle_request(CYCLE_FILE)
+    req = convert.load_cycle_request(CYCLE_FILE)
+    return Inputs(convert.scene(req.scene), np.asarray(req.start),
+                  tuple(convert.fruit(f, i) for i, f in enumerate(req.fruits)), req.order)
 
 
 @pytest.fixture(scope="module")
-def cycle(robot, request_):
-    return plan_cycle_request(robot, request_)
+def cycle(robot):
+    return convert.plan_cycle_request(robot, convert.load_cycle_request(CYCLE_FILE))
 
 
 def rule_scene(tree: Scene, fruits, on_tree) -> Scene:
@@ -333,19 +347,44 @@ def test_a_robot_without_presets_needs_them_given(robot):
     assert not given.initial.flags.writeable
 
 
-def test_request_loader_refuses_what_it_does_not_know():
+def test_the_request_parser_refuses_what_it_does_not_know():
+    """One parser for cycle requests, the service's schema: unknown keys, a single ``fruit``
+    in place of ``fruits`` and unknown fruit fields are refused, naming the field."""
     body = json.loads(CYCLE_FILE.read_text())
-    with pytest.raises(ShapeError):
-        cycle_request_from_dict({**body, "fruitz": []})
-    with pytest.raises(ShapeError):
-        cycle_request_from_dict({**body, "fruit": body["fruits"][0]})  # both fruit and fruits
-    single = {k: v for k, v in body.items() if k != "fruits"} | {"fruit": body["fruits"][1]}
-    req = cycle_request_from_dict(single)
-    assert len(req.fruits) == 1 and req.fruits[0].position.tolist() == body["fruits"][1]["position"]
-    with pytest.raises(ShapeError):
-        cycle_request_from_dict({**body, "fruits": [{"position": [0.5, 0, 0.6], "colour": "orange"}]})
-    req = cycle_request_from_dict({**body, "presets": {"release": [0.1] * 6}, "planner": {"method": "iapf"}})
-    assert req.presets["release"].tolist() == [0.1] * 6 and req.planner == {"method": "iapf"}
+    for bad, loc in (({**body, "fruitz": []}, ("fruitz",)),
+                     ({**body, "fruit": body["fruits"][0]}, ("fruit",)),
+                     ({**body, "fruits": [{"position": [0.5, 0, 0.6], "colour": "orange"}]},
+                      ("fruits", 0, "colour"))):
+        with pytest.raises(ValidationError) as exc:
+            CycleRequest.model_validate(bad)
+        assert loc in [e["loc"] for e in exc.value.errors()]
+    req = CycleRequest.model_validate({**body, "presets": {"release": [0.1] * 6}})
+    assert req.presets.release == [0.1] * 6 and req.presets.initial is None
+
+
+def test_a_requests_planner_options_reach_every_motion(robot):
+    """``plan_cycle_request`` applies the request's ``planner`` block (it used to drop it):
+    one iteration of the field without the fallback cannot reach the first fruit, which is
+    skipped with ``iteration_limit``; the same request without the block picks it."""
+    body = json.loads(CYCLE_FILE.read_text())
+    body["fruits"] = body["fruits"][:1]
+    body["motion"] = {"timing": False}
+    plain = convert.plan_cycle_request(robot, CycleRequest.model_validate(body))
+    assert plain.picked == (0,)
+    body["planner"] = {"max_iterations": 1, "fallback": False, "exact_finish": False}
+    res = convert.plan_cycle_request(robot, CycleRequest.model_validate(body))
+    assert res.skipped == (0,)
+    assert res.fruits[0].reason == "iteration_limit"
+    assert res.fruits[0].motions[0].metrics.iterations <= 1
+
+
+def test_the_time_budget_of_a_request_is_per_motion(robot):
+    body = json.loads(CYCLE_FILE.read_text())
+    req = CycleRequest.model_validate({**body, "planner": {"time_budget_ms": 250.0}})
+    assert convert.planner_settings(req.planner).time_budget_s == pytest.approx(0.25)
+    assert convert.planner_settings(req.planner, 0.1).time_budget_s == pytest.approx(0.1)
+    assert convert.planner_settings(CycleRequest.model_validate(body).planner).time_budget_s \
+        == iapf_defaults().time_budget_s
 
 
 def test_every_motion_of_the_tree_cycle_keeps_the_joint_limits(robot, cycle):

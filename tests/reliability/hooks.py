@@ -11,7 +11,8 @@ import os
 import time
 from pathlib import Path
 
-from app.api.jobs import PlanJob, run_plan_job
+from app.api.jobs import PlanJob
+from app.api.tasks import run_plan_job
 
 MARK_DIR_ENV = "CITRUS_TEST_MARK_DIR"
 HANG_SEED = 7_000_001

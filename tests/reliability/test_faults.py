@@ -27,7 +27,7 @@ import pytest
 
 from app.api.logs import ACCESS_LOGGER
 from app.api.main import create_app
-from app.api.routes import get_plan_job
+from app.api.deps import get_plan_job
 from app.api.settings import ServiceSettings
 from app.models.examples import PAPER_TABLE6_EXAMPLE
 from tests.api.conftest import assert_path, wait_until

@@ -54,6 +54,7 @@ from functools import lru_cache
 import numpy as np
 import pinocchio as pin
 
+from app.core.defaults import DEFAULT_FRUIT_RADIUS  # noqa: F401  (re-exported: ik's default)
 from app.core.errors import (
     FruitUnreachableError,
     GoalInCollisionError,
@@ -65,8 +66,6 @@ from app.core.model.robot import RobotModel
 from app.core.collision.scene import MAX_COORDINATE, Scene
 from app.core.collision.validate import CollisionChecker
 
-DEFAULT_FRUIT_RADIUS = 0.04
-"""Metres: a citrus fruit (the URDF's gripper capsule stops where such a fruit begins)."""
 
 POSITION_TOL = 1e-6
 """Metres: every returned configuration puts the tool this close to the target."""

@@ -41,15 +41,14 @@ from app.core.errors import (
     PlannerInputError,
     SettingsError,
 )
-from app.core.model.ik import DEFAULT_FRUIT_RADIUS, fruit_target, solve_pose
+from app.core.defaults import DEFAULT_APPROACH_DISTANCE, DEFAULT_FRUIT_RADIUS
+from app.core.model.ik import fruit_target, solve_pose
 from app.core.model.robot import RobotModel
 from app.core.collision.scene import Scene
 from app.core.model.ik import levenberg_marquardt
 from app.core.model.kinematics import tool_positions
 from app.core.motion.timing import MotionChecker, Trajectory, time_parameterize
 
-DEFAULT_APPROACH_DISTANCE = 0.08
-"""Metres from the pre-grasp tool position to the fruit's centre, along the approach."""
 
 DEFAULT_MAX_DEVIATION = 0.002
 """Metres: the tool stays this close to the straight line on the approach and the retreat."""

@@ -15,9 +15,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from app.core.motion.approach import DEFAULT_APPROACH_DISTANCE, ApproachPlan, plan_approach
+from app.core.defaults import CLAMP_TOL, DEFAULT_APPROACH_DISTANCE, MAX_APPROACH_DISTANCE
 from app.core.errors import SettingsError
-from app.core.model.ik import DEFAULT_FRUIT_RADIUS, PickingSolution, picking_configuration
+from app.core.fruit import Fruit, as_fruit
+from app.core.model.ik import PickingSolution, picking_configuration
+from app.core.motion.approach import ApproachPlan, plan_approach
 from app.core.planning.planner import plan
 from app.core.result import PlanResult
 from app.core.model.robot import RobotModel
@@ -41,8 +43,9 @@ class MotionOptions:
     """Shorten the field's path by certified shortcuts before timing it (its small zig-zags
     would otherwise make the motion slow: 35 s instead of 2 s on one canopy)."""
     approach_distance: float = DEFAULT_APPROACH_DISTANCE
-    """For a fruit: plan to a pre-grasp pose this far back along the approach (metres), then
-    move straight into the fruit. 0: plan to the grasp configuration directly."""
+    """For a fruit whose own ``approach_distance`` is None: plan to a pre-grasp pose this far
+    back along the approach (metres), then move straight into the fruit. 0: plan to the grasp
+    configuration directly."""
 
     def __post_init__(self) -> None:
         for name in ("velocity_scale", "acceleration_scale"):
@@ -50,20 +53,9 @@ class MotionOptions:
             if not (math.isfinite(v) and 0.0 < v <= 1.0):
                 raise SettingsError(f"must be in (0, 1], got {v!r}", field=f"motion.{name}")
         d = self.approach_distance
-        if not (math.isfinite(d) and 0.0 <= d <= 0.5):
-            raise SettingsError(f"must be in [0, 0.5] m, got {d!r}", field="fruit.approach_distance")
-
-
-@dataclass(frozen=True)
-class FruitTarget:
-    """A fruit to plan to: centre (m), approach direction (or None: the default), radius (m),
-    and the scene indices of the primitives allowed to touch the gripper on the straight
-    approach (its stem)."""
-
-    position: np.ndarray
-    approach: np.ndarray | None = None
-    radius: float = DEFAULT_FRUIT_RADIUS
-    allowed_contacts: tuple[int, ...] = ()
+        if not (math.isfinite(d) and 0.0 <= d <= MAX_APPROACH_DISTANCE):
+            raise SettingsError(f"must be in [0, {MAX_APPROACH_DISTANCE}] m, got {d!r}",
+                                field="fruit.approach_distance")
 
 
 @dataclass(frozen=True)
@@ -114,18 +106,20 @@ def plan_motion(
     start,
     *,
     goal=None,
-    fruit: FruitTarget | None = None,
+    fruit: Fruit | None = None,
     settings: PlannerSettings | None = None,
     options: MotionOptions | None = None,
-    clamp_tol: float = 1e-6,
+    clamp_tol: float = CLAMP_TOL,
     seed: int = 0,
 ) -> Motion:
     """Plan from ``start`` to ``goal`` (radians) or to ``fruit``, and time the result.
 
-    For a fruit with ``options.approach_distance > 0`` the planner goes to the pre-grasp
-    configuration of ``plan_approach`` (which tries every IK branch and tilted approach
-    directions before the fruit is reported unreachable); with 0 it goes to the nearest
-    collision-free IK solution (``picking_configuration``). Raises the core's input errors.
+    For a fruit with an approach distance > 0 (its own, else ``options.approach_distance``)
+    the planner goes to the pre-grasp configuration of ``plan_approach`` (which tries every
+    IK branch and tilted approach directions before the fruit is reported unreachable); with 0
+    it goes to the nearest collision-free IK solution (``picking_configuration``). A fruit's
+    ``stem`` joins the scene as a branch that only the gripper's straight approach and retreat
+    may touch. ``fruit`` may be anything ``as_fruit`` takes. Raises the core's input errors.
     """
     options = options or MotionOptions()
     settings = settings or PlannerSettings()
@@ -133,11 +127,18 @@ def plan_motion(
     approach = picking = None
     ik_ms = 0.0
     if fruit is not None:
+        fruit = as_fruit(fruit)
+        allowed: tuple[int, ...] = ()
+        if fruit.stem is not None:
+            scene = Scene.from_primitives(scene.spheres(), [*scene.segments(), fruit.stem])
+            allowed = (len(scene) - 1,)  # segments come after the spheres: the stem is last
+        distance = options.approach_distance if fruit.approach_distance is None \
+            else fruit.approach_distance
         t_ik = time.perf_counter()
-        if options.approach_distance > 0.0:
+        if distance > 0.0:
             approach = plan_approach(
                 robot, scene, fruit.position, fruit.approach, q_start,
-                allowed=fruit.allowed_contacts, distance=options.approach_distance,
+                allowed=allowed, distance=distance,
                 fruit_radius=fruit.radius, velocity_scale=options.velocity_scale,
                 acceleration_scale=options.acceleration_scale,
             )

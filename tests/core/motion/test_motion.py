@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from app.core.errors import SettingsError
-from app.core.motion.pipeline import FruitTarget, MotionOptions, plan_motion
+from app.core.fruit import Fruit
+from app.core.motion.pipeline import MotionOptions, plan_motion
 from app.core.scenarios import paper_table6
 from app.core.collision.scene import Scene
 from app.core.collision.validate import CollisionChecker
@@ -66,7 +67,7 @@ def test_timing_can_be_left_to_the_caller(robot):
 
 def test_a_fruit_is_approached_in_a_straight_line_after_the_transfer(robot):
     scene, start, fruit = small_tree()
-    motion = plan_motion(robot, scene, start, fruit=FruitTarget(fruit))
+    motion = plan_motion(robot, scene, start, fruit=Fruit(fruit))
     assert motion.reached
     ap = motion.approach
     np.testing.assert_allclose(motion.result.goal, ap.q_pregrasp)
@@ -77,7 +78,7 @@ def test_a_fruit_is_approached_in_a_straight_line_after_the_transfer(robot):
 
 def test_without_an_approach_distance_the_plan_ends_at_the_grasp(robot):
     scene, start, fruit = small_tree()
-    motion = plan_motion(robot, scene, start, fruit=FruitTarget(fruit),
+    motion = plan_motion(robot, scene, start, fruit=Fruit(fruit),
                          options=MotionOptions(approach_distance=0.0))
     assert motion.reached and motion.approach is None and motion.picking is not None
     np.testing.assert_allclose(robot.tool_pose(motion.result.goal).translation, fruit, atol=1e-6)
