@@ -5,7 +5,7 @@
   This file is the single source of the arm's kinematics, limits and collision shapes: the
   planner, the validator and the inverse kinematics all read it through Pinocchio.
 
-  Kinematics: the modified (Craig) DH table of shared/paper/EQUATIONS.md, metres and radians,
+  Kinematics: the modified (Craig) DH table of docs/equations.md, metres and radians,
   frame i = RotX(alpha_{i-1}) TransX(a_{i-1}) RotZ(theta_i + offset_i) TransZ(d_i):
 
       i  alpha_{i-1}  a_{i-1}  d_i      offset

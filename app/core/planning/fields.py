@@ -1,10 +1,15 @@
-"""The potential fields of APF and IAPF: one place, used by every planner and the 2-D cases.
+"""The potential fields of APF and IAPF as scalar laws of a distance, for the planners and plots.
 
 Each function takes a distance (metres in the workspace, radians in joint space) and returns
 a scalar: a potential ``U`` or the magnitude ``f`` of the force ``F = -dU/dd * grad(d)``. For
 attraction the force points down the distance gradient (towards the goal), for repulsion up it
-(away from the obstacle); callers multiply by the unit direction. Formulas: Tang et al. 2021 as
-restored in ``shared/paper/EQUATIONS.md``.
+(away from the obstacle); callers multiply by the unit direction. Formulas: Tang et al. 2021,
+§3.1-3.2, restated with labels in ``docs/equations.md`` ((E1)-(E4), (E7)-(E11)).
+
+The compiled loop (``app.core.planning.loop``) calls the repulsive laws of both fields and
+IAPF's attraction from here; classic APF's attraction on the frame origins (E2, a linear
+``k_a`` times the error) and the temporary force ``F_t`` it writes itself, with their
+Jacobian mapping.
 
 The functions are numba-compiled so the planning loop calls them without Python overhead; they
 are ordinary callables from Python too (and numpy-vectorised through ``np.vectorize`` where a

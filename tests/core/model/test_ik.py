@@ -1,7 +1,7 @@
 """Inverse kinematics of the picking configuration, checked against second computations.
 
 Every solution is checked with Pinocchio's forward kinematics and with an independent
-modified-DH chain written from EQUATIONS.md (numpy only); the closed form is checked against
+modified-DH chain written from docs/equations.md (numpy only); the closed form is checked against
 the multi-start Levenberg-Marquardt solver (it must find nothing the closed form misses) and
 against the configuration a pose was made from.
 """
@@ -32,7 +32,7 @@ from app.core.collision.scene import Scene
 from app.core.collision.validate import CollisionChecker
 
 TWO_PI = 2.0 * math.pi
-# alpha_{i-1} (rad), a_{i-1} (m), d_i (m), theta offset (rad): EQUATIONS.md, "The EC63 arm"
+# alpha_{i-1} (rad), a_{i-1} (m), d_i (m), theta offset (rad): docs/equations.md, "The EC63 arm's kinematics"
 DH = [
     (0.0, 0.0, 0.140, math.pi),
     (math.pi / 2, 0.0, 0.0, math.pi),

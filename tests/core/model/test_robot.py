@@ -1,6 +1,6 @@
 """The URDF model against the paper's modified-DH table, its limits, input checks and reach.
 
-The DH chain below is written from EQUATIONS.md alone (numpy 4x4 products), never from the
+The DH chain below is written from docs/equations.md alone (numpy 4x4 products), never from the
 URDF or Pinocchio, so a wrong origin, rpy or axis in ``robots/ec63m.urdf`` fails here.
 """
 
@@ -15,7 +15,7 @@ import pytest
 from app.core.errors import JointLimitError, NonFiniteError, ShapeError
 
 PI = math.pi
-# alpha_{i-1} (rad), a_{i-1} (mm), d_i (mm), theta offset (rad): EQUATIONS.md, "The EC63 arm"
+# alpha_{i-1} (rad), a_{i-1} (mm), d_i (mm), theta offset (rad): docs/equations.md, "The EC63 arm's kinematics"
 DH = [
     (0.0, 0.0, 140.0, PI),
     (PI / 2, 0.0, 0.0, PI),
