@@ -77,20 +77,26 @@ def test_refused_before_the_body_is_read(server):
     assert response.status_code == 413 and response.json()["reason"] == "body_too_large"
 
 
-def test_the_key_is_compared_in_constant_time(monkeypatch):
-    seen = []
-    real = access.hmac.compare_digest
+def test_the_key_is_decided_by_compare_digest_on_fixed_length_digests(monkeypatch):
+    """What the constant-time claim rests on (the timing itself is the standard library's
+    promise; nothing here measures time): a token of any length becomes a SHA-256 digest of
+    the key digest's length, so no comparison short-circuits on length, and
+    ``hmac.compare_digest`` alone decides: replaced by one that always refuses, the right key
+    is refused; by one that always accepts, a wrong key of another length is accepted."""
+    auth = access.BearerAuth(app=None, api_key=API_KEY)
 
-    def spy(a, b):
-        seen.append((len(a), len(b)))
-        return real(a, b)
+    def scope(token: str) -> dict:
+        return {"type": "http", "headers": [(b"authorization", f"Bearer {token}".encode())]}
 
-    monkeypatch.setattr(access.hmac, "compare_digest", spy)
-    client = TestClient(create_app(ServiceSettings(api_key=API_KEY)))  # no lifespan: no pool
-    for token in ("x", "y" * 500, API_KEY):
-        client.get("/nope", headers={"Authorization": f"Bearer {token}"})
-    # digests of equal length whatever the token: neither content nor length leaks
-    assert seen == [(32, 32)] * 3
+    for token in ("", "x", "y" * 5000, API_KEY):
+        assert len(access._digest(token.encode())) == len(auth._key_digest) == 32
+    assert auth._authorized(scope(API_KEY)) == (True, True)
+    for token in (API_KEY[:-1], API_KEY + "x", API_KEY[0], API_KEY[::-1]):
+        assert auth._authorized(scope(token)) == (False, True), token
+    monkeypatch.setattr(access.hmac, "compare_digest", lambda a, b: False)
+    assert auth._authorized(scope(API_KEY)) == (False, True)
+    monkeypatch.setattr(access.hmac, "compare_digest", lambda a, b: True)
+    assert auth._authorized(scope("y" * 5000)) == (True, True)
 
 
 def test_openapi_declares_the_scheme_only_when_a_key_is_set(server):

@@ -5,8 +5,11 @@ limit, and a protected operation must refuse a request without the API key.
 
 The schema is built in this process from the same settings as the server (schemathesis's
 fixture-based loader does not work with this pytest) and a test checks that the server
-serves exactly that document. Bounds: ``max_examples`` per operation and a wall-clock budget
-past which the remaining examples send nothing; both scale with ``RELIABILITY_SCALE``. In CI
+serves exactly that document. Bounds: ``max_examples`` per operation and a wall-clock budget,
+shared by the operations (each gets an equal part of what is left when it starts); both scale
+with ``RELIABILITY_SCALE``. An operation whose
+share runs out is reported as skipped, with the number of requests it sent: a short run is
+visible, never counted as a pass. In CI
 (``CI`` set) the examples are derandomised, so a red run is a change, not luck; elsewhere
 every run explores new ones. What the fuzzer found is kept below as plain regression tests.
 """
@@ -45,14 +48,29 @@ CONFIG = SchemathesisConfig.from_dict({"checks": {"negative_data_rejection": {
 schema = schemathesis.openapi.from_dict(OPENAPI, config=CONFIG)
 
 _outcomes: Counter = Counter()
-_started: list[float] = []
+_deadlines: dict[str, float] = {}
+_first: list[float] = []
+_sent: Counter = Counter()
+OPERATIONS = [(path, method) for path, ops in OPENAPI["paths"].items() for method in ops]
+
+
+def _deadline(name: str) -> float:
+    """When ``name`` must stop: it gets an equal share of what is left of the budget among
+    the operations not started yet (a quick operation leaves its share to the others)."""
+    if name not in _deadlines:
+        now = time.monotonic()
+        if not _first:
+            _first.append(now)
+        left = _first[0] + WALL_BUDGET_S - now
+        _deadlines[name] = now + max(left, 0.0) / max(len(OPERATIONS) - len(_deadlines), 1)
+    return _deadlines[name]
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _report():
     yield
     total = sum(_outcomes.values())
-    print(f"\nfuzz: {total} requests in {time.monotonic() - _started[0]:.1f} s" if _started else "")
+    print(f"\nfuzz: {total} requests in {time.monotonic() - _first[0]:.1f} s" if _first else "")
     for (path, status, what), n in sorted(_outcomes.items()):
         print(f"  {path:8} {status} {what:24} {n}")
 
@@ -67,10 +85,11 @@ def test_the_server_serves_the_fuzzed_document(server):
 @settings(max_examples=scaled(150), deadline=None, derandomize=bool(os.environ.get("CI")),
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 def test_every_documented_operation(case, server):
-    if not _started:
-        _started.append(time.monotonic())
-    if time.monotonic() - _started[0] > WALL_BUDGET_S:
-        return  # the wall-clock budget is spent: the remaining examples send nothing
+    name = f"{case.operation.method.upper()} {case.operation.path}"
+    if time.monotonic() > _deadline(name):
+        pytest.skip(f"{name}: its share of the {WALL_BUDGET_S:.0f} s fuzzing budget is spent "
+                    f"after {_sent[name]} requests (RELIABILITY_SCALE raises it)")
+    _sent[name] += 1
     response = case.call_and_validate(
         base_url=server.url,
         headers=AUTH,

@@ -8,22 +8,14 @@ from __future__ import annotations
 import asyncio
 
 import pytest
+import uvloop  # in the test extra: this regression must run, not skip
 
 from app.api.pool import WorkerPool
 from tests.reliability import hooks
 
 
-def _loops():
-    yield pytest.param(asyncio.new_event_loop, id="asyncio")
-    try:
-        import uvloop
-    except ImportError:
-        yield pytest.param(None, id="uvloop", marks=pytest.mark.skip("uvloop not installed"))
-    else:
-        yield pytest.param(uvloop.new_event_loop, id="uvloop")
-
-
-@pytest.mark.parametrize("loop_factory", list(_loops()))
+@pytest.mark.parametrize("loop_factory", [pytest.param(asyncio.new_event_loop, id="asyncio"),
+                                          pytest.param(uvloop.new_event_loop, id="uvloop")])
 def test_messages_larger_than_the_socket_buffer(loop_factory):
     async def scenario():
         pool = WorkerPool(1, 0, warmup=False)

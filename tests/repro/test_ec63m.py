@@ -1,5 +1,5 @@
-"""Section 4.4 on the service's defaults: both paths validate collision-free; the ratio of
-iterations is printed beside the paper's 43 %."""
+"""Section 4.4 on the service's defaults: both paths validate collision-free; IAPF needs fewer
+iterations than APF, and the ratio is printed beside the paper's 43 %."""
 
 from __future__ import annotations
 
@@ -52,4 +52,5 @@ def test_iteration_ratio_is_printed_beside_the_papers(runs, capsys):
             f"\nEC63M iterations IAPF/APF: {iapf}/{apf} = {ratio:.0%}"
             f" (paper 238/549 = {ec63m.PAPER_ITERATION_RATIO:.0%})"
         )
-    assert 0.0 < ratio < np.inf
+    # the paper's finding, which the ratio exists to show: IAPF needs fewer iterations
+    assert ratio == iapf / apf and iapf < apf

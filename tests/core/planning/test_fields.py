@@ -1,4 +1,4 @@
-"""Every potential against its force (central differences) and against EQUATIONS.md.
+"""Every potential against its force (central differences) and against docs/equations.md.
 
 Sign convention of ``app.core.planning.fields``: functions return the force's magnitude ``f``; the force
 is ``-dU/dd * grad(d)``, so for attraction (U grows with d) ``f = dU/dd`` and for repulsion
@@ -179,12 +179,24 @@ def test_iapf_repulsion(name, u_max, k_r1, k_r2, d_0):
     assert f(d_0) <= 1e-2 * u_max
 
 
-def test_iapf_k_r3_table3():
-    k_r3 = F.iapf_k_r3(50.0, 4.0, 8.0, 5.0)
-    assert k_r3 == pytest.approx(100.0, abs=1e-3)  # Table 3 prints 100
-    assert k_r3 == pytest.approx(50 * 5 - 50 * math.log(math.exp(12) + 1) / 4, rel=1e-14)
-    assert F.iapf_repulsive_potential(5.0, 50.0, 4.0, 8.0, 100.0, 5.0) == pytest.approx(0.0, abs=1e-3)
-    assert ARM.k_r3 == pytest.approx(F.iapf_k_r3(ARM.u_r_max, ARM.k_r1, ARM.k_r2, ARM.d_0))
+def test_k_r3_reproduces_table3s_printed_value():
+    """Table 3 prints k_r3 = 100 for U_r,max = 50, k_r1 = 4, k_r2 = 8, d_0 = 5: the paper's own
+    number, which confirms the signs of the restored potential (docs/equations.md (E11))."""
+    assert F.iapf_k_r3(50.0, 4.0, 8.0, 5.0) == pytest.approx(100.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("name, u_max, k_r1, k_r2, d_0", _iapf_rep_params())
+def test_the_repulsive_potential_is_the_work_of_its_force_out_to_d_0(name, u_max, k_r1, k_r2, d_0):
+    """With k_r3 (the settings' own for the arm), U_r(d) is the work the force does from d out
+    to d_0, integrated numerically from the force alone: the closed-form antiderivative and
+    its constant agree with the force they are meant to have, and U_r(d_0) = 0."""
+    k_r3 = ARM.k_r3 if name == "arm" else F.iapf_k_r3(u_max, k_r1, k_r2, d_0)
+    for d in (0.0, 0.25 * d_0, 0.5 * d_0, 0.9 * d_0):
+        s = np.linspace(d, d_0, 20_001)
+        force = np.array([F.iapf_repulsive_force(float(x), u_max, k_r1, k_r2, d_0) for x in s])
+        work = float(np.sum((force[1:] + force[:-1]) * np.diff(s)) / 2.0)  # trapezoid rule
+        u = F.iapf_repulsive_potential(d, u_max, k_r1, k_r2, k_r3, d_0)
+        assert u == pytest.approx(work, rel=1e-6, abs=1e-9 * u_max * d_0), (name, d)
 
 
 def test_numerically_stable_for_extreme_arguments():
