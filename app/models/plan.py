@@ -252,8 +252,14 @@ class PlanRequest(_Request):
 # -- response ----------------------------------------------------------------------------------
 
 
+SERVICE_METRICS = ("worker_time_ms", "motion_duration_s", "smoothing_time_ms", "timing_time_ms")
+"""What the response's ``PlanMetrics`` adds to the core's (``app.core.result.PlanMetrics``,
+whose fields it carries one for one): the worker's own time and the timed motion's figures,
+filled in by ``app.api.convert``. ``tests/api/test_health.py`` holds the two to exactly this."""
+
+
 class PlanMetrics(_Response):
-    """Numbers of one plan (the core's ``PlanMetrics`` plus the worker's own time)."""
+    """Numbers of one plan: the core's ``PlanMetrics`` field for field, plus ``SERVICE_METRICS``."""
 
     iterations: int = Field(description="Iterations of the field loop.")
     planning_time_ms: float = Field(

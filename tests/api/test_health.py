@@ -58,4 +58,5 @@ def test_schema_bounds_agree_with_the_core():
     reasons = set(typing.get_args(typing.get_args(PlanResponse.model_fields["reason"].annotation)[0]))
     assert reasons == {r.value for r in result.Reason}
     core_metrics = {f.name for f in dataclasses.fields(result.PlanMetrics)}
-    assert core_metrics <= set(PlanMetrics.model_fields)
+    assert set(PlanMetrics.model_fields) == core_metrics | set(plan.SERVICE_METRICS)
+    assert not core_metrics & set(plan.SERVICE_METRICS)
