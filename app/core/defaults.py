@@ -43,6 +43,20 @@ CLAMP_TOL = 1e-6
 """Radians: a start or goal outside a joint limit by at most this (encoder noise) is clamped
 onto the limit instead of refused."""
 
+# -- how a path becomes a motion ---------------------------------------------------------------
+
+VELOCITY_SCALE = 1.0
+"""Fraction (0, 1] of the URDF's joint velocity limits a motion may use."""
+
+ACCELERATION_SCALE = 1.0
+"""Fraction (0, 1] of the robot's joint acceleration limits a motion may use."""
+
+TIMING = True
+"""Time-parameterise reached paths."""
+
+SMOOTH = True
+"""Shorten a path by certified shortcuts before timing it."""
+
 # -- the planner's defaults the service documents ----------------------------------------------
 
 INFLUENCE_DISTANCE = 0.04
@@ -75,6 +89,7 @@ SEED = 0
 
 
 __all__ = [
+    "ACCELERATION_SCALE",
     "CLAMP_TOL",
     "DEFAULT_APPROACH_DISTANCE",
     "DEFAULT_FRUIT_RADIUS",
@@ -92,4 +107,7 @@ __all__ = [
     "ROBOTS_DIR",
     "SAFETY_MARGIN",
     "SEED",
+    "SMOOTH",
+    "TIMING",
+    "VELOCITY_SCALE",
 ]

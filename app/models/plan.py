@@ -194,20 +194,20 @@ class MotionSpec(_Request):
     """How the validated path is timed for the controller."""
 
     velocity_scale: float = Field(
-        default=1.0, gt=0.0, le=1.0, allow_inf_nan=False,
+        default=defaults.VELOCITY_SCALE, gt=0.0, le=1.0, allow_inf_nan=False,
         description="Fraction (0, 1] of the URDF's joint velocity limits the motion may use.",
     )
     acceleration_scale: float = Field(
-        default=1.0, gt=0.0, le=1.0, allow_inf_nan=False,
+        default=defaults.ACCELERATION_SCALE, gt=0.0, le=1.0, allow_inf_nan=False,
         description="Fraction (0, 1] of the robot's joint acceleration limits the motion may use.",
     )
     timing: bool = Field(
-        default=True,
+        default=defaults.TIMING,
         description="Time the motion (times, trajectory). false: the validated waypoints only, "
         "~5-10 ms sooner, for a controller that times them itself.",
     )
     smooth: bool = Field(
-        default=True,
+        default=defaults.SMOOTH,
         description="Shorten the field's path by certified shortcuts before timing it.",
     )
     include_derivatives: bool = Field(

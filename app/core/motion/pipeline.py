@@ -15,7 +15,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from app.core.defaults import CLAMP_TOL, DEFAULT_APPROACH_DISTANCE, MAX_APPROACH_DISTANCE
+from app.core import defaults
+from app.core.defaults import CLAMP_TOL, MAX_APPROACH_DISTANCE
 from app.core.errors import SettingsError
 from app.core.fruit import Fruit, as_fruit
 from app.core.model.ik import PickingSolution, picking_configuration
@@ -32,17 +33,17 @@ from app.core.motion.timing import Trajectory, smooth_path, time_parameterize
 class MotionOptions:
     """How a reached path becomes a motion. Scales are fractions of the robot's limits."""
 
-    velocity_scale: float = 1.0
+    velocity_scale: float = defaults.VELOCITY_SCALE
     """Fraction (0, 1] of the URDF's joint velocity limits the motion may use."""
-    acceleration_scale: float = 1.0
+    acceleration_scale: float = defaults.ACCELERATION_SCALE
     """Fraction (0, 1] of ``robots/<name>.toml``'s acceleration limits the motion may use."""
-    timing: bool = True
+    timing: bool = defaults.TIMING
     """Time-parameterise reached paths (``trajectory``); False saves its ~5-10 ms for a
     caller that times the waypoints itself."""
-    smooth: bool = True
+    smooth: bool = defaults.SMOOTH
     """Shorten the field's path by certified shortcuts before timing it (its small zig-zags
     would otherwise make the motion slow: 35 s instead of 2 s on one canopy)."""
-    approach_distance: float = DEFAULT_APPROACH_DISTANCE
+    approach_distance: float = defaults.DEFAULT_APPROACH_DISTANCE
     """For a fruit whose own ``approach_distance`` is None: plan to a pre-grasp pose this far
     back along the approach (metres), then move straight into the fruit. 0: plan to the grasp
     configuration directly."""
