@@ -48,8 +48,7 @@ def _vectorize(f):
 
     The compiled field functions may evaluate a guarded division speculatively (e.g. the goal
     blend's ``d / blend`` with ``blend = 0``); the result is discarded and correct, but the FPU
-    flag it raises is reported by numpy's ufunc machinery. The tests compare the vectorised
-    values with scalar calls.
+    flag it raises is reported by numpy's ufunc machinery.
     """
     vec = np.vectorize(f, otypes=[float])
 
