@@ -84,6 +84,13 @@ class Scene:
         keep[index] = False
         return Scene(self.capsules[keep], self.n_spheres - int(index < self.n_spheres), self.boxes)
 
+    def with_segment(self, segment) -> "Scene":
+        """The scene with one more branch segment ``[ax, ay, az, bx, by, bz, r]`` (checked),
+        last among the capsules; spheres and boxes unchanged."""
+        extra = Scene.from_primitives(segments=[segment])
+        return Scene(np.ascontiguousarray(np.vstack([self.capsules, extra.capsules])),
+                     self.n_spheres, self.boxes)
+
     def spheres(self) -> np.ndarray:
         """Spheres as (S, 4) rows ``[cx, cy, cz, r]``."""
         c = self.capsules[: self.n_spheres]
