@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.core.collision.environment import Environment
 from app.core.collision.scene import Scene
 from app.core.cycle import CycleResult, plan_cycle
 from app.core.defaults import CLAMP_TOL
@@ -46,9 +47,18 @@ def _segment_row(seg: Segment) -> list[float]:
 
 
 def scene(spec: SceneSpec) -> Scene:
-    """The request's obstacles as a ``Scene`` (spheres first, then segments, in their order)."""
+    """The request's obstacles as a ``Scene`` (spheres first, then segments, in their order;
+    boxes apart)."""
     return Scene.from_primitives([[*s.center, s.radius] for s in spec.spheres],
-                                 [_segment_row(g) for g in spec.segments])
+                                 [_segment_row(g) for g in spec.segments],
+                                 [(b.center, b.half_extents, b.quaternion) for b in spec.boxes])
+
+
+def environment(robot: RobotModel, entries) -> Environment:
+    """The robot's surroundings with a request's ``environment`` entries merged by name."""
+    if entries is None:
+        return robot.environment
+    return robot.environment.merge([e.model_dump(exclude_none=True) for e in entries])
 
 
 def fruit(spec: FruitSpec, index: int | None = None) -> Fruit:
@@ -118,10 +128,11 @@ def plan_request(robot: RobotModel, request: PlanRequest, *, time_budget_s: floa
     sc = scene(request.scene)
     start = robot.check_configuration(request.start, "start", clamp_tol=clamp_tol)
     settings = planner_settings(request.planner, time_budget_s)  # refused before any IK
+    env = environment(robot, request.environment)
     target = None if request.fruit is None else fruit(request.fruit)
     return plan_motion(robot, sc, start, goal=request.goal, fruit=target, settings=settings,
                        options=motion_options(request.motion), clamp_tol=clamp_tol,
-                       seed=request.planner.seed or 0)
+                       seed=request.planner.seed or 0, environment=env)
 
 
 def plan_cycle_request(robot: RobotModel, request: CycleRequest, *,
@@ -139,6 +150,7 @@ def plan_cycle_request(robot: RobotModel, request: CycleRequest, *,
         settings=planner_settings(request.planner, time_budget_s),
         presets=presets, order=request.order, fruit_obstacles=request.fruit_obstacles,
         clamp_tol=clamp_tol, options=options or motion_options(request.motion),
+        environment=environment(robot, request.environment),
     )
 
 
@@ -163,6 +175,7 @@ def plan_response(motion: Motion, request: PlanRequest, *, max_samples: int) -> 
     metrics["motion_duration_s"] = None if traj is None else float(traj.duration)
     metrics["smoothing_time_ms"] = motion.smoothing_time_ms
     metrics["timing_time_ms"] = motion.timing_time_ms
+    metrics["clearance_m"] = motion.clearance_by_kind
     radius = request.fruit.radius if request.fruit is not None else None
     return json_safe({
         "status": result.status.value,
@@ -227,6 +240,7 @@ def _motion_out(m, spec: MotionSpec, max_samples: int) -> dict:
     waypoints = r.waypoints if traj is None else np.asarray(traj.waypoints)
     metrics = dataclasses.asdict(r.metrics)
     metrics["motion_duration_s"] = None if traj is None else float(traj.duration)
+    metrics["clearance_m"] = None if traj is None else traj.clearance_by_kind
     return {
         "kind": m.kind.value,
         "status": r.status.value,

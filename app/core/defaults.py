@@ -39,6 +39,9 @@ millimetres for metres)."""
 MAX_PRIMITIVES = 2000
 """Most obstacles (spheres plus segments) one scene may hold."""
 
+QUATERNION_TOLERANCE = 1e-6
+"""A box's quaternion whose norm is within this of 1 is normalised; farther is refused."""
+
 CLAMP_TOL = 1e-6
 """Radians: a start or goal outside a joint limit by at most this (encoder noise) is clamped
 onto the limit instead of refused."""

@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.models.common import Joints
 from app.models.examples import CYCLE_EXAMPLE
 from app.models.plan import (
+    Environment,
     REQUEST_CONFIG,
     ApproachInfo,
     Fruit,
@@ -46,6 +47,7 @@ class CycleRequest(BaseModel):
 
     start: Joints = Field(description="Current joint configuration, radians (6 values).")
     scene: SceneSpec = Field(default_factory=SceneSpec, description="The tree, without the fruits.")
+    environment: Environment
     fruits: list[Fruit] = Field(min_length=1,
                                 description="The fruits to pick, at most the service's "
                                 "max_fruits (CITRUS_MAX_FRUITS). A stem given with a fruit is "

@@ -10,12 +10,19 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+from typing import Annotated
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
 from app.core import defaults  # pure Python constants: no numerics in the web process
-from app.core.defaults import DEFAULT_FRUIT_RADIUS, MAX_PRIMITIVES  # re-exported by app.models
-from app.models.common import Direction, Joints, Radius, Vec3
+from app.core.defaults import (  # re-exported by app.models
+    DEFAULT_FRUIT_RADIUS,
+    MAX_COORDINATE,
+    MAX_PRIMITIVES,
+    QUATERNION_TOLERANCE,
+)
+from app.models.common import Coordinate, Direction, Finite, Joints, Radius, Vec3
 from app.models.examples import PAPER_TABLE6_EXAMPLE
 
 MAX_TIME_BUDGET_MS = 60_000.0
@@ -54,8 +61,29 @@ class Segment(_Request):
     radius: Radius = Field(description="Branch radius, metres, > 0.")
 
 
+Quaternion = Annotated[list[Finite], Field(min_length=4, max_length=4)]
+"""A rotation ``[x, y, z, w]`` (as ``geometry_msgs/Quaternion``); unit within
+``QUATERNION_TOLERANCE`` (normalised), else refused."""
+
+HalfExtents = Annotated[list[Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=MAX_COORDINATE)]],
+                        Field(min_length=3, max_length=3)]
+"""Half the box's size along its own x, y, z, metres, each > 0."""
+
+
+class Box(_Request):
+    """An oriented box: a crate, a post, a trellis frame."""
+
+    center: Vec3 = Field(description="Centre [x, y, z], metres, robot base frame.")
+    half_extents: HalfExtents = Field(description="Half-size along the box's own x, y, z, "
+                                      "metres, each > 0.")
+    quaternion: Quaternion | None = Field(
+        default=None, description="Orientation [x, y, z, w] of the box in the base frame, unit "
+        f"within {QUATERNION_TOLERANCE:g} (normalised); omitted: axis-aligned.")
+
+
 class SceneSpec(_Request):
-    """The obstacles: spheres for the canopy, segments for branches. The fruit is not one."""
+    """The obstacles: spheres for the canopy, segments for branches, boxes for structures.
+    The fruit is not one."""
 
     spheres: list[Sphere] = Field(
         default_factory=list, max_length=MAX_PRIMITIVES, description="Canopy spheres."
@@ -63,17 +91,65 @@ class SceneSpec(_Request):
     segments: list[Segment] = Field(
         default_factory=list, max_length=MAX_PRIMITIVES, description="Branch segments."
     )
+    boxes: list[Box] = Field(
+        default_factory=list, max_length=MAX_PRIMITIVES, description="Oriented boxes."
+    )
 
     @model_validator(mode="after")
     def _bounded(self) -> "SceneSpec":
-        total = len(self.spheres) + len(self.segments)
+        total = len(self.spheres) + len(self.segments) + len(self.boxes)
         if total > MAX_PRIMITIVES:
             raise PydanticCustomError(
                 "too_many_primitives",
-                "{total} primitives exceed the maximum of {maximum} (spheres plus segments)",
+                "{total} primitives exceed the maximum of {maximum} (spheres, segments, boxes)",
                 {"total": total, "maximum": MAX_PRIMITIVES},
             )
         return self
+
+
+MAX_ENVIRONMENT_ENTRIES = 64
+"""Most entries a request's ``environment`` may hold."""
+
+
+class EnvironmentEntry(_Request):
+    """One body of the robot's fixed surroundings, merged with the robot's own by ``name``.
+
+    A known name replaces the robot's entry, ``enabled: false`` removes it (the mounting plane
+    only goes this way, explicitly), a new name adds one. The fields a ``type`` needs: ``plane``:
+    ``height`` (m; the half-space below is solid) and ``exempt`` (link capsules standing on
+    it); ``box``: ``center``, ``half_extents``, optional ``quaternion`` and ``exempt``;
+    ``sphere``: ``center``, ``radius``; ``capsule``: ``a``, ``b``, ``radius``. The robot's own
+    entries are in ``robots/<name>.toml`` (``docs/planner.md`` lists the EC63M's).
+    """
+
+    name: str = Field(min_length=1, max_length=64, description="The entry's name.")
+    type: Literal["plane", "box", "sphere", "capsule"] | None = Field(
+        default=None, description="What it is; may be omitted only with enabled: false.")
+    enabled: bool = Field(default=True, description="false: remove the robot's entry of this name.")
+    height: Coordinate | None = Field(default=None, description="plane: metres, base frame z.")
+    exempt: list[Annotated[str, Field(max_length=64)]] | None = Field(
+        default=None, max_length=32,
+        description="plane, box: link capsules it does not apply to (e.g. base_column).")
+    center: Vec3 | None = Field(default=None, description="box, sphere: metres.")
+    half_extents: HalfExtents | None = Field(default=None, description="box: metres, each > 0.")
+    quaternion: Quaternion | None = Field(default=None, description="box: [x, y, z, w].")
+    radius: Radius | None = Field(default=None, description="sphere, capsule: metres, > 0.")
+    a: Vec3 | None = Field(default=None, description="capsule: one end, metres.")
+    b: Vec3 | None = Field(default=None, description="capsule: the other end, metres.")
+
+    @model_validator(mode="after")
+    def _typed(self) -> "EnvironmentEntry":
+        if self.enabled and self.type is None:
+            raise PydanticCustomError("missing_type", "an enabled entry needs a type")
+        return self
+
+
+Environment = Annotated[
+    list[EnvironmentEntry] | None,
+    Field(default=None, max_length=MAX_ENVIRONMENT_ENTRIES,
+          description="Changes to the robot's fixed surroundings (the mounting plane, the "
+          "vehicle, the storage box), merged by name; omitted: the robot's own."),
+]
 
 
 class Fruit(_Request):
@@ -237,6 +313,7 @@ class PlanRequest(_Request):
         description="An explicit target configuration, radians, instead of fruit.",
     )
     scene: SceneSpec = Field(default_factory=SceneSpec, description="Obstacles.")
+    environment: Environment
     planner: PlannerOptions = Field(default_factory=PlannerOptions, description="Overrides.")
     motion: MotionSpec = Field(default_factory=MotionSpec, description="Timing of the motion.")
 
@@ -252,10 +329,20 @@ class PlanRequest(_Request):
 # -- response ----------------------------------------------------------------------------------
 
 
-SERVICE_METRICS = ("worker_time_ms", "motion_duration_s", "smoothing_time_ms", "timing_time_ms")
+SERVICE_METRICS = ("worker_time_ms", "motion_duration_s", "smoothing_time_ms", "timing_time_ms",
+                   "clearance_m")
 """What the response's ``PlanMetrics`` adds to the core's (``app.core.result.PlanMetrics``,
 whose fields it carries one for one): the worker's own time and the timed motion's figures,
 filled in by ``app.api.convert``. ``tests/api/test_health.py`` holds the two to exactly this."""
+
+
+class ClearanceByKind(_Response):
+    """Least clearance per kind of obstacle, metres; null when none of that kind is near."""
+
+    scene: float | None = Field(description="To the request's scene (canopy, branches, boxes).")
+    environment: float | None = Field(description="To the robot's surroundings: the mounting "
+                                      "plane, the vehicle, the storage box.")
+    self: float | None = Field(description="Between the arm's own links (and the held fruit).")
 
 
 class PlanMetrics(_Response):
@@ -295,6 +382,12 @@ class PlanMetrics(_Response):
     )
     smoothing_time_ms: float = Field(default=0.0, description="Time of the path smoothing, ms.")
     timing_time_ms: float = Field(default=0.0, description="Time of the parameterisation, ms.")
+    clearance_m: ClearanceByKind | None = Field(
+        default=None,
+        description="Least clearance of what is executed, per kind, metres: the timed motion at "
+        "the configurations where it was certified (the untimed path at its waypoints). Null "
+        "unless reached.",
+    )
 
 
 class PickingInfo(_Response):

@@ -84,11 +84,17 @@ def test_fruit_with_an_approach_direction(client, tree):
     assert body["picking"]["solutions"] >= 1
 
 
-def test_empty_scene_has_no_clearance_figure(client, paper):
+def test_empty_scene_has_no_scene_clearance_figure(client, paper):
+    """Without a scene the robot's own world is still checked: its figures are there, the
+    scene's is null (JSON has no infinity)."""
     paper["scene"] = {"spheres": [], "segments": []}
     body = client.post("/plan", json=paper).json()
     assert_path(body, start=paper["start"], goal=paper["goal"])
-    assert body["metrics"]["min_clearance_m"] is None  # JSON has no infinity
+    kinds = body["metrics"]["clearance_m"]
+    assert kinds["scene"] is None
+    assert kinds["environment"] > 0.0 and kinds["self"] > 0.0
+    assert body["metrics"]["min_clearance_m"] == pytest.approx(
+        min(kinds["environment"], kinds["self"]), abs=2e-3)
 
 
 def test_iteration_limit_is_a_normal_outcome(client, paper):
@@ -130,15 +136,16 @@ def test_seed_and_options_are_echoed(client, paper):
 @pytest.mark.parametrize("excess", [1e-7, 1e-6])
 def test_start_past_a_limit_by_encoder_noise_is_clamped(client, excess):
     robot = load_robot()
-    upper = float(robot.upper[2])
-    request = {"start": [0.0, -math.pi / 2, upper + excess, 0.0, 0.0, 0.0],
-               "goal": [0.0, -math.pi / 2, 2.0, 0.0, 0.0, 0.0]}
+    # the base joint at its limit (the elbow's folds the gripper into the base column)
+    upper = float(robot.upper[0])
+    request = {"start": [upper + excess, -math.pi / 2, 1.0, 0.0, 0.0, 0.0],
+               "goal": [upper - 1.0, -math.pi / 2, 1.0, 0.0, 0.0, 0.0]}
     response = client.post("/plan", json=request)
     assert response.status_code == 200, response.text
     body = response.json()
-    assert body["start"][2] == upper
+    assert body["start"][0] == upper
     assert_path(body, goal=request["goal"])
-    assert body["waypoints"][0][2] == upper
+    assert body["waypoints"][0][0] == upper
 
 
 def test_start_past_a_limit_by_more_is_refused(client):

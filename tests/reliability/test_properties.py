@@ -31,6 +31,7 @@ from app.core.result import Reason, Status
 from app.core.model.robot import load_robot
 from app.core.collision.scene import Scene
 from app.core.settings import iapf_defaults, with_overrides
+from app.core.collision.environment import Environment
 from app.core.collision.validate import CollisionChecker
 from tests.reliability.conftest import scaled
 
@@ -140,12 +141,14 @@ def test_capsule_clearances_agree_with_coal(scene, q):
     if len(scene) == 0:
         assert clearance.shape == (len(ROBOT.chain.cap_radius), 0)
         return
-    whole = CollisionChecker(ROBOT, scene).clearance(q)
+    # the capsule kernel's pairs are the scene's: compare coal on the scene alone
+    whole = CollisionChecker(ROBOT, scene, environment=Environment(), self_collision=False).clearance(q)
     assert clearance.min() == pytest.approx(whole, abs=COAL_AGREEMENT_M)
     for i in range(len(scene)):
         alone = np.zeros(len(scene), dtype=bool)
         alone[i] = True
-        coal_i = CollisionChecker(ROBOT, scene, obstacle_mask=alone).clearance(q)
+        coal_i = CollisionChecker(ROBOT, scene, obstacle_mask=alone, environment=Environment(),
+                                  self_collision=False).clearance(q)
         assert clearance[:, i].min() == pytest.approx(coal_i, abs=COAL_AGREEMENT_M), i
     # the nearest points and directions are finite, the directions unit length
     assert np.all(np.isfinite(points)) and np.all(np.isfinite(normals))

@@ -22,13 +22,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from app.core.defaults import MAX_COORDINATE, QUATERNION_TOLERANCE
 from app.core.errors import InvalidGeometryError, NonFiniteError, ShapeError
 
-QUATERNION_TOLERANCE = 1e-6
-"""A quaternion whose norm is within this of 1 is normalised; farther is refused."""
 
-MAX_COORDINATE = 100.0
-"""Largest absolute coordinate accepted, metres: anything further is a unit mistake."""
 
 
 def _vector(value, n: int, field_name: str) -> np.ndarray:

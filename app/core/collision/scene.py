@@ -14,13 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.core.collision.environment import box_row
+from app.core.defaults import MAX_COORDINATE, MAX_PRIMITIVES
 from app.core.errors import InvalidGeometryError, NonFiniteError, ShapeError
 
-MAX_PRIMITIVES = 2000
-"""Largest scene accepted (spheres plus segments); the service documents the same bound."""
-
-MAX_COORDINATE = 100.0
-"""Largest absolute coordinate accepted, metres: anything further is a unit mistake."""
 
 
 @dataclass(frozen=True)

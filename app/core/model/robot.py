@@ -18,12 +18,9 @@ import numpy as np
 import pinocchio as pin
 
 from app.core.collision.environment import Environment
+from app.core.defaults import ROBOTS_DIR  # requests choose among the robots there by name
 from app.core.errors import JointLimitError, NonFiniteError, ShapeError
 from app.core.model.acm import HELD_FRUIT, read_srdf
-
-ROBOTS_DIR = Path(__file__).resolve().parents[2] / "robots"
-"""Where the shipped robot descriptions live (package data, ``robots/`` at the repository's top
-links here); requests choose among these by name only."""
 
 REVOLUTE, PRISMATIC = 0, 1
 

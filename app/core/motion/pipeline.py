@@ -27,7 +27,13 @@ from app.core.result import PlanResult, Reason, Status
 from app.core.model.robot import RobotModel
 from app.core.collision.scene import Scene
 from app.core.settings import PlannerSettings
-from app.core.motion.timing import MotionChecker, Trajectory, smooth_path, time_parameterize
+from app.core.motion.timing import (
+    MotionChecker,
+    Trajectory,
+    kind_minima,
+    smooth_path,
+    time_parameterize,
+)
 
 
 @dataclass(frozen=True)
@@ -76,6 +82,9 @@ class Motion:
     ik_time_ms: float = 0.0
     smoothing_time_ms: float = 0.0
     timing_time_ms: float = 0.0
+    clearance_by_kind: dict | None = None
+    """m per kind (``scene``, ``environment``, ``self``) of what is executed: the timed motion
+    at its certified configurations, or the untimed path at its waypoints (None: not reached)."""
 
     @property
     def reached(self) -> bool:
@@ -170,8 +179,12 @@ def plan_motion(
         settings = replace(settings, time_budget_s=left)
     result = plan(robot, scene, q_start, goal, settings, clamp_tol=clamp_tol,
                   environment=environment, validate=not options.timing)
-    if not result.reached or not options.timing:
+    if not result.reached:
         return Motion(result, None, approach, picking, ik_ms)
+    if not options.timing:
+        checker = MotionChecker(robot, scene, environment=environment, influence=0.06)
+        kinds = kind_minima(checker, result.waypoints)
+        return Motion(result, None, approach, picking, ik_ms, clearance_by_kind=kinds)
     try:
         traj, smooth_ms, timing_ms = time_path(robot, scene, result.waypoints, options,
                                                environment=environment)
@@ -184,4 +197,4 @@ def plan_motion(
         return Motion(failed, None, approach, picking, ik_ms)
     metrics = replace(result.metrics, min_clearance_m=float(traj.min_clearance))
     return Motion(replace(result, metrics=metrics), traj, approach, picking, ik_ms, smooth_ms,
-                  timing_ms)
+                  timing_ms, traj.clearance_by_kind)

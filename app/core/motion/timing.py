@@ -298,6 +298,9 @@ class Trajectory:
     grid_x: np.ndarray = field(repr=False)
     grid_u: np.ndarray = field(repr=False)
     grid_piece: np.ndarray = field(repr=False)
+    clearance_by_kind: dict | None = None
+    """m per kind (``scene``, ``environment``, ``self``): the least clearance at the
+    configurations where the executed motion was certified (``None`` without a check)."""
 
     def sample(self, t):
         """``(q, qd, qdd)`` at time(s) ``t`` (s): shapes (n,) for a scalar, (m, n) for m times.
@@ -353,6 +356,7 @@ class Trajectory:
             peak_acceleration_ratio=self.peak_acceleration_ratio, time_scale=self.time_scale,
             deviation_bound=self.deviation_bound, min_clearance=self.min_clearance,
             method=self.method, refinements=self.refinements, parameterization_ms=0.0,
+            clearance_by_kind=self.clearance_by_kind,
             breaks=S - self.breaks[::-1], coef=np.ascontiguousarray(coef),
             grid_s=S - self.grid_s[::-1], grid_t=T - self.grid_t[::-1],
             grid_x=self.grid_x[::-1].copy(), grid_u=-self.grid_u[::-1],
@@ -504,6 +508,28 @@ def _collision_failures(checker, coef, breaks, min_clearance, gap):
         if not ok:
             failed.append(p)
     return failed, lowest
+
+
+def kind_minima(checker: MotionChecker, points) -> dict:
+    """Least clearance per kind over ``points`` (configurations), metres."""
+    out = {"scene": math.inf, "environment": math.inf, "self": math.inf}
+    for q in points:
+        for kind, c in checker.model.clearance_by_kind(q).items():
+            out[kind] = min(out[kind], c)
+    return out
+
+
+def _samples(checker, coef, breaks, gap):
+    """The configurations ``_collision_failures`` certifies the spline at."""
+    M = _second_derivative_bound(coef, breaks)
+    lengths = np.diff(breaks)
+    out = []
+    for p in range(len(lengths)):
+        G = float(checker.reach @ M[p])
+        m = 1 if G <= 0.0 else max(1, int(math.ceil(lengths[p] / math.sqrt(8.0 * gap / G))))
+        sig = np.linspace(0.0, lengths[p], m + 1)[:, None]
+        out.append(((coef[0][p] * sig + coef[1][p]) * sig + coef[2][p]) * sig + coef[3][p])
+    return np.vstack(out)
 
 
 def motion_is_free(traj: "Trajectory", checker: MotionChecker, min_clearance: float = 0.0,
@@ -744,9 +770,12 @@ def time_parameterize(
             # removed by the exact time scale below)
             grid = np.insert(grid, over + 1, 0.5 * (grid[over] + grid[over + 1]))
             piece = np.insert(piece, over + 1, piece[over])
+    kinds = None
     if x is not None:
         method = TOPPRA_SPLINE
         times = t[np.searchsorted(grid, breaks)[vertex]]
+        if checker is not None:
+            kinds = kind_minima(checker, _samples(checker, coef, breaks, gap_m))
     else:
         if checker is not None:
             clearance = math.inf
@@ -760,6 +789,8 @@ def time_parameterize(
                 clearance = min(clearance, coal_checker.clearance(a), coal_checker.clearance(b))
         breaks, coef, grid, piece, knot_at, x, u, t = _stop_and_go(path, vlim, alim)
         method, dev_bound = STOP_AND_GO, 0.0
+        if checker is not None:
+            kinds = kind_minima(checker, path)
         times = t[knot_at]
         vel, acc = _peaks(breaks, coef, piece, grid, x, u)
 
@@ -787,6 +818,7 @@ def time_parameterize(
         method=method,
         refinements=refinements,
         parameterization_ms=(time.perf_counter() - t0) * 1e3,
+        clearance_by_kind=kinds,
         breaks=np.ascontiguousarray(breaks),
         coef=np.ascontiguousarray(coef),
         grid_s=grid,
@@ -801,5 +833,5 @@ def time_parameterize(
     return traj
 
 
-__all__ = ["MotionChecker", "Trajectory", "motion_is_free", "smooth_path", "time_parameterize",
+__all__ = ["MotionChecker", "Trajectory", "kind_minima", "motion_is_free", "smooth_path", "time_parameterize",
            "STOP_AND_GO", "TOPPRA_SPLINE"]

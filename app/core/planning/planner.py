@@ -21,6 +21,7 @@ from app.core.collision.environment import Environment
 from app.core.collision.scene import Scene
 from app.core.collision.validate import validate_path
 from app.core.collision.world import DEFAULT_MAX_DEPTH, CollisionModel, collision_model
+from app.core.defaults import CLAMP_TOL
 from app.core.errors import GoalInCollisionError, StartInCollisionError
 from app.core.model.robot import RobotModel, point_robot_2d
 from app.core.planning.loop import (
@@ -84,7 +85,7 @@ def plan(
     environment: Environment | None = None,
     held_radius: float | None = None,
     trace: bool = False,
-    clamp_tol: float = 1e-6,
+    clamp_tol: float = CLAMP_TOL,
     simplify_tolerance: float = 0.005,
     validate: bool = True,
 ) -> PlanResult:

@@ -36,6 +36,7 @@ from app.core.collision import certify as K
 from app.core.collision.scene import Scene
 from app.core.collision.validate import validate_path
 from app.core.collision.world import CollisionModel, collision_model
+from app.core.defaults import CLAMP_TOL
 from app.core.errors import (
     GoalInCollisionError,
     PlannerInputError,
@@ -468,7 +469,7 @@ def rrt_connect(
     settings: RRTSettings | None = None,
     time_budget_s: float = 0.2,
     *,
-    clamp_tol: float = 1e-6,
+    clamp_tol: float = CLAMP_TOL,
 ) -> FallbackResult:
     """Bidirectional RRT-Connect from ``start`` to ``goal`` (radians) within the joint limits.
 
@@ -571,7 +572,7 @@ def plan_fallback(
     settings: RRTSettings | None = None,
     time_budget_s: float = 0.2,
     *,
-    clamp_tol: float = 1e-6,
+    clamp_tol: float = CLAMP_TOL,
     simplify_tolerance: float = 0.005,
     validate: bool = True,
 ) -> FallbackResult:
