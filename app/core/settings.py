@@ -32,6 +32,13 @@ def _check(name: str, value: float, lo: float, hi: float, *, lo_open: bool = Fal
         raise SettingsError(f"must be in {bracket}{lo}, {hi}], got {value!r}", field=name)
 
 
+D0_MAX = 10.0
+"""Largest influence distance ``d_0`` the settings accept (metres on the arm, plane units in
+2-D). Wide enough for Table 3's d_0 = 5 on the paper's 10 x 10 plane (section 4.1), which the
+reproduction's plane runs use; the arm is bounded tighter where requests come in (the API's
+``d_0`` is at most 0.5 m), so no arm request can reach this bound."""
+
+
 @dataclass(frozen=True)
 class APFFieldSettings:
     """Classic APF (Khatib 1986) on the manipulator.
@@ -51,7 +58,7 @@ class APFFieldSettings:
     def __post_init__(self) -> None:
         _check("k_a", self.k_a, 0.0, 1e6, lo_open=True)
         _check("k_r", self.k_r, 0.0, 1e6)
-        _check("d_0", self.d_0, 0.0, 2.0, lo_open=True)
+        _check("d_0", self.d_0, 0.0, D0_MAX, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -95,7 +102,7 @@ class IAPFFieldSettings:
         _check("u_r_max", self.u_r_max, 0.0, 1e6)
         _check("k_r1", self.k_r1, 0.0, 1e6, lo_open=True)
         _check("k_r2", self.k_r2, 0.0, 1e3)
-        _check("d_0", self.d_0, 0.0, 2.0, lo_open=True)
+        _check("d_0", self.d_0, 0.0, D0_MAX, lo_open=True)
 
     @property
     def k_r3(self) -> float:
