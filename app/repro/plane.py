@@ -9,13 +9,17 @@ are in the field's own units.
 What the paper prints (Tables 3-5) is used as printed. What it leaves out is chosen once here,
 the same for APF and IAPF, and documented in ``docs/reproduction.md``:
 
-* ``OBSTACLE_RADIUS``: the obstacles' size (Tables 4-5 give centres only).
+* ``OBSTACLE_RADIUS``, ``TPNR_RADIUS``: the obstacles' size (Tables 4-5 give centres only).
 * ``plane_loop()``: the update law's step and the stop rule, in plane units.
+
+Every plane run is the field alone (``PlannerSettings.fallback = False``): the paper's planners
+have no RRT fallback, and a run that the fallback rescued would say ``reached`` for a field
+that failed. Each summary names the planner that produced it (``RunSummary.planner``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -45,13 +49,22 @@ D_0 = 2.0
 """Tables 4-5: the repulsive influence threshold d_0 (plane units, from the obstacle's surface)."""
 
 OBSTACLE_RADIUS = 0.5
-"""Our choice (plane units): every obstacle is a disc of radius 0.5.
+"""Our choice (plane units) for LMT and for the TPNR variant: discs of radius 0.5.
 
 The paper prints centres only. A disc of diameter 1 (a tenth of the square's side) is visible in
-the figures and is the same for both experiments; it is not chosen from the outcome. With it the
-goal lies 2.83 - 0.5 = 2.33 from the surface of the obstacle at (2, 2), outside its d_0 = 2, so
-Table 4's premise (an obstacle whose influence reaches the goal) does not hold: see
-``tpnr.radius_sweep`` for what other sizes give.
+the figures. With it the TPNR goal lies 2.83 - 0.5 = 2.33 from the surface of the obstacle at
+(2, 2), outside its d_0 = 2, so Table 4's premise (an obstacle whose influence reaches the goal)
+does not hold: that case is kept as ``TPNR_VARIANT``.
+"""
+
+TPNR_RADIUS = 1.0
+"""Our choice (plane units) for the TPNR headline: discs of radius 1.
+
+Section 4.2's premise is an obstacle "near the target position" whose repulsion holds APF off
+the goal. With Table 4's centres and d_0 = 2 the goal enters O3's influence once the radius
+exceeds 2 sqrt(2) - 2 = 0.83; radius 1 puts it 1.83 from O3's surface. At 0.9 the goal is
+inside too, but APF's equilibrium lies only 0.005 short of it, within the 0.01 stop tolerance,
+so the stop rule hides the TPNR; ``tpnr.radius_sweep`` shows every size.
 """
 
 PLANE_LOWER = (-1.0, -1.0)
@@ -113,10 +126,12 @@ def plane_loop(method: Method) -> LoopSettings:
 
 
 def plane_settings(method: Method, d_0: float = D_0) -> PlannerSettings:
-    """Everything one plane run needs: Table 3 fields, ``d_0``, ``plane_loop``, a 10 s budget."""
+    """Everything one plane run needs: Table 3 fields, ``d_0``, ``plane_loop``, a 10 s budget,
+    and the field alone (no RRT fallback: the paper has none)."""
     apf, iapf = table3_fields(d_0)
     return PlannerSettings(
-        method=method, apf=apf, iapf=iapf, loop=plane_loop(method), time_budget_s=10.0
+        method=method, apf=apf, iapf=iapf, loop=plane_loop(method), time_budget_s=10.0,
+        fallback=False,
     )
 
 
@@ -135,8 +150,17 @@ class PlaneCase:
         """The obstacles as spheres of ``radius`` centred on the plane (z = 0)."""
         return Scene.from_primitives(spheres=[[x, y, 0.0, self.radius] for x, y in self.obstacles])
 
+    @property
+    def goal_obstacle_distance(self) -> float:
+        """Distance from the goal to the nearest obstacle surface (plane units); the goal is
+        inside an influence when this is below ``d_0``."""
+        c = np.asarray(self.obstacles, dtype=float)
+        return float((np.linalg.norm(c - np.asarray(self.goal), axis=1) - self.radius).min())
 
-TPNR = PlaneCase("TPNR (Table 4)", TABLE4_OBSTACLES)
+
+TPNR = PlaneCase("TPNR (Table 4), goal inside O3's influence", TABLE4_OBSTACLES, radius=TPNR_RADIUS)
+TPNR_VARIANT = PlaneCase("TPNR variant (Table 4), radius 0.5: goal outside every influence",
+                         TABLE4_OBSTACLES, radius=OBSTACLE_RADIUS)
 LMT = PlaneCase("LMT (Table 5)", TABLE5_OBSTACLES)
 
 
@@ -221,6 +245,8 @@ class RunSummary:
     method: str
     status: str
     reason: str | None
+    planner: str
+    """What produced the result (``apf``, ``iapf``; never ``+rrt_connect`` here)."""
     iterations: int
     escapes: int
     final_goal_distance: float
@@ -234,9 +260,14 @@ class RunSummary:
             method=res.method.upper(),
             status=res.status.value,
             reason=res.reason.value if res.reason else None,
+            planner=res.planner,
             iterations=res.metrics.iterations,
             escapes=res.metrics.lmt_escapes,
             final_goal_distance=run.final_goal_distance,
             arrival_iteration=run.arrival_iteration,
             min_obstacle_distance=float(run.obstacle_distance.min()),
         )
+
+    def record(self) -> dict:
+        """The summary as plain JSON values (``results.json``)."""
+        return asdict(self)
