@@ -6,7 +6,7 @@ branches around the fruits) that it does not publish. The tree here is ours,
 ``examples/citrus_tree_cycle.json`` (``docs/cycle.md`` describes it), and the cycle is the
 service's own ``app.core.cycle.plan_cycle`` with ``iapf_defaults()``: the three fruits in the
 given order, so citrus 2 is picked from the initial preset after citrus 1, as in the paper's
-Figure 4. Nothing is tuned here.
+Figure 4. The field alone (no RRT fallback), as in the paper. Nothing is tuned here.
 
 Run times are milliseconds of wall time on the machine that runs the reproduction (median of
 the timed runs after a warm-up); joint errors are degrees where the field stopped (the paper's
@@ -16,18 +16,18 @@ Table 8 quantity) and after the certified exact finish.
 from __future__ import annotations
 
 import math
-import statistics
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from app.core.cycle import CycleRequest, CycleResult, MotionKind, load_cycle_request, plan_cycle_request
-from app.core.model.robot import RobotModel, load_robot
-from app.core.settings import iapf_defaults
+from app.core.model.robot import RobotModel
+from app.core.settings import PlannerSettings, iapf_defaults
 from app.plot import plot_cycle
-from app.repro.ec63m import PaperRow
+from app.repro.ec63m import PaperRow, run_record, spread
 from app.repro.plotting import new_figure, save
+from app.repro.world import arm_robot, robot_world
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "citrus_tree_cycle.json"
 """The tree, the start (the initial preset) and the three fruits."""
@@ -51,18 +51,18 @@ _KINDS = (MotionKind.PICKING, MotionKind.RELEASING, MotionKind.INITIALIZATION)
 
 @dataclass(frozen=True)
 class CycleRun:
-    """The cycle on the example tree: one result for the figures, timed runs' medians."""
+    """The cycle on the example tree: one result for the figures, timed runs' spreads."""
 
     request: CycleRequest
     result: CycleResult
     """The first run after the warm-up (every run is the same plan: the cycle is deterministic)."""
     motion_time_ms: dict
-    """Citrus 2's motions: median ``planning_time_ms`` by ``MotionKind``."""
-    fruit_time_ms: float
-    """Citrus 2: median of the three motions' planning time summed."""
-    cycle_wall_ms: float
-    """Median wall time of the whole three-fruit ``plan_cycle``."""
-    cycle_wall_p90_ms: float
+    """Citrus 2's motions: spread (``ec63m.spread``) of ``planning_time_ms`` by ``MotionKind``."""
+    fruit_time_ms: dict
+    """Citrus 2: spread of the three motions' planning time summed."""
+    cycle_wall_ms: dict
+    """Spread of the wall time of the whole three-fruit ``plan_cycle`` (IK, plans, approach
+    lines, timing of every motion)."""
     timed_runs: int
 
     @property
@@ -70,36 +70,90 @@ class CycleRun:
         return self.result.fruit(CITRUS)
 
 
+def settings() -> PlannerSettings:
+    """``iapf_defaults()``, the field alone (no RRT fallback: the paper's planner has none)."""
+    return replace(iapf_defaults(), fallback=False)
+
+
 def run(repeats: int = 5, robot: RobotModel | None = None) -> CycleRun:
     """Plan the example's cycle: one warm-up, ``repeats`` timed runs."""
-    robot = robot or load_robot()
+    robot = robot or arm_robot("cycle")
     request = load_cycle_request(EXAMPLE)
-    settings = iapf_defaults()
-    plan_cycle_request(robot, request, settings)  # warm-up: compilation, caches
-    results = [plan_cycle_request(robot, request, settings) for _ in range(max(repeats, 1))]
+    s = settings()
+    plan_cycle_request(robot, request, s)  # warm-up: compilation, caches
+    results = [plan_cycle_request(robot, request, s) for _ in range(max(repeats, 1))]
     first = results[0]
-    times = {
-        kind: statistics.median(r.fruit(CITRUS).motion(kind).metrics.planning_time_ms
-                                for r in results if r.fruit(CITRUS).motion(kind) is not None)
-        if first.fruit(CITRUS).motion(kind) is not None else math.nan
-        for kind in _KINDS
-    }
-    walls = [r.wall_time_ms for r in results]
+    times = {}
+    for kind in _KINDS:
+        if first.fruit(CITRUS).motion(kind) is not None:
+            times[kind] = spread(r.fruit(CITRUS).motion(kind).metrics.planning_time_ms
+                                 for r in results if r.fruit(CITRUS).motion(kind) is not None)
     return CycleRun(
         request=request,
         result=first,
         motion_time_ms=times,
-        fruit_time_ms=statistics.median(r.fruit(CITRUS).planning_time_ms for r in results),
-        cycle_wall_ms=statistics.median(walls),
-        cycle_wall_p90_ms=float(np.percentile(walls, 90)),
+        fruit_time_ms=spread(r.fruit(CITRUS).planning_time_ms for r in results),
+        cycle_wall_ms=spread(r.wall_time_ms for r in results),
         timed_runs=len(results),
     )
+
+
+def record(cycle_run: CycleRun) -> dict:
+    """``results.json``'s ``table8``: citrus 2's three motions beside the paper's rows, every
+    fruit's iterations, and the executed motion times (the nearest we have to Figure 17)."""
+    res = cycle_run.result
+    citrus = cycle_run.citrus
+    rows = {}
+    for kind in _KINDS:
+        p = PAPER_TABLE8[kind]
+        m = citrus.motion(kind)
+        rows[kind.value] = {
+            "paper": {"iterations": p.iterations, "runtime_s": p.runtime_s,
+                      "joint_error_deg": list(p.joint_error_deg),
+                      "total_error_deg": p.total_error_deg},
+            "ours": None if m is None else {
+                **run_record(m.result),
+                "time_ms": cycle_run.motion_time_ms[kind],
+                "motion_duration_s": m.duration_s,
+                "path_length_rad": m.metrics.path_length_rad,
+            },
+        }
+    fruits = []
+    for f in res.fruits:
+        fruits.append({
+            "citrus": f.index + 1,
+            "status": f.status.value,
+            "reason": f.reason,
+            "iterations": {k.value: (None if f.motion(k) is None else f.motion(k).metrics.iterations)
+                           for k in _KINDS},
+            "planners": {k.value: (None if f.motion(k) is None else f.motion(k).result.planner)
+                         for k in _KINDS},
+            "motion_time_s": f.motion_time_s,
+            "ik_time_ms": f.ik_time_ms,
+            "planning_time_ms": f.planning_time_ms,
+        })
+    tree = cycle_run.request.scene
+    return {
+        "tree": {"file": "examples/citrus_tree_cycle.json", "spheres": tree.n_spheres,
+                 "segments": tree.n_segments},
+        "robot_world": robot_world("cycle"),
+        "citrus": CITRUS + 1,
+        "rows": rows,
+        "citrus_planning_ms": cycle_run.fruit_time_ms,
+        "citrus_ik_ms": citrus.ik_time_ms,
+        "citrus_motion_time_s": citrus.motion_time_s,
+        "paper_single_citrus_s": PAPER_SINGLE_CITRUS_S,
+        "cycle_wall_ms": cycle_run.cycle_wall_ms,
+        "cycle_motion_time_s": res.motion_time_s,
+        "fruits": fruits,
+        "timed_runs": cycle_run.timed_runs,
+    }
 
 
 def figure16(out_dir: Path, cycle_run: CycleRun, robot: RobotModel | None = None) -> Path:
     """Figure 16: citrus 2's joint trajectories (deg) per iteration, (a) picking, (b)
     releasing, (c) initialization; each motion's goal dotted."""
-    robot = robot or load_robot()
+    robot = robot or arm_robot("cycle")
     fig, axes = new_figure(1, 3, (16.0, 4.8))
     for ax, kind, letter in zip(axes[0], _KINDS, "abc"):
         m = cycle_run.citrus.motion(kind)
@@ -119,13 +173,13 @@ def figure16(out_dir: Path, cycle_run: CycleRun, robot: RobotModel | None = None
         ax.grid(True, lw=0.3)
         ax.legend(fontsize=7, ncol=3)
     fig.suptitle("Figure 16: joint trajectories of the EC63M picking citrus 2 (our PSE tree,"
-                 " IAPF service defaults)")
+                 " IAPF service defaults, the field alone)")
     return save(fig, out_dir / FIGURES[1])
 
 
 def figure15(out_dir: Path, cycle_run: CycleRun, robot: RobotModel | None = None) -> Path:
     """Our PSE tree with the whole cycle (the analogue of Figures 14b/15f and 16's scene)."""
-    robot = robot or load_robot()
+    robot = robot or arm_robot("cycle")
     return plot_cycle(
         robot, cycle_run.request.scene, cycle_run.result, out_dir / FIGURES[0],
         title=("Figures 14-15 (ours): PSE tree, the arm at start and at the three picking"
@@ -135,7 +189,7 @@ def figure15(out_dir: Path, cycle_run: CycleRun, robot: RobotModel | None = None
 
 def write(out_dir: Path, cycle_run: CycleRun) -> list[Path]:
     """``FIGURES`` into ``out_dir``."""
-    robot = load_robot()
+    robot = arm_robot("cycle")
     return [figure15(out_dir, cycle_run, robot), figure16(out_dir, cycle_run, robot)]
 
 
@@ -143,72 +197,85 @@ def _errors(values) -> str:
     return "[" + ", ".join(f"{v:+.2f}" for v in values) + "]"
 
 
-def render(cycle_run: CycleRun) -> list[str]:
-    """The report's section 4.5 as Markdown lines."""
-    res = cycle_run.result
-    tree = cycle_run.request.scene
+def table8_rows(rec: dict, *, timings: bool = True) -> list[str]:
+    """Table 8 beside ours as Markdown rows, from ``record``'s output; ``timings=False``
+    leaves the run-time column out (the rows ``docs/reproduction.md`` checks)."""
+    time_col = " run time |" if timings else ""
     rows = [
-        "| process | source | outcome | iterations | run time | joint error where the field"
-        " stopped (deg) | total (deg) | after exact finish (deg) | min clearance (mm) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| process | source | outcome | planner | iterations |" + time_col +
+        " joint error where the field stopped (deg) | total (deg) | after exact finish (deg)"
+        " | min clearance (mm) |",
+        "|---|---|---|---|---|" + ("---|" if timings else "") + "---|---|---|---|",
     ]
-    for kind in _KINDS:
-        p = PAPER_TABLE8[kind]
-        rows.append(f"| {kind.value} | paper | reached | {p.iterations} | {p.runtime_s:.2f} s |"
-                    f" {_errors(p.joint_error_deg)} | {p.total_error_deg:.2f} | - | - |")
-        m = cycle_run.citrus.motion(kind)
+    for kind, row in rec["rows"].items():
+        p, m = row["paper"], row["ours"]
+        pt = f" {p['runtime_s']:.2f} s |" if timings else ""
+        rows.append(f"| {kind} | paper | reached | IAPF | {p['iterations']} |{pt}"
+                    f" {_errors(p['joint_error_deg'])} | {p['total_error_deg']:.2f} | - | - |")
         if m is None:
-            rows.append(f"| {kind.value} | ours | not planned ({cycle_run.citrus.reason}) |"
-                        " - | - | - | - | - | - |")
+            rows.append(f"| {kind} | ours | not planned | - | - |" + (" - |" if timings else "")
+                        + " - | - | - | - |")
             continue
-        me = m.metrics
-        outcome = m.status.value + (f" ({m.result.reason.value})" if m.result.reason else "")
+        outcome = m["status"] + (f" ({m['reason']})" if m["reason"] else "")
+        mt = f" {m['time_ms']['median']:.2f} ms |" if timings else ""
         rows.append(
-            f"| {kind.value} | ours | {outcome} | {me.iterations} |"
-            f" {cycle_run.motion_time_ms[kind]:.2f} ms | {_errors(me.field_joint_error_deg)} |"
-            f" {me.field_total_error_deg:.2f} | {me.total_error_deg:.2f} |"
-            f" {me.min_clearance_m * 1000:.1f} |"
+            f"| {kind} | ours | {outcome} | {m['planner']} | {m['iterations']} |{mt}"
+            f" {_errors(m['field_joint_error_deg'])} | {m['field_total_error_deg']:.2f} |"
+            f" {m['total_error_deg']:.2f} | {m['min_clearance_mm']:.1f} |"
         )
-    every = [
-        "| fruit | outcome | picking it. / ms | releasing it. / ms | initialization it. / ms"
-        " | IK ms | fruit total ms |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for f in res.fruits:
-        cells = []
-        for kind in _KINDS:
-            m = f.motion(kind)
-            cells.append("-" if m is None else f"{m.metrics.iterations} / {m.metrics.planning_time_ms:.2f}")
-        outcome = f.status.value + (f" ({f.reason})" if f.reason else "")
-        every.append(f"| citrus {f.index + 1} | {outcome} | {' | '.join(cells)} |"
-                     f" {f.ik_time_ms:.2f} | {f.planning_time_ms:.2f} |")
+    return rows
+
+
+def fruit_rows(rec: dict) -> list[str]:
+    """Every fruit's outcome and iterations (no timings), Markdown rows."""
+    rows = ["| fruit | outcome | picking | releasing | initialization | planners |",
+            "|---|---|---|---|---|---|"]
+    for f in rec["fruits"]:
+        it = [("-" if v is None else str(v)) for v in f["iterations"].values()]
+        planners = sorted({p for p in f["planners"].values() if p})
+        outcome = f["status"] + (f" ({f['reason']})" if f["reason"] else "")
+        rows.append(f"| citrus {f['citrus']} | {outcome} | {' | '.join(it)} | {', '.join(planners)} |")
+    return rows
+
+
+def render(rec: dict) -> list[str]:
+    """The report's section 4.5 as Markdown lines, from ``record``'s output."""
+    t = rec["tree"]
+    w = rec["cycle_wall_ms"]
+    c = rec["citrus_planning_ms"]
     return [
         "## Section 4.5: the picking cycle on a PSE tree (Figures 14-16, Table 8)",
         "",
         "* The tree is ours: the paper's PSE model of its target tree is not published."
-        f" `examples/citrus_tree_cycle.json`: {tree.n_spheres} canopy spheres,"
-        f" {tree.n_segments} branch segments (5-15 mm), three fruits of 40 mm radius near the"
-        " top, approached from below at 40 degrees (`docs/cycle.md`).",
-        "* The cycle: `app.core.cycle.plan_cycle` with `iapf_defaults()`, the fruits in the given"
-        " order from the initial preset; fruits still on the tree are obstacles, a picked one"
-        " leaves the scene. Citrus 2 is picked second, from the initial preset.",
+        f" `{t['file']}`: {t['spheres']} canopy spheres, {t['segments']} branch segments"
+        " (5-15 mm), three fruits of 40 mm radius near the top, approached from below at 40"
+        " degrees (`docs/cycle.md`).",
+        "* The cycle: `app.core.cycle.plan_cycle` with `iapf_defaults()` and the field alone"
+        " (no RRT fallback), the fruits in the given order from the initial preset; fruits"
+        " still on the tree are obstacles, a picked one leaves the scene. Citrus 2 is picked"
+        " second, from the initial preset. The picking motion ends at the pre-grasp pose; the"
+        " straight approach into the fruit and the retreat are separate lines, not planned by"
+        f" the field. Robot's fixed world used: {rec['robot_world']}.",
         f"* `{FIGURES[0]}`: the PSE tree, the arm at the start and at the three picking"
         " configurations, the tool paths of the nine motions, and the joint angles over the"
         " cycle.",
         f"* `{FIGURES[1]}`: Figure 16, citrus 2's joint trajectories per iteration in (a)"
         " picking, (b) releasing, (c) initialization.",
-        f"* Run time: median of {cycle_run.timed_runs} runs after a warm-up, wall time of `plan`"
+        f"* Run time: median of {rec['timed_runs']} runs after a warm-up, wall time of `plan`"
         " (field loop, exact finish and coal validation) for each motion.",
         "",
-        *rows,
+        *table8_rows(rec),
         "",
-        f"Citrus 2 in all: ours {cycle_run.fruit_time_ms:.2f} ms of planning (plus"
-        f" {cycle_run.citrus.ik_time_ms:.2f} ms of IK); the paper {PAPER_SINGLE_CITRUS_S:.2f} s."
-        f" The whole three-fruit cycle (IK, nine plans, validation): median"
-        f" {cycle_run.cycle_wall_ms:.1f} ms, p90 {cycle_run.cycle_wall_p90_ms:.1f} ms.",
+        f"Citrus 2 in all: ours {c['median']:.2f} ms of planning (min {c['min']:.2f}, max"
+        f" {c['max']:.2f}; plus {rec['citrus_ik_ms']:.2f} ms of IK and approach line); the paper"
+        f" {rec['paper_single_citrus_s']:.2f} s. Its executed motion (three timed motions,"
+        f" approach and retreat) lasts {rec['citrus_motion_time_s']:.2f} s. The whole"
+        f" three-fruit cycle (IK, nine plans, validation, timing): median {w['median']:.1f} ms"
+        f" (min {w['min']:.1f}, max {w['max']:.1f}) for {rec['cycle_motion_time_s']:.2f} s of"
+        " arm motion.",
         "",
-        "Every fruit of the run shown in the figures (iterations / planning ms):",
+        "Every fruit of the run shown in the figures (iterations):",
         "",
-        *every,
+        *fruit_rows(rec),
         "",
     ]
