@@ -98,6 +98,22 @@ def run(repeats: int = 5, robot: RobotModel | None = None) -> CycleRun:
     )
 
 
+def _shape(res) -> dict:
+    """What Figure 16's curves show, in numbers: how far the iterates leave the straight
+    joint-space line from start to goal (rad), and over which iterates any repulsion acted."""
+    q = res.trace["iterates"]
+    a, b = q[0], q[-1]
+    chord = b - a
+    t = np.clip((q - a) @ chord / max(chord @ chord, 1e-300), 0.0, 1.0)
+    off = np.linalg.norm(q - (a + t[:, None] * chord), axis=1)
+    pushed = np.flatnonzero(np.nan_to_num(res.trace["repulsion"]) > 0.0)
+    return {
+        "max_off_line_rad": float(off.max()),
+        "repulsion_iterates": int(len(pushed)),
+        "repulsion_span": [int(pushed[0]), int(pushed[-1])] if len(pushed) else None,
+    }
+
+
 def record(cycle_run: CycleRun) -> dict:
     """``results.json``'s ``table8``: citrus 2's three motions beside the paper's rows, every
     fruit's iterations, and the executed motion times (the nearest we have to Figure 17)."""
@@ -116,6 +132,7 @@ def record(cycle_run: CycleRun) -> dict:
                 "time_ms": cycle_run.motion_time_ms[kind],
                 "motion_duration_s": m.duration_s,
                 "path_length_rad": m.metrics.path_length_rad,
+                **_shape(m.result),
             },
         }
     fruits = []

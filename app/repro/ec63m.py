@@ -126,6 +126,7 @@ def run_record(res: PlanResult) -> dict:
         "reason": res.reason.value if res.reason else None,
         "planner": res.planner,
         "iterations": m.iterations,
+        "iterates": int(len(res.trace["iterates"])),
         "escapes": m.lmt_escapes,
         "field_joint_error_deg": list(m.field_joint_error_deg),
         "field_total_error_deg": m.field_total_error_deg,

@@ -24,7 +24,7 @@ def test_citrus_2_is_picked_from_the_initial_preset_in_three_reached_motions(cyc
         m = citrus.motion(kind)
         assert m.reached, kind
         assert len(m.result.trace["iterates"]) == m.metrics.iterations + 1  # Figure 16's curves
-        assert cycle_run.motion_time_ms[kind] > 0.0
+        assert cycle_run.motion_time_ms[kind]["median"] > 0.0
         assert m.metrics.field_total_error_deg <= 1.0 + 1e-9  # the paper's ~1 degree level
     assert cycle_run.timed_runs == 1
 
@@ -39,11 +39,24 @@ def test_figures_are_written_and_listed_by_the_report(cycle_run, tmp_path):
 
 
 def test_table8_rows_stand_beside_the_papers(cycle_run):
-    text = "\n".join(cycle.render(cycle_run))
+    rec = cycle.record(cycle_run)
+    text = "\n".join(cycle.render(rec))
     for needle in ("Table 8", "113", "0.40 s", "1.33", "315", "1.12 s", "1.10", "299", "1.04 s",
-                   "1.13", "2.56 s", "is ours", *cycle.FIGURES):
+                   "1.13", "2.56 s", "is ours", "pre-grasp", *cycle.FIGURES):
         assert needle in text, needle
     for kind in MotionKind:
-        assert f"| {kind.value} | paper |" in text and f"| {kind.value} | ours | reached |" in text
+        assert f"| {kind.value} | paper |" in text and f"| {kind.value} | ours | reached | iapf |" in text
     citrus = cycle_run.citrus
     assert f"| {citrus.motion('picking').metrics.iterations} |" in text
+
+
+def test_cycle_record_is_the_field_alone_with_timed_motions(cycle_run):
+    rec = cycle.record(cycle_run)
+    assert rec["citrus"] == 2
+    for kind, row in rec["rows"].items():
+        ours = row["ours"]
+        assert ours["planner"] == "iapf", kind  # no RRT fallback in the paper's runs
+        assert ours["motion_duration_s"] > 0.0
+        assert ours["max_off_line_rad"] >= 0.0
+    # Figure 17's nearest: the arm moves far longer than it takes to plan the moves
+    assert rec["citrus_motion_time_s"] > 100 * rec["citrus_planning_ms"]["max"] / 1e3

@@ -57,31 +57,63 @@ def test_lmt_iapf_escapes_with_the_temporary_force_and_arrives(lmt_runs):
 # -- TPNR (Table 4) ------------------------------------------------------------------------------
 
 
-def test_tpnr_apf_reaches_the_goal_with_these_obstacles(tpnr_runs):
-    """Unlike the paper's Figure 9: with radius 0.5 the goal is outside every influence."""
+def test_tpnr_headline_goal_lies_inside_o3s_influence():
+    """The paper's premise: an obstacle near the target whose repulsion reaches the goal."""
+    case = tpnr.CASE
+    assert case.obstacles == ((2.0, 4.0), (5.0, 7.0), (2.0, 2.0)) and case.d_0 == 2.0  # Table 4
+    assert case.goal_obstacle_distance == pytest.approx(2 * np.sqrt(2) - case.radius)
+    assert case.goal_obstacle_distance < case.d_0
+
+
+def test_tpnr_apf_is_held_short_of_the_goal(tpnr_runs):
+    """TPNR in this loop: APF's field has its minimum short of the goal, the loop calls the
+    stop a local minimum (no endless oscillation: the stall test ends it)."""
     run = tpnr_runs[Method.APF]
-    assert run.result.status == Status.REACHED
-    assert run.final_goal_distance == pytest.approx(0.0025, abs=0.001)
-    assert run.arrival_iteration == pytest.approx(27, abs=5)
+    res = run.result
+    assert res.status == Status.NOT_REACHED and res.reason == Reason.LOCAL_MINIMUM
+    assert res.planner == "apf"
+    tol = plane_loop(Method.APF).goal_tolerance
+    assert tol < run.final_goal_distance < 0.05
+    # where it rests O3's repulsion balances the attraction: it is pushed off the goal away
+    # from O3, so it rests farther from O3 than the goal is
+    o3 = np.asarray(tpnr.CASE.obstacles[2])
+    assert np.linalg.norm(run.points[-1] - o3) > np.linalg.norm(np.asarray(tpnr.CASE.goal) - o3)
 
 
-def test_tpnr_iapf_lands_on_the_goal_within_60_iterations(tpnr_runs):
+def test_tpnr_iapf_field_alone_arrives(tpnr_runs):
     run = tpnr_runs[Method.IAPF]
-    assert run.result.status == Status.REACHED
+    res = run.result
+    assert res.status == Status.REACHED and res.planner == "iapf"  # no RRT fallback
     assert run.final_goal_distance < 1e-9  # its last step is capped at the remaining error
     assert run.arrival_iteration is not None and run.arrival_iteration <= 60
-    assert run.result.metrics.lmt_escapes == 0
+    assert res.metrics.lmt_escapes == 0
 
 
-def test_tpnr_goal_inside_an_influence_holds_apf_short_of_it():
-    """With radius 1 the goal sits 1.83 from O3's surface, inside d_0 = 2: APF's field has its
-    minimum 0.013 short of the goal (TPNR in its static form); IAPF's capped step lands."""
-    runs = run_both(replace(tpnr.CASE, radius=1.0))
-    apf, iapf = runs[Method.APF], runs[Method.IAPF]
-    assert apf.result.status == Status.NOT_REACHED
-    assert apf.result.reason == Reason.LOCAL_MINIMUM
-    assert apf.final_goal_distance == pytest.approx(0.0127, abs=0.002)
-    assert iapf.result.status == Status.REACHED
+def test_tpnr_variant_goal_outside_every_influence_lets_apf_arrive():
+    """The documented variant (radius 0.5): the goal 2.33 from O3, outside d_0 = 2."""
+    runs = tpnr.run_variant()
+    assert tpnr.VARIANT.goal_obstacle_distance > tpnr.VARIANT.d_0
+    assert runs[Method.APF].result.status == Status.REACHED
+    assert runs[Method.IAPF].result.status == Status.REACHED
+
+
+def test_table3_d0_is_accepted_and_its_tpnr_field_fails_without_a_fallback():
+    """Table 3's d_0 = 5 on Table 4: the settings take it, and IAPF's field spends its escapes
+    and says so (a fallback would have hidden it behind ``reached``)."""
+    runs = run_both(replace(tpnr.CASE, d_0=5.0))
+    iapf = runs[Method.IAPF].result
+    assert iapf.status == Status.NOT_REACHED and iapf.reason == Reason.LOCAL_MINIMUM
+    assert iapf.planner == "iapf"
+    assert iapf.metrics.lmt_escapes == plane_loop(Method.IAPF).max_escapes
+
+
+def test_tpnr_forces_at_the_goal_explain_both_outcomes():
+    f = tpnr.forces_at_goal()
+    # APF: attraction vanishes at the goal while the repulsion does not
+    assert f["apf"]["attraction"] < 1e-6 < f["apf"]["repulsion"]
+    # IAPF: the sigmoid's pull peaks at k_a2/k_a1 = 2 from the goal, not at it
+    assert f["iapf"]["attraction_peak_at"] == 2.0
+    assert f["iapf"]["attraction"] < f["iapf"]["repulsion"] < f["iapf"]["attraction_peak"]
 
 
 # -- the curves are what they claim to be ---------------------------------------------------------
@@ -107,3 +139,4 @@ def test_both_planners_share_one_loop_but_for_the_temporary_force():
     assert replace(iapf.loop, escape=False) == apf.loop
     assert not apf.loop.escape and iapf.loop.escape
     assert apf.apf.d_0 == iapf.iapf.d_0 == 2.0
+    assert not apf.fallback and not iapf.fallback  # the field alone, as in the paper
