@@ -23,7 +23,8 @@ Variants (``VARIANTS``):
 
 Per variant: successes, iterations (median over every scene, and over the scenes it reached),
 path length of the reached paths, time per iteration (loop time over iterations, microseconds),
-scenes where F_t fired. ``shared`` compares each variant with ``iapf`` on the scenes both reached.
+scenes where F_t fired, and where the failures stopped (median joint error, rad on the arm and
+plane units on the plane). ``shared`` compares each variant with ``iapf`` on the scenes both reached.
 """
 
 from __future__ import annotations
@@ -172,6 +173,7 @@ def summarise(per_scene: dict[str, list[dict]], units: str) -> dict:
             "path_length_units": units,
             "per_iteration_us_median": _median(r["per_iteration_us"] for r in rows),
             "escape_scenes": sum(r["escapes"] > 0 for r in rows),
+            "failed_error_median": _median(r["field_error"] for r in rows if not r["reached"]),
             "planners": sorted({r["planner"] for r in rows}),
             "shared": {
                 "scenes": len(both),

@@ -25,9 +25,10 @@ from pathlib import Path
 from app.repro.report import BLOCKS, block, load_results
 
 BLOCK = re.compile(
-    r"(?P<open><!-- BEGIN repro:(?P<name>[\w]+) -->\n)(?P<body>.*?)(?P<close>\n<!-- END repro:(?P=name) -->)",
+    r"(?P<open><!-- BEGIN repro:(?P<name>\w+) -->\n)(?P<body>.*?)(?P<close><!-- END repro:(?P=name) -->)",
     re.S,
 )
+"""A block; its body is every line between the two markers, each ending in a newline."""
 INLINE = re.compile(r"<!--(?P<kind>[vt]):(?P<key>[^|>]+?)(?:\|(?P<fmt>[^>]*?))?-->(?P<text>.*?)<!--/v-->")
 
 
@@ -56,7 +57,7 @@ def is_timing_block(name: str) -> bool:
 def fill(text: str, results: dict) -> str:
     """``text`` with every block body and inline value regenerated from ``results``."""
     def one_block(m):
-        return m["open"] + block(m["name"], results) + m["close"]
+        return m["open"] + block(m["name"], results) + "\n" + m["close"]
 
     def one_value(m):
         fmt = f"|{m['fmt']}" if m["fmt"] else ""
@@ -81,7 +82,7 @@ def mismatches(text: str, results: dict) -> list[str]:
             continue
         if is_timing_block(name):
             continue
-        want = block(name, results)
+        want = block(name, results) + "\n"
         if m["body"] != want:
             got_lines, want_lines = m["body"].splitlines(), want.splitlines()
             diff = next((f"line {k + 1}: doc {a!r} / run {b!r}"

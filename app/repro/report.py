@@ -170,6 +170,8 @@ def claims(results: dict) -> dict:
             "paper": ec63m.PAPER_TIME_REDUCTION,
             "ours": t7["time_reduction"],
             "range": [1.0 - ti["max"] / ta["min"], 1.0 - ti["min"] / ta["max"]],
+            "per_iteration_ratio": (t7["iapf"]["timings"]["per_iteration_us"]["median"]
+                                    / t7["apf"]["timings"]["per_iteration_us"]["median"]),
             "loop_reduction": 1.0 - (t7["iapf"]["timings"]["loop_ms"]["median"]
                                      / t7["apf"]["timings"]["loop_ms"]["median"]),
             "iteration_reduction": 1.0 - t7["iteration_ratio"],
@@ -358,13 +360,13 @@ _VARIANT_LABEL = {
 def _many_rows(fam: dict, units: str, extra: dict) -> list[str]:
     out = [
         f"| variant | reached | iterations, median (all / reached) | path length of reached"
-        f" ({units}), median | scenes where F_t fired | vs IAPF on scenes both reached:"
-        " scenes, iterations ratio, path ratio |",
-        "|---|---|---|---|---|---|",
+        f" ({units}), median | scenes where F_t fired | failures: error left ({units}),"
+        " median | vs IAPF on scenes both reached: scenes, iterations ratio, path ratio |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name in ablation.VARIANTS:
         if name in extra:
-            out.append(f"| {_VARIANT_LABEL[name]} | {extra[name]} | | | | |")
+            out.append(f"| {_VARIANT_LABEL[name]} | {extra[name]} | | | | | |")
             continue
         v = fam["summary"][name]
         sh = v["shared"]
@@ -372,7 +374,8 @@ def _many_rows(fam: dict, units: str, extra: dict) -> list[str]:
                  f"{sh['scenes']}, {sh['iterations_ratio_median']:.2f}, {sh['path_length_ratio_median']:.2f}")
         out.append(f"| {_VARIANT_LABEL[name]} | {v['success']} / {v['scenes']} |"
                    f" {_num(v['iterations_median'], 1)} / {_num(v['iterations_median_reached'], 1)} |"
-                   f" {_num(v['path_length_median'], 2)} | {v['escape_scenes']} | {ratio} |")
+                   f" {_num(v['path_length_median'], 2)} | {v['escape_scenes']} |"
+                   f" {_num(v['failed_error_median'], 2)} | {ratio} |")
     return out
 
 
@@ -451,7 +454,8 @@ def block_timings(r: dict) -> list[str]:
     out += ["", f"Time IAPF / APF: {t7['time_ratio']:.0%}, a reduction of {c['ours']:.0%}"
             f" ({c['range'][0]:.0%} to {c['range'][1]:.0%} over the runs' extremes); the paper"
             f" {c['paper']:.2%}. The field loop alone (no validation): a reduction of"
-            f" {c['loop_reduction']:.0%}; iterations alone: {c['iteration_reduction']:.0%}.",
+            f" {c['loop_reduction']:.0%}; iterations alone: {c['iteration_reduction']:.0%};"
+            f" time per iteration IAPF / APF: {c['per_iteration_ratio']:.0%}.",
             "",
             f"Picking cycle (median (min-max) of {t8['timed_runs']} runs): citrus 2's three"
             f" plans {_spread(t8['citrus_planning_ms'])} ms (the paper 2.56 s); the whole"
