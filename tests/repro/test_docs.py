@@ -9,7 +9,8 @@ from pathlib import Path
 from app.repro import docsync
 from app.repro.report import BLOCKS
 
-DOC = Path(__file__).resolve().parents[2] / "docs" / "reproduction.md"
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+DOC = DOCS / "reproduction.md"
 
 
 def _text() -> str:
@@ -22,6 +23,12 @@ def test_the_doc_agrees_with_the_run(results):
         "docs/reproduction.md disagrees with reproduce's output; rerun"
         " `python -m app.repro --out out/repro --sync-doc docs/reproduction.md` and reread the"
         " prose around what changed:\n" + "\n".join(found))
+
+
+def test_table6_page_shows_the_runs_table7(results):
+    text = (DOCS / "table6.md").read_text(encoding="utf-8")
+    assert docsync.markers(text)[0] == ["table7"]
+    assert docsync.mismatches(text, results) == []
 
 
 def test_the_doc_embeds_every_block_and_marks_its_numbers():
