@@ -40,7 +40,7 @@ import numpy as np
 from app.core.collision.scene import Scene
 from app.core.planning.planner import plan
 from app.core.result import PlanResult
-from app.core.scenarios import Scenario, random_canopy
+from app.core.scenarios import Scenario, paper_table6, random_canopy
 from app.core.settings import Method, PlannerSettings, with_overrides
 from app.repro.ec63m import run_record, settings_for
 from app.repro.plane import plane_robot, plane_settings
@@ -232,10 +232,21 @@ def run_plane(n: int = SCENES) -> dict:
     }
 
 
+def run_table6() -> dict:
+    """Every arm variant on Table 6 itself (``paper_table6``): one outcome per variant."""
+    robot = arm_robot("table6")
+    base_i, base_a = settings_for(Method.IAPF), settings_for(Method.APF)
+    sc = paper_table6()
+    return {name: _outcome(plan(robot, sc.scene, sc.start, sc.goal,
+                                variant_settings(name, base_i, base_a)))
+            for name in VARIANTS if name not in NOT_RUN}
+
+
 def run(n: int = SCENES) -> dict:
-    """``results.json``'s ``many_scenes``."""
+    """``results.json``'s ``many_scenes``: both families and Table 6 under every variant."""
     arm, plane_ = run_arm(n), run_plane(n)
-    return {"scenes": {"arm": n, "plane": n}, "arm": arm, "plane": plane_}
+    return {"scenes": {"arm": n, "plane": n}, "arm": arm, "plane": plane_,
+            "table6": run_table6()}
 
 
 # -- the arm case where F_t frees the field (issue 18 item 5) -------------------------------------
@@ -263,7 +274,7 @@ class EscapeCase:
 def run_escape_case(seed: int) -> EscapeCase:
     """Trace IAPF with and without F_t on ``random_canopy(seed, **ARM_CANOPY)``."""
     robot = arm_robot("escape_case")
-    sc = arm_scenes()[seed] if seed < len(arm_scenes()) else random_canopy(seed, **ARM_CANOPY)
+    sc = random_canopy(seed, **ARM_CANOPY)  # the same scene as arm_scenes' (seeded), built alone
     s = settings_for(Method.IAPF)
     traced = lambda st: plan(robot, sc.scene, sc.start, sc.goal, st, trace=True)  # noqa: E731
     return EscapeCase(seed, traced(s), traced(with_overrides(s, loop={"escape": False})))

@@ -386,6 +386,20 @@ def block_many_arm(r: dict) -> list[str]:
             "", *_many_rows(arm, "rad", {"iapf_cartesian": "not run: needs a loop change"})]
 
 
+def block_many_table6(r: dict) -> list[str]:
+    t6 = r["many_scenes"]["table6"]
+    out = ["| variant on Table 6 | outcome | iterations | F_t escapes | path length (rad) |",
+           "|---|---|---|---|---|"]
+    for name in ablation.VARIANTS:
+        if name not in t6:
+            continue
+        o = t6[name]
+        outcome = "reached" if o["reached"] else f"not_reached ({o['reason']})"
+        out.append(f"| {_VARIANT_LABEL[name]} | {outcome} | {o['iterations']} | {o['escapes']} |"
+                   f" {_num(o['path_length'], 2)} |")
+    return out
+
+
 def block_many_plane(r: dict) -> list[str]:
     pl = r["many_scenes"]["plane"]
     return [f"{len(pl['seeds'])} scenes `{pl['family']}`, Table 3's fields, d_0 = 2, the plane"
@@ -502,6 +516,7 @@ BLOCKS = {
     "sensitivity": block_sensitivity,
     "claims": block_claims,
     "many_arm": block_many_arm,
+    "many_table6": block_many_table6,
     "many_plane": block_many_plane,
     "escape_case": block_escape_case,
     "table8": block_table8,
@@ -607,6 +622,8 @@ def render(r: dict) -> str:
         "## What each part of IAPF buys",
         "",
         b("many_arm"),
+        "",
+        b("many_table6"),
         "",
         b("many_plane"),
         "",

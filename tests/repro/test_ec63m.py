@@ -24,6 +24,7 @@ def runs():
 
 def _check_validated(res, robot):
     assert res.status == Status.REACHED, res.reason
+    assert res.planner == res.method  # the field alone: no RRT fallback stage
     wp = res.waypoints
     np.testing.assert_array_equal(wp[0], res.start)
     np.testing.assert_array_equal(wp[-1], res.goal)
