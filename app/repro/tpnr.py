@@ -20,7 +20,19 @@ from pathlib import Path
 
 from app.core.planning import fields
 from app.core.settings import Method
-from app.repro.plane import TPNR, TPNR_VARIANT, PlaneCase, PlaneRun, RunSummary, run_both, table3_fields
+import numpy as np
+
+from app.repro.plane import (
+    PLANE_LOWER,
+    PLANE_UPPER,
+    TPNR,
+    TPNR_VARIANT,
+    PlaneCase,
+    PlaneRun,
+    RunSummary,
+    run_both,
+    table3_fields,
+)
 from app.repro.plotting import plot_plane_curves, plot_plane_paths
 
 CASE = TPNR
@@ -87,6 +99,13 @@ def forces_at_goal(case: PlaneCase = CASE) -> dict:
     }
 
 
+def iterates_on_limits(run: PlaneRun) -> int:
+    """How many iterates sit on the point's joint limits (the loop clamps a step there)."""
+    p = run.points
+    on = np.isclose(p, PLANE_LOWER, atol=1e-9) | np.isclose(p, PLANE_UPPER, atol=1e-9)
+    return int(np.any(on, axis=1).sum())
+
+
 def record(runs, variant, sweep, thresholds) -> dict:
     """``results.json``'s ``tpnr``: the headline's two runs, its geometry, the variant and the
     sweeps."""
@@ -99,6 +118,7 @@ def record(runs, variant, sweep, thresholds) -> dict:
         "apf": RunSummary.of(runs[Method.APF]).record(),
         "iapf": RunSummary.of(runs[Method.IAPF]).record(),
         "forces_at_goal": forces_at_goal(CASE),
+        "iterates_on_limits": {m.name.lower(): iterates_on_limits(runs[m]) for m in runs},
         "variant": {
             "case": VARIANT.name,
             "radius": VARIANT.radius,
