@@ -253,29 +253,6 @@ def place(world, ws, q):
 
 
 @njit(cache=True, inline="always")
-def _record(ws, d, k, px, py, pz, nx, ny, nz):
-    c = ws.counts[C_CONTACTS]
-    row = ws.contacts[c]
-    row[0], row[1], row[2], row[3], row[4] = d, k, px, py, pz
-    row[5], row[6], row[7] = nx, ny, nz
-    ws.counts[C_CONTACTS] = c + 1
-
-
-@njit(cache=True, inline="always")
-def _note(ws, d, kind, k, other, best):
-    if d < ws.slot_min[k]:
-        ws.slot_min[k] = d
-    if d < ws.cap_min[k]:
-        ws.cap_min[k] = d
-    if d < ws.kind_min[kind]:
-        ws.kind_min[kind] = d
-    if d < best:
-        ws.closest[0], ws.closest[1], ws.closest[2] = kind, k, other
-        return d
-    return best
-
-
-@njit(cache=True, inline="always")
 def _broad_phase(world, ws):
     """Near list for ``MIN`` mode: the capsule obstacles that can hold the least clearance.
 
@@ -310,7 +287,7 @@ def _broad_phase(world, ws):
     return count
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     """Least clearance (m) between the arm and everything it is checked against, at ``q``.
 
@@ -323,19 +300,21 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     per-capsule minima go to ``ws.kind_min`` and ``ws.cap_min``, the closest pair to
     ``ws.closest``. ``inf`` when nothing is checked.
     """
+    # Hot loop hygiene: the workspace's arrays are bound to locals once and the per-pair
+    # bookkeeping is written out here, not in helpers: a call that takes the workspace
+    # tuple (or several of its arrays) costs a reference count per array, more than the
+    # distance it records.
     ws.counts[C_EVALS] += 1
-    ws.counts[C_CONTACTS] = 0
     place(world, ws, q)
     ncap = world.cap_radius.shape[0]
-    for a in range(3):
-        ws.kind_min[a] = np.inf
-    for k in range(ncap):
-        ws.cap_min[k] = np.inf
-    for k in range(ws.slot_min.shape[0]):
-        ws.slot_min[k] = np.inf
-    best = np.inf
     ca, cb, rad = ws.ca, ws.cb, world.cap_radius
-    obs = world.obstacles
+    obs, boxes = world.obstacles, world.boxes
+    slot_min, cap_min, contacts = ws.slot_min, ws.cap_min, ws.contacts
+    for k in range(slot_min.shape[0]):
+        slot_min[k] = np.inf
+    kind_scene, kind_env, kind_self = np.inf, np.inf, np.inf
+    best, b_kind, b_k, b_other = np.inf, 0, 0, 0
+    nc = 0
 
     # capsule obstacles
     if mode == ALL:
@@ -344,11 +323,12 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
         count = ws.counts[C_NEAR]
     else:
         count = _broad_phase(world, ws)
+    near = ws.near
     n_near = 0
     for ii in range(count):
-        i = ii if mode == ALL else ws.near[ii]
+        i = ii if mode == ALL else near[ii]
         skip = world.obstacle_skip[i]
-        kind = world.obstacle_kind[i]
+        scene = world.obstacle_kind[i] == SCENE
         omin = np.inf
         for k in range(ncap):
             if (skip >> k) & 1:
@@ -357,35 +337,56 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
                 ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2],
                 obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3], obs[i, 4], obs[i, 5])
             d = dist - rad[k] - obs[i, 6]
-            best = _note(ws, d, kind, k, i, best)
+            if d < slot_min[k]:
+                slot_min[k] = d
             if d < omin:
                 omin = d
+            if d < best:
+                best, b_kind, b_k, b_other = d, (SCENE if scene else ENVIRONMENT), k, i
             if d <= d_contact:
                 r = rad[k]
-                _record(ws, d, k, px - r * nx, py - r * ny, pz - r * nz, nx, ny, nz)
+                contacts[nc, 0], contacts[nc, 1] = d, k
+                contacts[nc, 2], contacts[nc, 3], contacts[nc, 4] = px - r * nx, py - r * ny, pz - r * nz
+                contacts[nc, 5], contacts[nc, 6], contacts[nc, 7] = nx, ny, nz
+                nc += 1
+        if scene:
+            if omin < kind_scene:
+                kind_scene = omin
+        elif omin < kind_env:
+            kind_env = omin
         if mode == ALL and d_near >= 0.0 and omin <= d_near:
-            ws.near[n_near] = i
+            near[n_near] = i
             n_near += 1
     if mode == ALL and d_near >= 0.0:
         ws.counts[C_NEAR] = n_near
 
     # boxes
-    for i in range(world.boxes.shape[0]):
+    for i in range(boxes.shape[0]):
         skip = world.box_skip[i]
-        kind = world.box_kind[i]
+        scene = world.box_kind[i] == SCENE
         for k in range(ncap):
             if (skip >> k) & 1:
                 continue
             if capsule_box_bound(ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2],
-                                 rad[k], world.boxes, i) > BOX_CAP:
-                best = _note(ws, BOX_CAP, kind, k, i, best)
-                continue
-            d, px, py, pz, nx, ny, nz = capsule_box(
-                ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], rad[k],
-                world.boxes, i)
-            best = _note(ws, d, kind, k, i, best)
-            if d <= d_contact:
-                _record(ws, d, k, px, py, pz, nx, ny, nz)
+                                 rad[k], boxes, i) > BOX_CAP:
+                d = BOX_CAP
+            else:
+                d, px, py, pz, nx, ny, nz = capsule_box(
+                    ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], rad[k], boxes, i)
+                if d <= d_contact:
+                    contacts[nc, 0], contacts[nc, 1] = d, k
+                    contacts[nc, 2], contacts[nc, 3], contacts[nc, 4] = px, py, pz
+                    contacts[nc, 5], contacts[nc, 6], contacts[nc, 7] = nx, ny, nz
+                    nc += 1
+            if d < slot_min[k]:
+                slot_min[k] = d
+            if d < best:
+                best, b_kind, b_k, b_other = d, (SCENE if scene else ENVIRONMENT), k, i
+            if scene:
+                if d < kind_scene:
+                    kind_scene = d
+            elif d < kind_env:
+                kind_env = d
 
     # the mounting plane
     height = world.plane[0]
@@ -396,35 +397,56 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
                 continue
             d, px, py, pz, nx, ny, nz = capsule_plane(
                 ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], rad[k], height)
-            best = _note(ws, d, ENVIRONMENT, k, 0, best)
+            if d < slot_min[k]:
+                slot_min[k] = d
+            if d < kind_env:
+                kind_env = d
+            if d < best:
+                best, b_kind, b_k, b_other = d, ENVIRONMENT, k, 0
             if d <= d_contact:
-                _record(ws, d, k, px, py, pz, nx, ny, nz)
+                contacts[nc, 0], contacts[nc, 1] = d, k
+                contacts[nc, 2], contacts[nc, 3], contacts[nc, 4] = px, py, pz
+                contacts[nc, 5], contacts[nc, 6], contacts[nc, 7] = nx, ny, nz
+                nc += 1
+
+    # per capsule: its obstacle slot so far, then its self pairs
+    for k in range(ncap):
+        cap_min[k] = slot_min[k]
 
     # the arm against itself
-    for p in range(world.self_pairs.shape[0]):
-        k1, k2 = world.self_pairs[p, 0], world.self_pairs[p, 1]
+    pairs = world.self_pairs
+    for p in range(pairs.shape[0]):
+        k1, k2 = pairs[p, 0], pairs[p, 1]
         dist, px, py, pz, qx, qy, qz, nx, ny, nz = _capsules(
             ca[k1, 0], ca[k1, 1], ca[k1, 2], cb[k1, 0], cb[k1, 1], cb[k1, 2],
             ca[k2, 0], ca[k2, 1], ca[k2, 2], cb[k2, 0], cb[k2, 1], cb[k2, 2])
         r1, r2 = rad[k1], rad[k2]
         d = dist - r1 - r2
+        slot_min[ncap + p] = d
         if d < best:
-            ws.closest[0], ws.closest[1], ws.closest[2] = SELF, k1, k2
-            best = d
-        if d < ws.kind_min[SELF]:
-            ws.kind_min[SELF] = d
-        ws.slot_min[ncap + p] = d
-        if d < ws.cap_min[k1]:
-            ws.cap_min[k1] = d
-        if d < ws.cap_min[k2]:
-            ws.cap_min[k2] = d
+            best, b_kind, b_k, b_other = d, SELF, k1, k2
+        if d < kind_self:
+            kind_self = d
+        if d < cap_min[k1]:
+            cap_min[k1] = d
+        if d < cap_min[k2]:
+            cap_min[k2] = d
         if d <= d_contact_self:
-            _record(ws, d, k1, px - r1 * nx, py - r1 * ny, pz - r1 * nz, nx, ny, nz)
-            _record(ws, d, k2, qx + r2 * nx, qy + r2 * ny, qz + r2 * nz, -nx, -ny, -nz)
+            contacts[nc, 0], contacts[nc, 1] = d, k1
+            contacts[nc, 2], contacts[nc, 3], contacts[nc, 4] = px - r1 * nx, py - r1 * ny, pz - r1 * nz
+            contacts[nc, 5], contacts[nc, 6], contacts[nc, 7] = nx, ny, nz
+            contacts[nc + 1, 0], contacts[nc + 1, 1] = d, k2
+            contacts[nc + 1, 2], contacts[nc + 1, 3], contacts[nc + 1, 4] = \
+                qx + r2 * nx, qy + r2 * ny, qz + r2 * nz
+            contacts[nc + 1, 5], contacts[nc + 1, 6], contacts[nc + 1, 7] = -nx, -ny, -nz
+            nc += 2
+    ws.counts[C_CONTACTS] = nc
+    ws.kind_min[SCENE], ws.kind_min[ENVIRONMENT], ws.kind_min[SELF] = kind_scene, kind_env, kind_self
+    ws.closest[0], ws.closest[1], ws.closest[2] = b_kind, b_k, b_other
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def clearance(world, ws, q):
     """Least clearance (m) at ``q`` over every checked pair (exact; ``inf``: nothing checked)."""
     return evaluate(world, ws, q, MIN, -1.0, -1.0, -1.0)
@@ -449,7 +471,7 @@ def slacks_of(world, ws, margin, cap, out):
     return least
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def slacks(world, ws, q, margin, out):
     """Evaluate ``q`` exactly and write each slot's slack (m) to ``out``; the least of them
     (positive: every pair keeps its margin)."""

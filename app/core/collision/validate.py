@@ -62,11 +62,14 @@ class ValidationReport:
 
 @njit(cache=True)
 def _swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
-    """Mark obstacles whose box comes within reach of any waypoint's inflated arm box.
+    """Mark obstacles whose box comes within reach of some capsule's inflated box at some
+    waypoint.
 
     Only a pre-filter: an obstacle left out is farther than ``margin`` plus the arm's travel
-    to the neighbouring waypoints from the arm's bounding box at every waypoint, so it cannot
-    touch the arm anywhere along the path. Coal decides on everything that is kept.
+    to the neighbouring waypoints from every capsule's bounding box at every waypoint, so it
+    cannot touch the arm anywhere along the path. Coal decides on everything that is kept.
+    Per capsule, not the whole arm's box: the base column must not drag the storage box
+    behind it into every check.
     """
     n = path.shape[1]
     ncap = cap_radius.shape[0]
@@ -74,8 +77,8 @@ def _swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
     pos = np.empty((n, 3))
     ca = np.empty((ncap, 3))
     cb = np.empty((ncap, 3))
-    lo = np.empty(3)
-    hi = np.empty(3)
+    lo = np.empty((ncap, 3))
+    hi = np.empty((ncap, 3))
     for w in range(path.shape[0]):
         link_capsules(ch, path[w], rot, pos, ca, cb)
         travel = 0.0
@@ -85,26 +88,44 @@ def _swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
                 for j in range(n):
                     t += reach[j] * abs(path[side, j] - path[w, j])
                 travel = max(travel, t)
-        for a in range(3):
-            lo[a] = np.inf
-            hi[a] = -np.inf
         for k in range(ncap):
+            r = cap_radius[k] + travel + margin
             for a in range(3):
-                r = cap_radius[k] + travel + margin
-                lo[a] = min(lo[a], min(ca[k, a], cb[k, a]) - r)
-                hi[a] = max(hi[a], max(ca[k, a], cb[k, a]) + r)
+                lo[k, a] = min(ca[k, a], cb[k, a]) - r
+                hi[k, a] = max(ca[k, a], cb[k, a]) + r
         for i in range(obstacles.shape[0]):
             if keep[i]:
                 continue
             o = obstacles[i]
-            inside = True
-            for a in range(3):
-                olo = min(o[a], o[3 + a]) - o[6]
-                ohi = max(o[a], o[3 + a]) + o[6]
-                if ohi < lo[a] or olo > hi[a]:
-                    inside = False
+            for k in range(ncap):
+                inside = True
+                for a in range(3):
+                    olo = min(o[a], o[3 + a]) - o[6]
+                    ohi = max(o[a], o[3 + a]) + o[6]
+                    if ohi < lo[k, a] or olo > hi[k, a]:
+                        inside = False
+                        break
+                if inside:
+                    keep[i] = True
                     break
-            keep[i] = inside
+
+
+@njit(cache=True)
+def _piece_bound(weight, sa, sb, dq):
+    """The kernel's rule on coal's slacks: the least over slots of ``(s_a + s_b - B_slot) / 2``
+    (slots with nothing to check, infinite slack, do not count). One compiled call: in numpy
+    it is six calls of a microsecond each on a dozen numbers."""
+    low = np.inf
+    for k in range(sa.shape[0]):
+        if sa[k] == np.inf or sb[k] == np.inf:
+            continue
+        b = 0.0
+        for j in range(dq.shape[0]):
+            b += weight[k, j] * abs(dq[j])
+        v = 0.5 * (sa[k] + sb[k] - b)
+        if v < low:
+            low = v
+    return low
 
 
 def _obstacle_object(name: str, row: np.ndarray) -> pin.GeometryObject:
@@ -191,8 +212,15 @@ class CollisionChecker:
                     kinds.append(K.ENVIRONMENT)
                     slots.append(k)
         ncap = len(w.cap_radius)
-        for a, b in pairs:
-            self.geom.addCollisionPair(pin.CollisionPair(a, b))
+        # one call for all pairs (a Python call per pair costs more than small scenes' distances)
+        active = np.zeros((self.geom.ngeoms, self.geom.ngeoms), dtype=bool)
+        kind_of = {}
+        for (a, b), kind in zip(pairs, kinds):
+            active[a, b] = True
+            kind_of[(a, b)] = kind
+        self.geom.setCollisionPairs(active)
+        pairs = [(cp.first, cp.second) for cp in self.geom.collisionPairs]  # its order
+        kinds = [kind_of[p] for p in pairs]
         # the arm against itself in a model of its own: its dozen distances are read one by
         # one (each pair has its own motion bound), while of the hundreds of obstacle pairs only
         # the least is read (computeDistances returns its index; reading them all back into
@@ -264,23 +292,26 @@ class CollisionChecker:
         """Per slot, the least clearance less its margin (m): ``margin`` for the scene and the
         surroundings, ``self_margin`` (default none: coal checks that the arm's own links do not
         touch) for self pairs. Sets ``last_clearance``."""
-        obstacle, own = self._evaluate(q)
-        self.last_clearance = float(min(obstacle, own.min(initial=np.inf)))
-        out = np.empty(self.n_slots)
-        out[0] = obstacle - margin
-        out[1:] = own - self_margin
-        return out
+        # the validator's inner loop: plain floats and one array, no numpy call per value
+        self.evaluations += 1
+        obstacle = np.inf
+        if self.n_obstacle_pairs:
+            k = pin.computeDistances(self.robot.model, self.data, self.geom, self.gdata, q)
+            obstacle = self._results[k].min_distance
+        own = []
+        if self.n_self_pairs:
+            pin.computeDistances(self.robot.model, self.data_self, self.geom_self,
+                                 self.gdata_self, q)
+            own = [r.min_distance for r in self._results_self]
+        self.last_clearance = min(obstacle, min(own, default=np.inf))
+        return np.array([obstacle - margin] + [d - self_margin for d in own])
 
     def slack(self, q: np.ndarray, margin: float = 0.0, *, self_margin: float = 0.0) -> float:
         """The least of ``slacks`` (m): positive when every pair keeps its margin."""
         return float(self.slacks(q, margin, self_margin=self_margin).min(initial=np.inf))
 
     def _piece(self, sa: np.ndarray, sb: np.ndarray, dq: np.ndarray) -> float:
-        finite = np.isfinite(sa) & np.isfinite(sb)
-        if not finite.any():
-            return np.inf
-        bound = self.weight[finite] @ np.abs(dq)
-        return float(np.min(0.5 * (sa[finite] + sb[finite] - bound)))
+        return float(_piece_bound(self.weight, sa, sb, dq))
 
     def certify(self, qa: np.ndarray, qb: np.ndarray, margin: float = 0.0, *,
                 ca: np.ndarray | None = None, cb: np.ndarray | None = None,
@@ -458,12 +489,15 @@ def validate_path(
         _swept_filter(arm, w.cap_radius, reach, path, obstacles, margin, keep)
     keep_boxes = np.zeros(len(w.boxes), dtype=bool)
     if len(w.boxes):
-        # a box enters the filter as its bounding sphere (centre, |half-extents|)
-        spheres = np.hstack([w.boxes[:, 0:3], w.boxes[:, 0:3],
-                             np.linalg.norm(w.boxes[:, 12:15], axis=1)[:, None]])
+        # a box enters the filter as its world bounding box: the filter reads a row's extent
+        # as min/max of its two ends grown by its radius, so ends at the box's corners and
+        # radius 0 are exactly that box
+        rot = w.boxes[:, 3:12].reshape(-1, 3, 3)
+        ext = np.einsum("bij,bj->bi", np.abs(rot), w.boxes[:, 12:15])  # world half-extents
+        rows = np.hstack([w.boxes[:, 0:3] - ext, w.boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
         arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
         margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
-        _swept_filter(arm, w.cap_radius, reach, path, np.ascontiguousarray(spheres), margin,
+        _swept_filter(arm, w.cap_radius, reach, path, np.ascontiguousarray(rows), margin,
                       keep_boxes)
     checker = CollisionChecker(robot, model, keep, box_mask=keep_boxes)
     slack = np.empty((len(path), checker.n_slots))

@@ -145,6 +145,50 @@ def _scene_name(scene: Scene, i: int) -> str:
     return f"scene.segments[{i - scene.n_spheres}]"
 
 
+_ARMS: dict = {}
+
+
+def _arm(robot: RobotModel, held_radius: float | None, self_collision: bool) -> tuple:
+    """The robot's side of a world, computed once per robot, held fruit and self flag (they
+    do not depend on the request): capsules, motion bounds, self pairs, slot weights."""
+    key = (id(robot), held_radius, self_collision)
+    cached = _ARMS.get(key)
+    if cached is not None and cached[0] is robot:
+        return cached[1]
+    ch = robot.chain
+    cap_joint, cap_a, cap_b, cap_r, reach = ch.cap_joint, ch.cap_a, ch.cap_b, ch.cap_radius, ch.reach
+    if held_radius is not None:
+        tool = robot.model.frames[robot.tool_frame_id]
+        p = np.array(tool.placement.translation)
+        cap_joint = np.append(cap_joint, tool.parentJoint - 1).astype(np.int64)
+        cap_a = np.vstack([cap_a, p])
+        cap_b = np.vstack([cap_b, p])
+        cap_r = np.append(cap_r, held_radius)
+        reach = _motion_bound(dict(placement=ch.placement, joint_type=ch.joint_type,
+                                   cap_joint=cap_joint, cap_a=cap_a, cap_b=cap_b,
+                                   cap_radius=cap_r, point_joint=ch.point_joint,
+                                   point_local=ch.point_local))
+    pairs = (robot.self_pairs(held_radius is not None) if self_collision
+             else np.zeros((0, 2), dtype=np.int64))
+    own = capsule_reach(ch.placement, ch.joint_type, cap_joint, cap_a, cap_b, cap_r)
+    relative = np.zeros((len(pairs), len(ch.joint_type)))
+    for p, (a, b) in enumerate(pairs):
+        if cap_joint[a] > cap_joint[b]:
+            a, b = b, a
+        # link b relative to link a: only the joints between them move it
+        relative[p, int(cap_joint[a]) + 1:int(cap_joint[b]) + 1] = \
+            own[b, int(cap_joint[a]) + 1:int(cap_joint[b]) + 1]
+    arrays = tuple(np.ascontiguousarray(a) for a in (
+        np.asarray(cap_joint, dtype=np.int64), np.asarray(cap_a, dtype=float).reshape(-1, 3),
+        np.asarray(cap_b, dtype=float).reshape(-1, 3), np.asarray(cap_r, dtype=float),
+        np.asarray(reach, dtype=float), np.asarray(pairs, dtype=np.int64).reshape(-1, 2),
+        np.vstack([own, relative]).astype(float)))
+    if len(_ARMS) > 64:
+        _ARMS.clear()
+    _ARMS[key] = (robot, arrays)
+    return arrays
+
+
 def collision_model(
     robot: RobotModel,
     scene: Scene,
@@ -171,22 +215,10 @@ def collision_model(
     ch = robot.chain
     allowed_set = _indices(scene, allowed, "allowed_contacts")
     ignored_set = _indices(scene, ignored, "ignored")
-    cap_joint, cap_a, cap_b, cap_r = ch.cap_joint, ch.cap_a, ch.cap_b, ch.cap_radius
-    reach = ch.reach
-    names = list(robot.capsule_names)
     held = held_radius is not None
-    if held:
-        tool = robot.model.frames[robot.tool_frame_id]
-        p = np.array(tool.placement.translation)
-        cap_joint = np.append(cap_joint, tool.parentJoint - 1).astype(np.int64)
-        cap_a = np.vstack([cap_a, p])
-        cap_b = np.vstack([cap_b, p])
-        cap_r = np.append(cap_r, float(held_radius))
-        reach = _motion_bound(dict(placement=ch.placement, joint_type=ch.joint_type,
-                                   cap_joint=cap_joint, cap_a=cap_a, cap_b=cap_b,
-                                   cap_radius=cap_r, point_joint=ch.point_joint,
-                                   point_local=ch.point_local))
-        names.append(HELD_FRUIT)
+    arm = _arm(robot, None if held_radius is None else float(held_radius), bool(self_collision))
+    cap_joint, cap_a, cap_b, cap_r, reach, pairs, weight = arm
+    names = list(robot.capsule_names) + ([HELD_FRUIT] if held else [])
     gripper = _bits(robot.tool_capsules) | (_bits([len(names) - 1]) if held else 0)
 
     keep = relevant_obstacles(robot, scene, influence) if len(scene) else np.zeros(0, bool)
@@ -214,15 +246,6 @@ def collision_model(
     height = -np.inf if plane is None else plane.height
     exempt = [names.index(n) for n in plane.exempt if n in names] if plane is not None else []
 
-    pairs = robot.self_pairs(held) if self_collision else np.zeros((0, 2), dtype=np.int64)
-    own = capsule_reach(ch.placement, ch.joint_type, cap_joint, cap_a, cap_b, cap_r)
-    relative = np.zeros((len(pairs), len(ch.joint_type)))
-    for p, (a, b) in enumerate(pairs):
-        if cap_joint[a] > cap_joint[b]:
-            a, b = b, a
-        # link b relative to link a: only the joints between them move it
-        relative[p, int(cap_joint[a]) + 1:int(cap_joint[b]) + 1] = \
-            own[b, int(cap_joint[a]) + 1:int(cap_joint[b]) + 1]
     world = K.World(
         placement=ch.placement, joint_type=ch.joint_type, axis=ch.axis,
         cap_joint=np.ascontiguousarray(cap_joint, dtype=np.int64),
@@ -238,7 +261,7 @@ def collision_model(
         plane_skip=np.array([_bits(exempt)], dtype=np.int64),
         self_pairs=np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2),
         self_margin=np.array([self_margin], dtype=float),
-        slot_weight=np.ascontiguousarray(np.vstack([own, relative]), dtype=float),
+        slot_weight=weight,
     )
     return CollisionModel(world, K.workspace(world), names, obstacle_names, box_names,
                           plane.name if plane is not None else None)

@@ -109,7 +109,7 @@ def _repulsion(prm, d):
     return iapf_repulsive_force(d, prm.iapf_u_r_max, prm.iapf_k_r1, prm.iapf_k_r2, prm.d_0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _field(world, ws, prm, q, full, d_infl, tau_r, cap_min, slack):
     """Clearance and repulsive torque at ``q`` (``tau_r``; per-capsule minima to ``cap_min``,
     per-slot slacks to ``slack``).
