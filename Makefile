@@ -7,12 +7,17 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 WORKERS ?= 2
 
-.PHONY: setup run test bench bench-service clean
+.PHONY: setup run test bench bench-service lock clean
 
-$(VENV)/.installed: pyproject.toml
+# Says each step: on a fresh machine the install takes minutes and should not look hung.
+$(VENV)/.installed: pyproject.toml clients/python/pyproject.toml
+	@echo "setup: [1/3] creating the virtual environment $(VENV)"
 	$(PYTHON) -m venv $(VENV)
+	@echo "setup: [2/3] upgrading pip"
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	@echo "setup: [3/3] installing the client, the service and the test tools (numba, Pinocchio, coal: a few minutes on a fresh machine)"
+	$(PY) -m pip install --progress-bar off -e ./clients/python -e '.[test]'
+	@echo "setup: done; the first start compiles the planning kernels (about a minute, once)"
 	touch $@
 
 setup: $(VENV)/.installed
@@ -28,6 +33,10 @@ bench: setup
 
 bench-service: setup
 	$(PY) bench/bench_service.py
+
+# requirements.lock (the image's pins) from the tested venv: run after `make test` passes.
+lock: setup
+	$(PY) deploy/lock.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
