@@ -12,7 +12,6 @@ Imports are deferred to each subcommand, so ``plan --url`` never loads the numer
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import os
 import sys
@@ -34,30 +33,48 @@ class RequestRefused(Exception):
 # -- serve ------------------------------------------------------------------------------------
 
 
-def serve(host: str | None, port: int | None, workers: int | None, queue_size: int | None) -> None:
-    """Run ONE uvicorn process whose lifespan starts the pool of ``workers`` planners."""
-    import uvicorn
-    import uvicorn.config
+def serve(host: str | None, port: int | None, workers: int | None, queue_size: int | None) -> int:
+    """Run ONE uvicorn process whose lifespan starts the pool of ``workers`` planners.
 
+    Flags left out (None) come from the ``CITRUS_*`` environment. The socket opens at once and
+    the pool warms up behind it (``app.api.lifecycle``). Returns the exit status: 0 after a
+    normal shutdown, 1 when the pool could not start.
+    """
+    import uvicorn
+
+    from app.api.lifecycle import lifecycle_of, uvicorn_log_config
     from app.api.main import create_app
     from app.api.settings import ServiceSettings
 
     overrides = {k: v for k, v in (("host", host), ("port", port), ("workers", workers),
                                    ("queue_size", queue_size)) if v is not None}
     settings = ServiceSettings(**overrides)
-    log_config = copy.deepcopy(uvicorn.config.LOGGING_CONFIG)
-    log_config["loggers"]["citrus_planner"] = {  # the pool's and the API's own messages
-        "handlers": ["default"], "level": settings.log_level.upper(), "propagate": False,
-    }
-    uvicorn.run(
-        create_app(settings),
+    app = create_app(settings)
+    state = lifecycle_of(app)
+
+    class Server(uvicorn.Server):
+        def handle_exit(self, sig: int, frame: Any) -> None:
+            # not ready from the signal on, while the open connections still drain
+            if state.phase != "failed":
+                state.phase = "stopping"
+            super().handle_exit(sig, frame)
+
+    server = Server(uvicorn.Config(
+        app,
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,
-        log_config=log_config,
+        log_config=uvicorn_log_config(settings.log_level),
         access_log=False,  # the service's own JSON line per request replaces uvicorn's
         timeout_graceful_shutdown=10,
-    )
+    ))
+
+    def fatal() -> None:
+        server.should_exit = True
+
+    state.on_fatal = fatal
+    server.run()
+    return 1 if state.error is not None else 0
 
 
 # -- plan -------------------------------------------------------------------------------------
@@ -168,10 +185,27 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"citrus-planner plan: cannot read {args.request}: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except ImportError as exc:  # planning here needs the core, whose toppra imports matplotlib
+        from app.extras import missing_extra
+
+        missing = missing_extra(exc, "citrus-planner plan without --url")
+        if missing is None:
+            raise
+        print(f"citrus-planner plan: {missing}", file=sys.stderr)
+        return EXIT_USAGE
     _print_json(response, sys.stdout, args.compact)
     if args.plot:
-        # matplotlib only when a picture is asked for
-        from app.plot import plot_cycle_response, plot_plan_response
+        # matplotlib only when a picture is asked for (the optional [plot] extra)
+        from app.extras import missing_extra
+
+        try:
+            from app.plot import plot_cycle_response, plot_plan_response
+        except ImportError as exc:
+            missing = missing_extra(exc, "citrus-planner plan --plot")
+            if missing is None:
+                raise
+            print(f"citrus-planner plan: {missing}", file=sys.stderr)
+            return EXIT_USAGE
 
         draw = plot_cycle_response if is_cycle(request) else plot_plan_response
         try:
@@ -187,9 +221,15 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from app.extras import missing_extra
+
     try:
         from app.repro import reproduce
     except ImportError as exc:
+        missing = missing_extra(exc, "citrus-planner reproduce")
+        if missing is not None:
+            print(f"citrus-planner reproduce: {missing}", file=sys.stderr)
+            return EXIT_USAGE
         print(
             "citrus-planner reproduce: the reproduction package app.repro is not available"
             f" in this installation ({exc})",
@@ -240,11 +280,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "serve":
         try:
-            serve(args.host, args.port, args.workers, args.queue_size)
+            return serve(args.host, args.port, args.workers, args.queue_size)
         except ValueError as exc:  # pydantic's ValidationError of the settings
             print(f"citrus-planner serve: invalid setting: {exc}", file=sys.stderr)
             return EXIT_USAGE
-        return EXIT_OK
     if args.command == "plan":
         return _cmd_plan(args)
     return _cmd_reproduce(args)

@@ -7,6 +7,8 @@ the pool: each would start its own pool and oversubscribe the cores.
 
 from __future__ import annotations
 
+import asyncio
+import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -16,10 +18,17 @@ from fastapi import FastAPI
 from app import __version__
 from app.api.access import OPEN_PATHS, BearerAuth, document_security, install_cors
 from app.api.errors import AdmissionGate, BodySizeLimit, install_handlers
+from app.api.lifecycle import fields, lifecycle_of, start_pool
 from app.api.logs import RequestLog, document_request_id, install_access_log
+from app.api.metrics import METRICS_PATH, install_metrics
 from app.api.pool import WorkerPool
+from app.api.probes import PROBE_PATHS
+from app.api.probes import router as probes_router
 from app.api.routes import router
 from app.api.settings import ServiceSettings, get_settings
+from app.api.static_docs import asset_paths, install_offline_docs
+
+log = logging.getLogger("citrus_planner.service")
 
 DESCRIPTION = """\
 Collision-free motion planning for the EC63 arm of a citrus-picking robot (IAPF, Tang et al.
@@ -33,36 +42,57 @@ def _settings_of(app: FastAPI) -> ServiceSettings:
     return app.dependency_overrides.get(get_settings, get_settings)()
 
 
+def open_paths(settings: ServiceSettings) -> frozenset[str]:
+    """Routes that never need the API key: the docs and their assets, the probes, and
+    ``/metrics`` unless ``metrics_require_key``."""
+    paths = OPEN_PATHS | PROBE_PATHS | asset_paths()
+    return paths if settings.metrics_require_key else paths | {METRICS_PATH}
+
+
 @asynccontextmanager
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Start the worker pool (each worker loads the robot and warms up), stop it at the end.
+    """Start the worker pool in the background (each worker loads the robot and warms up),
+    stop it at the end (``app.api.lifecycle``).
 
-    The server accepts connections only once every worker is warm, so a ready ``/health`` means
-    the first request pays no compilation.
+    The server listens at once; ``/readyz`` and ``/health`` say 200 only once every worker is
+    warm, so a ready service still means the first request pays no compilation.
     """
     settings = _settings_of(app)
     # again here: a server's logging setup (uvicorn's dictConfig) runs after create_app and
     # strips the handlers of every logger below the ones it configures
     install_access_log(settings.access_log)
+    state = lifecycle_of(app)
+    state.phase = "starting"
+    log.info("citrus-planner %s starting: robot %s, %d workers, queue %d", __version__,
+             settings.robot, settings.workers, settings.queue_size,
+             extra=fields(event="starting", version=__version__, robot=settings.robot,
+                          workers=settings.workers, queue_size=settings.queue_size))
     pool = WorkerPool(
         settings.workers,
         settings.queue_size,
         robot=settings.robot,
         retry_after_s=settings.retry_after_s,
     )
-    await pool.start(timeout_s=settings.startup_timeout_s)
-    app.state.pool = pool
+    app.state.pool = pool  # not running yet: planning routes answer 503 unavailable
+    warmup = asyncio.create_task(start_pool(app, pool, settings.startup_timeout_s))
     try:
         yield
     finally:
+        if state.phase != "failed":
+            state.phase = "stopping"
+        log.info("stopping: closing the worker pool", extra=fields(event="stopping"))
+        warmup.cancel()
+        await asyncio.gather(warmup, return_exceptions=True)
         await pool.close()
+        log.info("stopped", extra=fields(event="stopped"))
 
 
 def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     """The service. ``settings`` (default: ``CITRUS_*`` environment) override the
     ``get_settings`` dependency for this app.
 
-    Middleware, outermost first: ``RequestLog`` (request id, one JSON line per request), CORS
+    Middleware, outermost first: ``MetricsMiddleware`` (counts and times every request),
+    ``RequestLog`` (request id, one JSON line per request), CORS
     (only with ``cors_origins``), ``BearerAuth`` (only with ``api_key``; before the body is
     read), ``BodySizeLimit`` (413 before parsing), ``AdmissionGate`` (takes the request's pool
     slot, or 503 at capacity, before parsing), then FastAPI's routing and validation.
@@ -72,25 +102,31 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         version=__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
+        docs_url=None,  # served from the package instead of a CDN (app.api.static_docs)
+        redoc_url=None,
     )
     if settings is not None:
         app.dependency_overrides[get_settings] = lambda: settings
     settings = _settings_of(app)
     install_handlers(app)
     app.include_router(router)
+    app.include_router(probes_router)
+    install_offline_docs(app, "citrus-planner")
     # add_middleware puts each one outside the ones before it
     app.add_middleware(AdmissionGate)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     if settings.api_key is not None:
-        app.add_middleware(BearerAuth, api_key=settings.api_key.get_secret_value())
+        app.add_middleware(BearerAuth, api_key=settings.api_key.get_secret_value(),
+                           open_paths=open_paths(settings))
     install_cors(app, settings.cors_origins)
     app.add_middleware(RequestLog)
+    install_metrics(app, settings.robot)  # outermost: counts what every layer answered
     install_access_log(settings.access_log)
-    _document(app, secured=settings.api_key is not None)
+    _document(app, secured=settings.api_key is not None, open_paths=open_paths(settings))
     return app
 
 
-def _document(app: FastAPI, *, secured: bool) -> None:
+def _document(app: FastAPI, *, secured: bool, open_paths: frozenset[str]) -> None:
     """The OpenAPI document with what the middleware adds: X-Request-ID, and the bearer scheme
     with its 401 when a key is configured."""
     build = app.openapi
@@ -100,7 +136,7 @@ def _document(app: FastAPI, *, secured: bool) -> None:
             schema = build()
             document_request_id(schema)
             if secured:
-                document_security(schema, OPEN_PATHS)
+                document_security(schema, open_paths)
             app.openapi_schema = schema
         return app.openapi_schema
 

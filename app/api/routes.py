@@ -17,6 +17,7 @@ from app import __version__
 from app.api.errors import ClientDisconnected
 from app.api.jobs import cycle_job_from_request, job_from_request, run_cycle_job, run_plan_job
 from app.api.logs import note
+from app.api.metrics import observe
 from app.api.pool import WorkerPool
 from app.api.settings import ServiceSettings, get_settings
 from app.models import ErrorResponse, HealthResponse, PlanRequest, PlanResponse
@@ -153,6 +154,7 @@ async def post_plan(
     note(request, plan_status=response.status, plan_reason=response.reason,
          planning_time_ms=round(response.metrics.planning_time_ms, 3),
          worker_time_ms=round(response.metrics.worker_time_ms, 3))
+    observe(request, response)
     return response
 
 
@@ -189,6 +191,7 @@ async def post_plan_cycle(
     note(request, cycle_picked=len(response.picked), cycle_skipped=len(response.skipped),
          planning_time_ms=round(response.planning_time_ms, 3),
          worker_time_ms=round(response.worker_time_ms, 3))
+    observe(request, response)
     return response
 
 

@@ -93,6 +93,11 @@ class ServiceSettings(BaseSettings):
         description="When set, every route but /health, /docs and /openapi.json requires "
         "'Authorization: Bearer <key>' (else 401). Unset or empty: no authentication.",
     )
+    metrics_require_key: bool = Field(
+        default=False,
+        description="GET /metrics needs the API key (when one is set) like a planning route; "
+        "false: open like /health, for a scraper inside the cluster.",
+    )
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
         description="Origins a browser may call the service from (comma-separated or a JSON "

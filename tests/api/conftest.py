@@ -36,6 +36,9 @@ TEST_SETTINGS = ServiceSettings(
 def client() -> Iterator[TestClient]:
     """The ASGI app with its lifespan running (the pool is up and warm)."""
     with TestClient(create_app(TEST_SETTINGS)) as test_client:
+        # the pool warms up behind an open socket (app.api.lifecycle): wait as a balancer would
+        wait_until(lambda: test_client.get("/readyz").status_code == 200, timeout_s=300.0,
+                   what="/readyz")
         yield test_client
 
 

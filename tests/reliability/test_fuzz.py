@@ -80,7 +80,9 @@ def test_every_documented_operation(case, server):
         excluded_checks=[positive_data_acceptance],
     )
     assert response.status_code < 500, response.text
-    body = response.json()
+    # /metrics answers Prometheus' text format; everything else JSON
+    json_body = "json" in response.headers.get("content-type", "")
+    body = response.json() if json_body else {}
     what = body.get("status", "ok") if response.status_code == 200 else body.get("reason")
     _outcomes[(case.operation.path, response.status_code, str(what))] += 1
 

@@ -1,0 +1,99 @@
+"""Start-up and shutdown of a service process: the pool warms up in the background, while the
+server already listens, and every step is logged as JSON.
+
+Why in the background: uvicorn binds its socket only after the lifespan's start-up has
+returned, and warming the workers takes ~1 s from numba's cache but 35-80 s on a fresh machine
+or a new CPU (the kernels compile). Blocking the lifespan meant "connection refused" all that
+time, which an orchestrator reads as a dead process. Now the socket is open at once, and until
+every worker is warm ``/readyz`` and ``/health`` answer 503 and planning routes answer 503
+``unavailable`` with ``Retry-After`` (which the client retries).
+
+A pool that cannot start at all (a worker fails to load the robot, or the start-up timeout
+passes) is fatal: it is logged, ``/livez`` turns 503, and ``citrus-planner serve`` exits with
+status 1 (``on_fatal``) rather than serving 503s forever.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import copy
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from fastapi import FastAPI
+
+from app.api.pool import WorkerPool
+
+log = logging.getLogger("citrus_planner.service")
+
+
+@dataclass
+class Lifecycle:
+    """Where the process is: ``starting`` -> ``ready`` -> ``stopping``, or ``failed``."""
+
+    phase: str = "starting"
+    started_at: float = field(default_factory=time.monotonic)
+    ready_after_s: float | None = None
+    error: str | None = None
+    on_fatal: Callable[[], None] | None = None
+    """Called once when the pool cannot start (``serve`` stops the server)."""
+
+
+def lifecycle_of(app: FastAPI) -> Lifecycle:
+    """The app's ``Lifecycle`` (a fresh ``starting`` one before the lifespan has run)."""
+    state = getattr(app.state, "lifecycle", None)
+    if state is None:
+        state = app.state.lifecycle = Lifecycle()
+    return state
+
+
+def fields(**values: Any) -> dict[str, Any]:
+    """``extra=`` for a log call: the values become keys of the JSON line."""
+    return {"fields": values}
+
+
+async def start_pool(app: FastAPI, pool: WorkerPool, timeout_s: float) -> None:
+    """Warm the pool up (a task of the lifespan); record and log how it went."""
+    state = lifecycle_of(app)
+    log.info("compiling kernels... (starting %d planning workers: each loads the robot and "
+             "plans the examples once; ~1 s from numba's cache, 35-80 s when it compiles)",
+             pool.size, extra=fields(event="warmup_start", workers=pool.size))
+    t0 = time.monotonic()
+    try:
+        await pool.start(timeout_s=timeout_s)
+    except asyncio.CancelledError:
+        raise  # shutdown during start-up: the lifespan closes the pool
+    except BaseException as exc:
+        state.phase = "failed"
+        state.error = f"{type(exc).__name__}: {exc}"
+        log.error("the planning workers could not start: %s", state.error,
+                  extra=fields(event="warmup_failed", error=state.error,
+                               after_s=round(time.monotonic() - t0, 3)))
+        if state.on_fatal is not None:
+            state.on_fatal()
+        return
+    state.phase = "ready"
+    state.ready_after_s = time.monotonic() - state.started_at
+    warmup_s = time.monotonic() - t0
+    log.info("kernels ready: %d workers warm in %.1f s; ready to plan", pool.size, warmup_s,
+             extra=fields(event="ready", workers=pool.size, warmup_s=round(warmup_s, 3),
+                          ready_after_s=round(state.ready_after_s, 3)))
+
+
+def uvicorn_log_config(level: str) -> dict[str, Any]:
+    """uvicorn's logging set-up with every line in the access log's JSON (one object a line
+    on stderr), the service's own loggers included."""
+    import uvicorn.config
+
+    config = copy.deepcopy(uvicorn.config.LOGGING_CONFIG)
+    config["formatters"]["json"] = {"()": "app.api.logs.JsonFormatter"}
+    for handler in config["handlers"].values():
+        handler["formatter"] = "json"
+        handler["stream"] = "ext://sys.stderr"
+    config["loggers"]["citrus_planner"] = {
+        "handlers": ["default"], "level": level.upper(), "propagate": False,
+    }
+    return config
