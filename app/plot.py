@@ -30,8 +30,14 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+
+from app.extras import MissingExtra
+
+try:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+except ImportError as exc:  # the [plot] extra is optional
+    raise MissingExtra("citrus-planner plan --plot", "plot", "matplotlib") from exc
 
 from app.core.collision.geometry import link_segments
 from app.core.model.robot import RobotModel

@@ -9,9 +9,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Circle
+
+from app.extras import MissingExtra
+
+try:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
+except ImportError as exc:  # the [plot] extra is optional
+    raise MissingExtra("citrus-planner reproduce", "plot", "matplotlib") from exc
 
 from app.core.settings import Method
 
