@@ -12,7 +12,9 @@
 # 4. builds the image, runs it with a non-default CITRUS_PORT, waits for the HEALTHCHECK to say
 #    healthy, checks /livez, /readyz and /metrics, plans examples/paper_table6.json once;
 # 5. does the same with docker-compose.yml;
-# 6. removes its containers (and stops the dockerd it started). Images stay, for the next run.
+# 6. starts deploy/compose.fleet.yml (2 replicas behind nginx, whose Debian base gets a
+#    stand-in too) and plans 20 times through the balancer;
+# 7. removes its containers (and stops the dockerd it started). Images stay, for the next run.
 #
 # Every port is published on 127.0.0.1 only. Prints the timings and the image's size.
 set -euo pipefail
@@ -39,6 +41,7 @@ cleanup() {
     docker rm -f "$NAME" >/dev/null 2>&1
     if [ -n "${COMPOSE:-}" ]; then
         $COMPOSE -p citrus-planner-test down --remove-orphans >/dev/null 2>&1
+        $COMPOSE -f deploy/compose.fleet.yml -p citrus-fleet-test down --remove-orphans >/dev/null 2>&1
     fi
     if [ -n "$STARTED_DOCKERD" ]; then
         kill "$STARTED_DOCKERD" 2>/dev/null
@@ -176,5 +179,40 @@ wait_healthy "$cid" "$WAIT_S"
 check_service "http://127.0.0.1:$COMPOSE_PORT"
 $COMPOSE -p citrus-planner-test down
 echo "compose: up, healthy, planned and down in $(elapsed "$t") s"
+
+# -- 6. the fleet: 2 replicas behind nginx ------------------------------------------------------
+NGINX_BASE=$(awk 'toupper($1) == "FROM" {print $2; exit}' deploy/nginx/Dockerfile)
+if ! docker image inspect "$NGINX_BASE" >/dev/null 2>&1; then
+    say "building a stand-in for $NGINX_BASE from Debian bookworm packages"
+    mmdebstrap --variant=apt --format=tar --include=ca-certificates \
+        --customize-hook='rm -rf "$1"/var/lib/apt/lists/* "$1"/var/cache/apt/*.bin' \
+        bookworm "$WORK/debian.tar"
+    docker import --change 'CMD ["bash"]' "$WORK/debian.tar" "$NGINX_BASE"
+    rm -f "$WORK/debian.tar"
+fi
+say "deploy/compose.fleet.yml: 2 replicas behind nginx on 127.0.0.1:8080"
+t=$(date +%s)
+docker build --network host -t citrus-planner-nginx:test deploy/nginx
+FLEET="$COMPOSE -f deploy/compose.fleet.yml -p citrus-fleet-test"
+export PLANNER_IMAGE=$IMAGE BALANCER_IMAGE=citrus-planner-nginx:test
+$FLEET up -d --no-build --scale planner=2
+for _ in $(seq 1 $((WAIT_S / 2))); do
+    [ "$(curl -s -o /dev/null -w '%{http_code}' http://127.0.0.1:8080/readyz)" = 200 ] && break
+    sleep 2
+done
+ok=0
+for _ in $(seq 1 20); do
+    curl -sf http://127.0.0.1:8080/plan -H 'content-type: application/json' \
+        -d @examples/paper_table6.json | grep -q '"status":"reached"' && ok=$((ok + 1))
+done
+echo "fleet: $ok of 20 plans reached through nginx"
+echo "fleet: answers per replica (nginx's upstream_addr):"
+$FLEET logs --no-color balancer 2>/dev/null | grep -o '"uri":"/plan".*"upstream":"[^"]*"' \
+    | grep -o '"upstream":"[^"]*"' | sort | uniq -c
+replicas=$($FLEET logs --no-color balancer 2>/dev/null | grep '"uri":"/plan"' \
+    | grep -o '"upstream":"[^"]*"' | sort -u | wc -l)
+$FLEET down --remove-orphans
+echo "fleet: up, balanced over $replicas replicas and down in $(elapsed "$t") s"
+[ "$ok" -eq 20 ] && [ "$replicas" -ge 2 ]
 
 say "deploy/test-image.sh: all passed"
