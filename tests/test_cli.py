@@ -84,17 +84,28 @@ def test_unreadable_request_exits_2(tmp_path, capsys, content):
 
 def test_serve_runs_one_uvicorn_with_the_pool_sized_by_workers(monkeypatch):
     calls = []
-    monkeypatch.setattr("uvicorn.run", lambda app, **kw: calls.append((app, kw)))
+    monkeypatch.setattr("uvicorn.Server.run", lambda server, *a, **kw: calls.append(server))
     assert cli.main(["serve", "--host", "0.0.0.0", "--port", "9001", "--workers", "3"]) == 0
-    (app, kw), = calls
-    assert (kw["host"], kw["port"]) == ("0.0.0.0", 9001)
-    assert "workers" not in kw  # never several uvicorn processes on top of the pool
-    settings = app.dependency_overrides[get_settings]()
+    (server,) = calls
+    assert (server.config.host, server.config.port) == ("0.0.0.0", 9001)
+    assert server.config.workers in (None, 1)  # never several uvicorn processes over the pool
+    settings = server.config.app.dependency_overrides[get_settings]()
     assert settings.workers == 3 and settings.port == 9001
 
 
+def test_serve_takes_what_no_flag_says_from_the_environment(monkeypatch):
+    calls = []
+    monkeypatch.setattr("uvicorn.Server.run", lambda server, *a, **kw: calls.append(server))
+    monkeypatch.setenv("CITRUS_PORT", "9123")
+    monkeypatch.setenv("CITRUS_WORKERS", "1")
+    assert cli.main(["serve"]) == 0  # the image's command: no flags
+    (server,) = calls
+    assert server.config.port == 9123
+    assert server.config.app.dependency_overrides[get_settings]().workers == 1
+
+
 def test_serve_refuses_a_bad_setting(monkeypatch, capsys):
-    monkeypatch.setattr("uvicorn.run", lambda app, **kw: pytest.fail("must not start"))
+    monkeypatch.setattr("uvicorn.Server.run", lambda *a, **kw: pytest.fail("must not start"))
     assert cli.main(["serve", "--workers", "0"]) == 2
     assert "workers" in capsys.readouterr().err
 
