@@ -22,7 +22,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 # "ImportError: libgomp.so.1" at the first import of pinocchio).
 RUN apt-get update \
     && apt-get install -y --no-install-recommends libgomp1 \
-    && rm -rf /var/lib/apt/lists/*
+    && apt-get clean \
+    && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin
 
 # A numeric UID/GID, used numerically below: Kubernetes' runAsNonRoot can only verify a number.
 RUN groupadd --gid 10001 planner \

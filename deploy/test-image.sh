@@ -143,7 +143,7 @@ check_service() {  # base url
     echo "GET /readyz: $(curl -s -o /dev/null -w '%{http_code}' "$url/readyz")"
     echo "GET /docs assets: $(curl -s -o /dev/null -w '%{http_code}' "$url/docs")" \
         "$(curl -s -o /dev/null -w '%{http_code}' "$url/docs/static/swagger-ui/swagger-ui-bundle.js")"
-    curl -sf "$url/metrics" | grep -E '^citrus_planner_pool_workers_alive' || true
+    curl -sf "$url/metrics" | grep -E '^citrus_planner_(pool_workers|pool_ready|build_info)' || true
     local t0 body
     t0=$(date +%s%N)
     body=$(curl -sf "$url/plan" -H 'content-type: application/json' -d @examples/paper_table6.json)
