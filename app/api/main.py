@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -62,7 +63,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     # strips the handlers of every logger below the ones it configures
     install_access_log(settings.access_log)
     state = lifecycle_of(app)
-    state.phase = "starting"
+    state.phase, state.error, state.ready_after_s = "starting", None, None
+    state.started_at = time.monotonic()
     log.info("citrus-planner %s starting: robot %s, %d workers, queue %d", __version__,
              settings.robot, settings.workers, settings.queue_size,
              extra=fields(event="starting", version=__version__, robot=settings.robot,
