@@ -40,7 +40,8 @@ DEFAULT_DEADLINE_S = 60.0
 
 _RETRIED_STATUS = frozenset({502, 503})
 """503: the service (or its worker pool) is full or not ready yet; 502: a gateway lost its
-upstream. The service itself never answers 502, so it always means "not planned"."""
+upstream. The service itself never answers 502: it means no answer came through (planned or
+not, re-sending is safe)."""
 
 _RETRIED_TRANSPORT = (httpx.ConnectError, httpx.RemoteProtocolError, httpx.ReadError,
                       httpx.WriteError)
@@ -52,7 +53,8 @@ class PlannerError(Exception):
 
     ``status_code`` is the HTTP status (None when no response arrived), ``reason`` the
     machine-readable code (``start_in_collision``, ``fruit_unreachable``, ``queue_full``,
-    ``worker_died``, ``connection_error``, ``timeout``...), ``detail`` the error items.
+    ``worker_died``, ``connection_error``, ``timeout``, ``transport_error``...), ``detail`` the
+    error items.
     """
 
     def __init__(
