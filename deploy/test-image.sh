@@ -172,6 +172,10 @@ docker rm "$NAME" >/dev/null
 
 # -- 5. the compose file ------------------------------------------------------------------------
 say "docker-compose.yml ($COMPOSE)"
+port_taken() { (exec 3<>"/dev/tcp/127.0.0.1/$1") 2>/dev/null; }
+for p in $COMPOSE_PORT 8080; do  # the compose files publish these; say so rather than fail late
+    if port_taken "$p"; then echo "127.0.0.1:$p is taken by another process: stop it first" >&2; exit 1; fi
+done
 t=$(date +%s)
 PLANNER_IMAGE=$IMAGE $COMPOSE -p citrus-planner-test up -d --no-build
 cid=$($COMPOSE -p citrus-planner-test ps -q planner)
