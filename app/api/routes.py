@@ -16,6 +16,7 @@ from app import __version__
 from app.api.deps import CycleJobFn, PlanJobFn, Pool, Runner, Settings
 from app.api.jobs import cycle_job_from_request, job_from_request
 from app.api.logs import note
+from app.api.metrics import observe
 from app.models import ErrorResponse, HealthResponse, PlanRequest, PlanResponse
 from app.models.cycle import CycleRequest, CycleResponse
 from app.models.examples import CYCLE_EXAMPLE, PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
@@ -64,6 +65,7 @@ async def post_plan(
     note(request, plan_status=response.status, plan_reason=response.reason,
          planning_time_ms=round(response.metrics.planning_time_ms, 3),
          worker_time_ms=round(response.metrics.worker_time_ms, 3))
+    observe(request, response)
     return response
 
 
@@ -91,6 +93,7 @@ async def post_plan_cycle(
     note(request, cycle_picked=len(response.picked), cycle_skipped=len(response.skipped),
          planning_time_ms=round(response.planning_time_ms, 3),
          worker_time_ms=round(response.worker_time_ms, 3))
+    observe(request, response)
     return response
 
 
