@@ -4,9 +4,10 @@
     python clients/python/sync_models.py --check   # exit 1 when the copy is stale (the tests)
 
 The client ships the service's own pydantic models so that it needs neither the service nor
-its numeric stack; generating them keeps one source of truth. Only imports of ``app.models``
-are rewritten; a schema module importing anything else of ``app`` is refused, because the
-client could not carry it.
+its numeric stack; generating them keeps one source of truth. Imports of ``app.models`` are
+rewritten, and so are those of ``app.core.defaults`` (pure Python constants, shipped beside
+the models as ``_defaults.py``); a schema module importing anything else of ``app`` is
+refused, because the client could not carry it.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 SOURCE = HERE.parents[1] / "app" / "models"
+DEFAULTS = HERE.parents[1] / "app" / "core" / "defaults.py"
 TARGET = HERE / "citrus_planner_client" / "models"
 HEADER = ("# Generated from app/models/{name} by clients/python/sync_models.py: edit the service's "
           "schema, then run it.\n")
@@ -29,10 +31,18 @@ def generated() -> dict[str, str]:
     for path in sorted(SOURCE.glob("*.py")):
         text = path.read_text()
         text = re.sub(r"\bapp\.models\b", "citrus_planner_client.models", text)
+        text = re.sub(r"^from app\.core import defaults\b",
+                      "from citrus_planner_client.models import _defaults as defaults", text,
+                      flags=re.M)
+        text = re.sub(r"\bapp\.core\.defaults\b", "citrus_planner_client.models._defaults", text)
         if _APP_IMPORT.search(text):
             raise SystemExit(f"{path}: imports from app beyond app.models; the client cannot "
                              "ship it")
         out[path.name] = HEADER.format(name=path.name) + text
+    defaults = DEFAULTS.read_text()
+    if _APP_IMPORT.search(defaults):
+        raise SystemExit(f"{DEFAULTS}: imports from app; the client cannot ship it")
+    out["_defaults.py"] = HEADER.replace("app/models/{name}", "app/core/defaults.py") + defaults
     return out
 
 

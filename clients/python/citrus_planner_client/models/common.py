@@ -11,11 +11,11 @@ from typing import Annotated
 
 from pydantic import Field
 
+from citrus_planner_client.models._defaults import MAX_COORDINATE  # pure Python: the schemas stay light
+
 NQ = 6
 """Joints of the EC63 arm; every configuration in a request or response has this length."""
 
-MAX_COORDINATE = 100.0
-"""Largest absolute workspace coordinate accepted, metres (same bound as ``app.core.collision.scene``)."""
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 """A finite float: NaN and +/-Infinity are refused with ``non_finite``."""

@@ -18,6 +18,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from citrus_planner_client.models.common import Joints
 from citrus_planner_client.models.examples import CYCLE_EXAMPLE
 from citrus_planner_client.models.plan import (
+    Environment,
+    REQUEST_CONFIG,
     ApproachInfo,
     Fruit,
     MotionSpec,
@@ -30,14 +32,10 @@ from citrus_planner_client.models.plan import (
     TrajectoryInfo,
 )
 
-MAX_FRUITS = 20
-"""Most fruits one cycle request may carry."""
-
-
 class CyclePresetsSpec(BaseModel):
     """Overrides of the robot's presets (robots/ec63m.toml), radians."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = REQUEST_CONFIG
 
     initial: Joints | None = Field(default=None, description="Where the arm waits for the next fruit.")
     release: Joints | None = Field(default=None, description="Over the storage box.")
@@ -46,12 +44,14 @@ class CyclePresetsSpec(BaseModel):
 class CycleRequest(BaseModel):
     """Plan the picking cycle of one fruit or several."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [CYCLE_EXAMPLE]})
+    model_config = ConfigDict(**REQUEST_CONFIG, json_schema_extra={"examples": [CYCLE_EXAMPLE]})
 
     start: Joints = Field(description="Current joint configuration, radians (6 values).")
     scene: SceneSpec = Field(default_factory=SceneSpec, description="The tree, without the fruits.")
-    fruits: list[Fruit] = Field(min_length=1, max_length=MAX_FRUITS,
-                                description="The fruits to pick. A stem given with a fruit is "
+    environment: Environment
+    fruits: list[Fruit] = Field(min_length=1,
+                                description="The fruits to pick, at most the service's "
+                                "max_fruits (CITRUS_MAX_FRUITS). A stem given with a fruit is "
                                 "an obstacle throughout the cycle (unlike /plan, it may not "
                                 "touch the gripper on the approach).")
     order: Literal["given", "shortest"] = Field(

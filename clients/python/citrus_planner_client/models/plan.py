@@ -11,24 +11,33 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+from typing import Annotated
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
-from citrus_planner_client.models.common import Direction, Joints, Radius, Vec3
+from citrus_planner_client.models import _defaults as defaults  # pure Python constants: no numerics in the web process
+from citrus_planner_client.models._defaults import (  # re-exported by citrus_planner_client.models
+    DEFAULT_FRUIT_RADIUS,
+    MAX_COORDINATE,
+    MAX_PRIMITIVES,
+    QUATERNION_TOLERANCE,
+)
+from citrus_planner_client.models.common import Coordinate, Direction, Finite, Joints, Radius, Vec3
 from citrus_planner_client.models.examples import PAPER_TABLE6_EXAMPLE
-
-MAX_PRIMITIVES = 2000
-"""Most obstacles (spheres plus segments) one request may carry (``app.core.collision.scene`` agrees)."""
-
-DEFAULT_FRUIT_RADIUS = 0.04
-"""A citrus fruit's radius, metres, when the request gives none (``app.core.model.ik`` agrees)."""
 
 MAX_TIME_BUDGET_MS = 60_000.0
 """Schema bound of ``planner.time_budget_ms``; the service may cap it lower (settings)."""
 
 
+REQUEST_CONFIG = ConfigDict(extra="forbid", strict=True)
+"""Every request model's: unknown fields are errors (a typo such as ``"raduis"`` never passes
+silently), and nothing is coerced (``false`` or ``"0.5"`` is not a number, ``"true"`` not a
+boolean, ``2.0`` not an integer: found by the schema fuzzer, tests/reliability/test_fuzz.py)."""
+
+
 class _Request(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = REQUEST_CONFIG
 
 
 class _Response(BaseModel):
@@ -53,8 +62,29 @@ class Segment(_Request):
     radius: Radius = Field(description="Branch radius, metres, > 0.")
 
 
+Quaternion = Annotated[list[Finite], Field(min_length=4, max_length=4)]
+"""A rotation ``[x, y, z, w]`` (as ``geometry_msgs/Quaternion``); unit within
+``QUATERNION_TOLERANCE`` (normalised), else refused."""
+
+HalfExtents = Annotated[list[Annotated[float, Field(allow_inf_nan=False, gt=0.0, le=MAX_COORDINATE)]],
+                        Field(min_length=3, max_length=3)]
+"""Half the box's size along its own x, y, z, metres, each > 0."""
+
+
+class Box(_Request):
+    """An oriented box: a crate, a post, a trellis frame."""
+
+    center: Vec3 = Field(description="Centre [x, y, z], metres, robot base frame.")
+    half_extents: HalfExtents = Field(description="Half-size along the box's own x, y, z, "
+                                      "metres, each > 0.")
+    quaternion: Quaternion | None = Field(
+        default=None, description="Orientation [x, y, z, w] of the box in the base frame, unit "
+        f"within {QUATERNION_TOLERANCE:g} (normalised); omitted: axis-aligned.")
+
+
 class SceneSpec(_Request):
-    """The obstacles: spheres for the canopy, segments for branches. The fruit is not one."""
+    """The obstacles: spheres for the canopy, segments for branches, boxes for structures.
+    The fruit is not one."""
 
     spheres: list[Sphere] = Field(
         default_factory=list, max_length=MAX_PRIMITIVES, description="Canopy spheres."
@@ -62,17 +92,65 @@ class SceneSpec(_Request):
     segments: list[Segment] = Field(
         default_factory=list, max_length=MAX_PRIMITIVES, description="Branch segments."
     )
+    boxes: list[Box] = Field(
+        default_factory=list, max_length=MAX_PRIMITIVES, description="Oriented boxes."
+    )
 
     @model_validator(mode="after")
     def _bounded(self) -> "SceneSpec":
-        total = len(self.spheres) + len(self.segments)
+        total = len(self.spheres) + len(self.segments) + len(self.boxes)
         if total > MAX_PRIMITIVES:
             raise PydanticCustomError(
                 "too_many_primitives",
-                "{total} primitives exceed the maximum of {maximum} (spheres plus segments)",
+                "{total} primitives exceed the maximum of {maximum} (spheres, segments, boxes)",
                 {"total": total, "maximum": MAX_PRIMITIVES},
             )
         return self
+
+
+MAX_ENVIRONMENT_ENTRIES = 64
+"""Most entries a request's ``environment`` may hold."""
+
+
+class EnvironmentEntry(_Request):
+    """One body of the robot's fixed surroundings, merged with the robot's own by ``name``.
+
+    A known name replaces the robot's entry, ``enabled: false`` removes it (the mounting plane
+    only goes this way, explicitly), a new name adds one. The fields a ``type`` needs: ``plane``:
+    ``height`` (m; the half-space below is solid) and ``exempt`` (link capsules standing on
+    it); ``box``: ``center``, ``half_extents``, optional ``quaternion`` and ``exempt``;
+    ``sphere``: ``center``, ``radius``; ``capsule``: ``a``, ``b``, ``radius``. The robot's own
+    entries are in ``robots/<name>.toml`` (``docs/planner.md`` lists the EC63M's).
+    """
+
+    name: str = Field(min_length=1, max_length=64, description="The entry's name.")
+    type: Literal["plane", "box", "sphere", "capsule"] | None = Field(
+        default=None, description="What it is; may be omitted only with enabled: false.")
+    enabled: bool = Field(default=True, description="false: remove the robot's entry of this name.")
+    height: Coordinate | None = Field(default=None, description="plane: metres, base frame z.")
+    exempt: list[Annotated[str, Field(max_length=64)]] | None = Field(
+        default=None, max_length=32,
+        description="plane, box: link capsules it does not apply to (e.g. base_column).")
+    center: Vec3 | None = Field(default=None, description="box, sphere: metres.")
+    half_extents: HalfExtents | None = Field(default=None, description="box: metres, each > 0.")
+    quaternion: Quaternion | None = Field(default=None, description="box: [x, y, z, w].")
+    radius: Radius | None = Field(default=None, description="sphere, capsule: metres, > 0.")
+    a: Vec3 | None = Field(default=None, description="capsule: one end, metres.")
+    b: Vec3 | None = Field(default=None, description="capsule: the other end, metres.")
+
+    @model_validator(mode="after")
+    def _typed(self) -> "EnvironmentEntry":
+        if self.enabled and self.type is None:
+            raise PydanticCustomError("missing_type", "an enabled entry needs a type")
+        return self
+
+
+Environment = Annotated[
+    list[EnvironmentEntry] | None,
+    Field(default=None, max_length=MAX_ENVIRONMENT_ENTRIES,
+          description="Changes to the robot's fixed surroundings (the mounting plane, the "
+          "vehicle, the storage box), merged by name; omitted: the robot's own."),
+]
 
 
 class Fruit(_Request):
@@ -89,15 +167,15 @@ class Fruit(_Request):
     radius: float = Field(
         default=DEFAULT_FRUIT_RADIUS,
         gt=0.0,
-        le=0.25,
+        le=defaults.MAX_FRUIT_RADIUS,
         allow_inf_nan=False,
-        description="Fruit radius, metres, (0, 0.25].",
+        description=f"Fruit radius, metres, (0, {defaults.MAX_FRUIT_RADIUS:g}].",
     )
 
     approach_distance: float = Field(
-        default=0.08,
+        default=defaults.DEFAULT_APPROACH_DISTANCE,
         ge=0.0,
-        le=0.5,
+        le=defaults.MAX_APPROACH_DISTANCE,
         allow_inf_nan=False,
         description="The arm is planned to a pre-grasp pose this far back along the approach, "
         "metres, then moves in a straight line into the fruit (and retreats along it). "
@@ -134,53 +212,58 @@ class PlannerOptions(_Request):
         ),
     )
     max_iterations: int | None = Field(
-        default=None, ge=1, le=100_000, description="Iteration limit of the field loop (default 3000)."
+        default=None, ge=1, le=100_000,
+        description=f"Iteration limit of the field loop (default {defaults.MAX_ITERATIONS}).",
     )
     goal_tolerance_deg: float | None = Field(
         default=None,
         gt=0.0,
         le=10.0,
         allow_inf_nan=False,
-        description="Stop when the joint error norm is at most this, degrees (default 1).",
+        description="Stop when the joint error norm is at most this, degrees "
+        f"(default {defaults.GOAL_TOLERANCE_DEG:g}).",
     )
     max_step: float | None = Field(
         default=None,
         gt=0.0,
         le=0.1,
         allow_inf_nan=False,
-        description="Cap on one step's joint-space norm, radians (default 0.01).",
+        description=f"Cap on one step's joint-space norm, radians (default {defaults.MAX_STEP:g}).",
     )
     d_0: float | None = Field(
         default=None,
         gt=0.0,
         le=0.5,
         allow_inf_nan=False,
-        description="Obstacle influence distance, metres, surface to surface (default 0.04).",
+        description="Obstacle influence distance, metres, surface to surface "
+        f"(default {defaults.INFLUENCE_DISTANCE:g}).",
     )
     safety_margin: float | None = Field(
         default=None,
         ge=0.0,
         le=0.05,
         allow_inf_nan=False,
-        description="Least clearance a step may leave to any obstacle, metres (default 0.005).",
+        description="Least clearance a step may leave to any obstacle, metres "
+        f"(default {defaults.SAFETY_MARGIN:g}).",
     )
     exact_finish: bool | None = Field(
         default=None,
         description="Finish exactly on the goal when the straight last move is certified free "
-        "(default true).",
+        f"(default {str(defaults.EXACT_FINISH).lower()}).",
     )
     fallback: bool | None = Field(
         default=None,
         description="iapf only: when the field stops short of the goal, spend the rest of the "
-        "time budget on RRT-Connect on the same collision geometry (default true). false: the "
+        "time budget on RRT-Connect on the same collision geometry "
+        f"(default {str(defaults.FALLBACK).lower()}). false: the "
         "field alone, as in the paper (for research). Ignored for apf, the baseline.",
     )
     seed: int | None = Field(
         default=None,
         ge=0,
         le=2**63 - 1,
-        description="Seed of the escape directions and the IK seeds (default 0): same request, "
-        "same seed, same path.",
+        description="Seed of the escape directions and the IK seeds "
+        f"(default {defaults.SEED}): same request, same seed, same path.",
     )
 
 
@@ -188,20 +271,20 @@ class MotionSpec(_Request):
     """How the validated path is timed for the controller."""
 
     velocity_scale: float = Field(
-        default=1.0, gt=0.0, le=1.0, allow_inf_nan=False,
+        default=defaults.VELOCITY_SCALE, gt=0.0, le=1.0, allow_inf_nan=False,
         description="Fraction (0, 1] of the URDF's joint velocity limits the motion may use.",
     )
     acceleration_scale: float = Field(
-        default=1.0, gt=0.0, le=1.0, allow_inf_nan=False,
+        default=defaults.ACCELERATION_SCALE, gt=0.0, le=1.0, allow_inf_nan=False,
         description="Fraction (0, 1] of the robot's joint acceleration limits the motion may use.",
     )
     timing: bool = Field(
-        default=True,
+        default=defaults.TIMING,
         description="Time the motion (times, trajectory). false: the validated waypoints only, "
         "~5-10 ms sooner, for a controller that times them itself.",
     )
     smooth: bool = Field(
-        default=True,
+        default=defaults.SMOOTH,
         description="Shorten the field's path by certified shortcuts before timing it.",
     )
     include_derivatives: bool = Field(
@@ -218,10 +301,11 @@ class MotionSpec(_Request):
 class PlanRequest(_Request):
     """Plan a collision-free joint path from ``start`` to a fruit (or an explicit goal)."""
 
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [PAPER_TABLE6_EXAMPLE]})
+    model_config = ConfigDict(**REQUEST_CONFIG, json_schema_extra={"examples": [PAPER_TABLE6_EXAMPLE]})
 
     start: Joints = Field(description="Current joint configuration, radians (6 values). Values "
-                          "outside a joint limit by at most 1e-6 rad (encoder noise) are clamped.")
+                          "outside a joint limit by at most the service's clamp_tol_rad "
+                          f"(default {defaults.CLAMP_TOL:g} rad, encoder noise) are clamped.")
     fruit: Fruit | None = Field(
         default=None, description="The fruit to pick. Exactly one of fruit and goal."
     )
@@ -230,6 +314,7 @@ class PlanRequest(_Request):
         description="An explicit target configuration, radians, instead of fruit.",
     )
     scene: SceneSpec = Field(default_factory=SceneSpec, description="Obstacles.")
+    environment: Environment
     planner: PlannerOptions = Field(default_factory=PlannerOptions, description="Overrides.")
     motion: MotionSpec = Field(default_factory=MotionSpec, description="Timing of the motion.")
 
@@ -245,8 +330,24 @@ class PlanRequest(_Request):
 # -- response ----------------------------------------------------------------------------------
 
 
+SERVICE_METRICS = ("worker_time_ms", "motion_duration_s", "smoothing_time_ms", "timing_time_ms",
+                   "clearance_m")
+"""What the response's ``PlanMetrics`` adds to the core's (``app.core.result.PlanMetrics``,
+whose fields it carries one for one): the worker's own time and the timed motion's figures,
+filled in by ``app.api.convert``. ``tests/api/test_health.py`` holds the two to exactly this."""
+
+
+class ClearanceByKind(_Response):
+    """Least clearance per kind of obstacle, metres; null when none of that kind is near."""
+
+    scene: float | None = Field(description="To the request's scene (canopy, branches, boxes).")
+    environment: float | None = Field(description="To the robot's surroundings: the mounting "
+                                      "plane, the vehicle, the storage box.")
+    self: float | None = Field(description="Between the arm's own links (and the held fruit).")
+
+
 class PlanMetrics(_Response):
-    """Numbers of one plan (the core's ``PlanMetrics`` plus the worker's own time)."""
+    """Numbers of one plan: the core's ``PlanMetrics`` field for field, plus ``SERVICE_METRICS``."""
 
     iterations: int = Field(description="Iterations of the field loop.")
     planning_time_ms: float = Field(
@@ -282,6 +383,12 @@ class PlanMetrics(_Response):
     )
     smoothing_time_ms: float = Field(default=0.0, description="Time of the path smoothing, ms.")
     timing_time_ms: float = Field(default=0.0, description="Time of the parameterisation, ms.")
+    clearance_m: ClearanceByKind | None = Field(
+        default=None,
+        description="Least clearance of what is executed, per kind, metres: the timed motion at "
+        "the configurations where it was certified (the untimed path at its waypoints). Null "
+        "unless reached.",
+    )
 
 
 class PickingInfo(_Response):
