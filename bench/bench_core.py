@@ -5,8 +5,10 @@ Run from the repository root (takes about a minute):
     .venv/bin/python bench/bench_core.py            # or: make bench
 
 It prints the commit it ran on and, as median / p90 over repeated runs after a warm-up:
-(a) IAPF and classic APF on the paper's Table 6 scenario, with the APF/IAPF time ratio and a
-one-line profile of where an IAPF plan's time goes; (b) IAPF on 20 seeded random canopies of
+(w) what the robot's own world costs on Table 6 (the scene only, as before issue 12, against
+Table 6's world and the whole one); (a) IAPF and classic APF on the paper's Table 6 scenario
+(posed without the mounting plane, ``scenarios.paper_table6``), with the APF/IAPF time ratio
+and a one-line profile of where an IAPF plan's time goes; (b) IAPF on 20 seeded random canopies of
 60 spheres and 20 branches; (c) IAPF on seeded 500-primitive canopies. Each figure stands
 beside the issue's target. Nothing is asserted: timing is the machine's business, the figures
 are for reading (see bench/README.md).
@@ -86,10 +88,13 @@ def verdict(value: float, target: float) -> str:
 
 
 def run_case(robot, scenario, settings, reps: int) -> list:
-    """``reps`` plans of one case after one warm-up plan (results, in order)."""
-    plan(robot, scenario.scene, scenario.start, scenario.goal, settings)
+    """``reps`` plans of one case after one warm-up plan (results, in order), in the world the
+    case is posed in (``Scenario.environment``)."""
+    env = scenario.environment(robot)
+    plan(robot, scenario.scene, scenario.start, scenario.goal, settings, environment=env)
     return [
-        plan(robot, scenario.scene, scenario.start, scenario.goal, settings) for _ in range(reps)
+        plan(robot, scenario.scene, scenario.start, scenario.goal, settings, environment=env)
+        for _ in range(reps)
     ]
 
 
@@ -144,7 +149,8 @@ class Phases:
     def measure(self, robot, scenario, settings) -> dict[str, float]:
         self.spans = {}
         t0 = time.perf_counter()
-        result = plan(robot, scenario.scene, scenario.start, scenario.goal, settings)
+        result = plan(robot, scenario.scene, scenario.start, scenario.goal, settings,
+                      environment=scenario.environment(robot))
         total = time.perf_counter() - t0
         loop = self.spans.get("run", 0.0)
         finish = self.spans.get("_certify", 0.0)
@@ -213,6 +219,40 @@ def part_table6(robot, reps: int) -> None:
         "  (APF did not reach the goal: its time is the time to its local minimum)")
     print(f"  APF / IAPF median planning time ratio: {ratio:.2f}{note}")
     print(profile_line(robot, sc, iapf_defaults(), reps))
+
+
+def part_world(robot, reps: int) -> None:
+    """Issue 12's cost: Table 6 with the checks of before (the scene only), with the robot's
+    world as Table 6 is posed (its surroundings less what lies beneath the arm, and
+    self-collision), and with the whole world (the mounting plane too: the field's route under
+    it is gone and the fallback goes over the vehicle)."""
+    from app.core.collision.environment import Environment
+
+    sc = paper_table6()
+    cases = [
+        ("scene only (before issue 12)", dict(environment=Environment(), self_collision=False)),
+        ("Table 6's world (no plane, deck)", dict(environment=sc.environment(robot))),
+        ("the whole robot's world", dict()),
+    ]
+    print(f"\n(w) the robot's own world on Table 6, IAPF, {reps} runs each after warm-up")
+    print(f"  {'checks':34s}{'status':>24s}{'iterations':>11s}{'plan ms':>16s}{'loop ms':>9s}"
+          f"{'valid. ms':>10s}")
+    base = None
+    for label, kw in cases:
+        plan(robot, sc.scene, sc.start, sc.goal, iapf_defaults(), **kw)
+        runs = [plan(robot, sc.scene, sc.start, sc.goal, iapf_defaults(), **kw)
+                for _ in range(reps)]
+        t = [r.metrics.planning_time_ms for r in runs]
+        m = runs[0].metrics
+        med = float(np.median(t))
+        base = med if base is None else base
+        status = runs[0].status.value + ("" if runs[0].reached else f" ({runs[0].reason.value})")
+        status += f" [{runs[0].planner}]"
+        print(f"  {label:34s}{status:>24s}{m.iterations:>11d}{mp(t):>16s}"
+              f"{np.median([r.metrics.loop_time_ms for r in runs]):9.2f}"
+              f"{np.median([r.metrics.validation_time_ms for r in runs]):10.2f}"
+              f"   x{med / base:.2f} of scene only")
+    print("  (issue 12's target: Table 6's plan within 1.3x of its time before the change)")
 
 
 def part_canopies(robot, label: str, scenarios, reps: int, target_ms: float) -> None:
@@ -287,10 +327,11 @@ def main(argv=None) -> int:
     robot = load_robot()
     sc = paper_table6()
     for s in (iapf_defaults(), apf_defaults()):
-        plan(robot, sc.scene, sc.start, sc.goal, s)
+        plan(robot, sc.scene, sc.start, sc.goal, s, environment=sc.environment(robot))
     print("warm-up (robot load, numba kernels from the disk cache or compiled):"
           f" {time.perf_counter() - t:.1f} s")
 
+    part_world(robot, args.reps)
     part_table6(robot, args.reps)
 
     t = time.perf_counter()

@@ -24,7 +24,7 @@ from app.core.collision.environment import Environment
 from app.core.collision.scene import Scene
 from app.core.cycle import CycleResult, plan_cycle
 from app.core.defaults import CLAMP_TOL
-from app.core.errors import SettingsError
+from app.core.errors import PlannerInputError, SettingsError, ShapeError
 from app.core.fruit import Fruit, as_fruit
 from app.core.model.robot import RobotModel
 from app.core.motion.pipeline import Motion, MotionOptions, plan_motion
@@ -48,16 +48,29 @@ def _segment_row(seg: Segment) -> list[float]:
 
 def scene(spec: SceneSpec) -> Scene:
     """The request's obstacles as a ``Scene`` (spheres first, then segments, in their order;
-    boxes apart)."""
-    return Scene.from_primitives([[*s.center, s.radius] for s in spec.spheres],
-                                 [_segment_row(g) for g in spec.segments],
-                                 [(b.center, b.half_extents, b.quaternion) for b in spec.boxes])
+    boxes apart). A primitive the core refuses is named from the request's root
+    (``scene.boxes[0].quaternion``)."""
+    try:
+        return Scene.from_primitives([[*s.center, s.radius] for s in spec.spheres],
+                                     [_segment_row(g) for g in spec.segments],
+                                     [(b.center, b.half_extents, b.quaternion) for b in spec.boxes])
+    except PlannerInputError as exc:
+        if exc.field and not exc.field.startswith("scene"):
+            raise type(exc)(exc.message, field=f"scene.{exc.field}") from None
+        raise
 
 
 def environment(robot: RobotModel, entries) -> Environment:
-    """The robot's surroundings with a request's ``environment`` entries merged by name."""
+    """The robot's surroundings with a request's ``environment`` entries merged by name; an
+    ``exempt`` that names no capsule of the robot is refused (field ``environment[i].exempt``)."""
     if entries is None:
         return robot.environment
+    for i, entry in enumerate(entries):
+        unknown = sorted(set(entry.exempt or ()) - set(robot.capsule_names))
+        if unknown:
+            raise ShapeError(f"{unknown[0]!r} is no link capsule of {robot.name}"
+                             f" ({', '.join(robot.capsule_names)})",
+                             field=f"environment[{i}].exempt")
     return robot.environment.merge([e.model_dump(exclude_none=True) for e in entries])
 
 

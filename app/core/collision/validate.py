@@ -61,7 +61,7 @@ class ValidationReport:
 
 
 @njit(cache=True)
-def _swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
+def swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
     """Mark obstacles whose box comes within reach of some capsule's inflated box at some
     waypoint.
 
@@ -486,7 +486,7 @@ def validate_path(
         # alone let a chord through an obstacle beyond it, or a too-close one pass.
         margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
         arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        _swept_filter(arm, w.cap_radius, reach, path, obstacles, margin, keep)
+        swept_filter(arm, w.cap_radius, reach, path, obstacles, margin, keep)
     keep_boxes = np.zeros(len(w.boxes), dtype=bool)
     if len(w.boxes):
         # a box enters the filter as its world bounding box: the filter reads a row's extent
@@ -497,7 +497,7 @@ def validate_path(
         rows = np.hstack([w.boxes[:, 0:3] - ext, w.boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
         arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
         margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
-        _swept_filter(arm, w.cap_radius, reach, path, np.ascontiguousarray(rows), margin,
+        swept_filter(arm, w.cap_radius, reach, path, np.ascontiguousarray(rows), margin,
                       keep_boxes)
     checker = CollisionChecker(robot, model, keep, box_mask=keep_boxes)
     slack = np.empty((len(path), checker.n_slots))

@@ -18,7 +18,7 @@ from app.core.collision.geometry import relevant_obstacles
 from app.core.collision.scene import Scene
 from app.core.errors import InvalidGeometryError
 from app.core.model.acm import HELD_FRUIT
-from app.core.model.robot import RobotModel, _motion_bound, capsule_reach
+from app.core.model.robot import RobotModel, joint_reach, capsule_reach
 
 DEFAULT_MAX_DEPTH = 24
 """Most halvings when certifying one straight move (a move needing more is refused)."""
@@ -164,7 +164,7 @@ def _arm(robot: RobotModel, held_radius: float | None, self_collision: bool) -> 
         cap_a = np.vstack([cap_a, p])
         cap_b = np.vstack([cap_b, p])
         cap_r = np.append(cap_r, held_radius)
-        reach = _motion_bound(dict(placement=ch.placement, joint_type=ch.joint_type,
+        reach = joint_reach(dict(placement=ch.placement, joint_type=ch.joint_type,
                                    cap_joint=cap_joint, cap_a=cap_a, cap_b=cap_b,
                                    cap_radius=cap_r, point_joint=ch.point_joint,
                                    point_local=ch.point_local))

@@ -53,7 +53,7 @@ class Chain:
         return len(self.joint_type)
 
 
-def _motion_bound(chain_without_reach: dict) -> np.ndarray:
+def joint_reach(chain_without_reach: dict) -> np.ndarray:
     """For each joint, a bound on how fast any point of the bodies it moves can move.
 
     For a revolute joint the speed of a point is its distance to the axis times the joint
@@ -91,7 +91,7 @@ def capsule_reach(placement: np.ndarray, joint_type: np.ndarray, cap_joint: np.n
                   cap_a: np.ndarray, cap_b: np.ndarray, cap_radius: np.ndarray) -> np.ndarray:
     """(k, n): a bound on how fast capsule k's points move per unit speed of joint j.
 
-    The same argument as ``_motion_bound``, per capsule: zero for the joints after the one
+    The same argument as ``joint_reach``, per capsule: zero for the joints after the one
     carrying the capsule (they do not move it), the hop length along the chain plus the
     capsule's extent for a revolute joint before it, 1 for a prismatic one. Summing
     ``R[k, j] |dq_j|`` bounds how far capsule k moves along a straight joint move; summed over
@@ -275,7 +275,7 @@ class RobotModel:
             point_joint=np.array(point_joint, dtype=np.int64),
             point_local=np.array(point_local, dtype=float).reshape(-1, 3),
         )
-        return Chain(**arrays, reach=_motion_bound(arrays))
+        return Chain(**arrays, reach=joint_reach(arrays))
 
     # -- input checks -------------------------------------------------------------------------
 

@@ -64,7 +64,7 @@ import toppra.constraint
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import chain_arrays
 from app.core.collision.scene import Scene
-from app.core.collision.validate import CollisionChecker, _swept_filter
+from app.core.collision.validate import CollisionChecker, swept_filter
 from app.core.collision.world import CollisionModel, collision_model
 from app.core.errors import PlannerInputError, SettingsError, ShapeError
 from app.core.model.robot import RobotModel
@@ -624,14 +624,14 @@ def _stop_and_go(path: np.ndarray, vlim: np.ndarray, alim: np.ndarray):
 def _far_from(robot: RobotModel, scene: Scene, path: np.ndarray, deviation: float,
               margin: float) -> np.ndarray:
     """Indices of obstacles no motion within ``deviation`` rad of ``path`` can come within
-    ``margin`` m of (``validate._swept_filter``, grown by how far such a deviation moves the
+    ``margin`` m of (``validate.swept_filter``, grown by how far such a deviation moves the
     arm): coal need not look at them, and on a canopy most are that far."""
     if len(scene) == 0:
         return np.zeros(0, dtype=np.int64)
     keep = np.zeros(len(scene), dtype=bool)
     grow = margin + float(np.linalg.norm(robot.chain.reach)) * deviation
     dense, _ = _densify(np.asarray(path, dtype=float), 0.05)  # short hops: tight boxes
-    _swept_filter(chain_arrays(robot.chain), robot.chain.cap_radius, robot.chain.reach,
+    swept_filter(chain_arrays(robot.chain), robot.chain.cap_radius, robot.chain.reach,
                   np.ascontiguousarray(dense), scene.capsules, grow, keep)
     return np.flatnonzero(~keep)
 

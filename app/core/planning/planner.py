@@ -88,6 +88,7 @@ def plan(
     clamp_tol: float = CLAMP_TOL,
     simplify_tolerance: float = 0.005,
     validate: bool = True,
+    self_collision: bool = True,
 ) -> PlanResult:
     """Plan a collision-free joint path from ``start`` to ``goal`` (radians).
 
@@ -101,7 +102,8 @@ def plan(
     (slower; for plots). ``simplify_tolerance`` (rad) is how far the returned waypoints may
     deviate from the field's iterates. ``validate=False`` skips coal's check of the path, for
     a caller that validates the motion it executes instead (``motion.pipeline``): the path is
-    then certified by the kernel only.
+    then certified by the kernel only. ``self_collision=False`` leaves the arm's own pairs
+    out (research and benchmarks only: a service answer always checks them).
     """
     warm_up()
     t0 = time.perf_counter()
@@ -110,7 +112,7 @@ def plan(
     q_goal = robot.check_configuration(goal, "goal", clamp_tol=clamp_tol)
     reach_margin = max(settings.influence, settings.rrt.margin, settings.rrt.shortcut_margin)
     model = collision_model(robot, scene, environment, influence=reach_margin,
-                            held_radius=held_radius)
+                            held_radius=held_radius, self_collision=self_collision)
     check_ends(model, q_start, q_goal)
     margin = end_margin(model, q_start, q_goal, settings.loop.safety_margin)
     if margin < settings.loop.safety_margin:

@@ -28,6 +28,7 @@ import math
 import time
 from dataclasses import dataclass
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, objmode
@@ -52,8 +53,42 @@ from app.core.settings import RRTSettings
 _CONNECTED, _NEED_SAMPLES, _NODE_LIMIT, _TIME_BUDGET = 0, 1, 2, 3
 # what one extension did
 _TRAPPED, _ADVANCED, _REACHED = 0, 1, 2
-# slots of the kernel's int64 state vector (evaluations are counted in the workspace)
-_S_ACTIVE, _S_ITER, _S_CONN0, _S_CONN1 = range(4)
+
+
+class Trees(NamedTuple):
+    """The two trees in preallocated arrays (tree 0 rooted at the start, tree 1 at the goal)."""
+
+    nodes: np.ndarray
+    """(2, max_nodes, n) configurations, rad."""
+    parent: np.ndarray
+    """(2, max_nodes) int64: each node's parent in its tree (-1 for the root)."""
+    slack: np.ndarray
+    """(2, max_nodes, slots) each node's slot slacks (``collision.certify``), m."""
+    count: np.ndarray
+    """(2,) int64 nodes per tree."""
+    turn: np.ndarray
+    """(1,) int64: the tree that extends next."""
+    iterations: np.ndarray
+    """(1,) int64: samples drawn so far."""
+    meeting: np.ndarray
+    """(2,) int64: once connected, the meeting node in tree 0 and in tree 1 (the same
+    configuration)."""
+
+
+class SearchParams(NamedTuple):
+    """What one search reads (``RRTSettings`` with the margin in force and the deadline)."""
+
+    step: float
+    halvings: int
+    margin: float
+    max_depth: int
+    max_nodes: int
+    goal_bias: float
+    connect: bool
+    balance: bool
+    deadline: float
+    """``time.perf_counter()`` value at which the search stops."""
+    check_every: int
 
 _CHUNK = 512
 """Samples handed to the kernel per call (a chunk costs ~7 us to draw)."""
@@ -127,8 +162,7 @@ def _nearest(nodes, count, q):
 
 
 @njit(cache=True)
-def _extend(world, ws, nodes, parent, slack, count, t, near, target, step, halvings, margin,
-            max_depth, max_nodes, q_new, s_new):
+def _extend(world, ws, trees, prm, t, near, target, q_new, s_new):
     """Grow tree ``t`` from node ``near`` towards ``target`` by at most ``step`` rad.
 
     A move that is not free is retried at half the length, up to ``halvings`` times. Returns
@@ -136,6 +170,7 @@ def _extend(world, ws, nodes, parent, slack, count, t, near, target, step, halvi
     (added, or already the node), ``_ADVANCED`` when a move short of it was added,
     ``_TRAPPED`` when no move was free (or the node limit is hit).
     """
+    nodes, parent, slack, count = trees.nodes, trees.parent, trees.slack, trees.count
     n = target.shape[0]
     d = 0.0
     for j in range(n):
@@ -144,10 +179,10 @@ def _extend(world, ws, nodes, parent, slack, count, t, near, target, step, halvi
     d = math.sqrt(d)
     if d <= 1e-12:
         return _REACHED, near
-    if count[0] + count[1] >= max_nodes:
+    if count[0] + count[1] >= prm.max_nodes:
         return _TRAPPED, near
-    length = step
-    for _h in range(halvings + 1):
+    length = prm.step
+    for _h in range(prm.halvings + 1):
         if d <= length:
             for j in range(n):
                 q_new[j] = target[j]
@@ -157,9 +192,9 @@ def _extend(world, ws, nodes, parent, slack, count, t, near, target, step, halvi
             for j in range(n):
                 q_new[j] = nodes[t, near, j] + s * (target[j] - nodes[t, near, j])
             outcome = _ADVANCED
-        if K.slacks(world, ws, q_new, margin, s_new) > 0.0 and K.certify(
-                world, ws, nodes[t, near], slack[t, near], q_new, s_new, margin,
-                max_depth) > -np.inf:
+        if K.slacks(world, ws, q_new, prm.margin, s_new) > 0.0 and K.certify(
+                world, ws, nodes[t, near], slack[t, near], q_new, s_new, prm.margin,
+                prm.max_depth) > -np.inf:
             k = count[t]
             for j in range(n):
                 nodes[t, k, j] = q_new[j]
@@ -172,60 +207,55 @@ def _extend(world, ws, nodes, parent, slack, count, t, near, target, step, halvi
 
 
 @njit(cache=True)
-def _grow(world, ws, lo, span, nodes, parent, slack, count, state, samples, step, halvings,
-          margin, max_depth, max_nodes, goal_bias, connect, balance, deadline, check_every):
+def _grow(world, ws, trees, prm, lo, span, samples):
     """Run RRT-Connect iterations over ``samples`` (rows of n + 1 uniforms in [0, 1)).
 
-    Tree 0 is rooted at the start, tree 1 at the goal; ``state`` carries which tree extends
-    next, the iteration and evaluation counters and, once connected, the meeting nodes
-    (``state[_S_CONN0]`` in tree 0, ``state[_S_CONN1]`` in tree 1, the same configuration).
-    Returns ``_CONNECTED``, ``_NODE_LIMIT``, ``_TIME_BUDGET``, or ``_NEED_SAMPLES`` when the
-    chunk is used up (call again with the next chunk: the trees are kept in the arrays).
+    The trees, which one extends next, the iteration count and, once connected, the meeting
+    nodes are in ``trees``. Returns ``_CONNECTED``, ``_NODE_LIMIT``, ``_TIME_BUDGET``, or
+    ``_NEED_SAMPLES`` when the chunk is used up (call again with the next chunk: the trees
+    are kept in the arrays).
     """
+    nodes, count = trees.nodes, trees.count
     n = lo.shape[0]
     target = np.empty(n)
     q_new = np.empty(n)
-    s_new = np.empty(slack.shape[2])
+    s_new = np.empty(trees.slack.shape[2])
     for i in range(samples.shape[0]):
-        it = state[_S_ITER]
-        if it % check_every == 0 and it > 0:
+        it = trees.iterations[0]
+        if it % prm.check_every == 0 and it > 0:
             now = 0.0
             with objmode(now="float64"):
                 now = time.perf_counter()
-            if now > deadline:
+            if now > prm.deadline:
                 return _TIME_BUDGET
-        state[_S_ITER] = it + 1
-        a = state[_S_ACTIVE]
-        state[_S_ACTIVE] = 1 - a  # the trees swap roles every iteration
-        if balance and count[0] != count[1]:
+        trees.iterations[0] = it + 1
+        a = trees.turn[0]
+        trees.turn[0] = 1 - a  # the trees swap roles every iteration
+        if prm.balance and count[0] != count[1]:
             a = 0 if count[0] < count[1] else 1  # unless one is larger: the smaller explores
         b = 1 - a
-        if samples[i, n] < goal_bias:
+        if samples[i, n] < prm.goal_bias:
             for j in range(n):
                 target[j] = nodes[b, 0, j]
         else:
             for j in range(n):
                 target[j] = lo[j] + span[j] * samples[i, j]
         near = _nearest(nodes[a], count[a], target)
-        res, ka = _extend(world, ws, nodes, parent, slack, count, a, near, target, step,
-                          halvings, margin, max_depth, max_nodes, q_new, s_new)
+        res, ka = _extend(world, ws, trees, prm, a, near, target, q_new, s_new)
         if res != _TRAPPED:
             # the other tree goes towards the node just added (or reached)
             for j in range(n):
                 target[j] = nodes[a, ka, j]
             kb = _nearest(nodes[b], count[b], target)
             while True:
-                res_b, kb_new = _extend(world, ws, nodes, parent, slack, count, b, kb, target,
-                                        step, halvings, margin, max_depth, max_nodes, q_new,
-                                        s_new)
-                kb = kb_new
-                if res_b != _ADVANCED or not connect:
+                res_b, kb = _extend(world, ws, trees, prm, b, kb, target, q_new, s_new)
+                if res_b != _ADVANCED or not prm.connect:
                     break
             if res_b == _REACHED:
-                state[_S_CONN0] = ka if a == 0 else kb
-                state[_S_CONN1] = kb if a == 0 else ka
+                trees.meeting[0] = ka if a == 0 else kb
+                trees.meeting[1] = kb if a == 0 else ka
                 return _CONNECTED
-        if count[0] + count[1] >= max_nodes:
+        if count[0] + count[1] >= prm.max_nodes:
             return _NODE_LIMIT
     return _NEED_SAMPLES
 
@@ -419,32 +449,35 @@ def _search(robot, model, q_start, q_goal, settings, deadline):
         return _CONNECTED, np.array([q_start, q_goal]), 0, 2, margin
 
     cap = settings.max_nodes
-    nodes = np.empty((2, cap, n))
-    parent = np.empty((2, cap), dtype=np.int64)
-    slack = np.empty((2, cap, model.n_slots))
-    nodes[0, 0], nodes[1, 0] = q_start, q_goal
-    parent[:, 0] = -1
-    slack[0, 0], slack[1, 0] = s_start, s_goal
-    count = np.array([1, 1], dtype=np.int64)
-    state = np.zeros(4, dtype=np.int64)
+    trees = Trees(nodes=np.empty((2, cap, n)), parent=np.empty((2, cap), dtype=np.int64),
+                  slack=np.empty((2, cap, model.n_slots)), count=np.ones(2, dtype=np.int64),
+                  turn=np.zeros(1, dtype=np.int64), iterations=np.zeros(1, dtype=np.int64),
+                  meeting=np.zeros(2, dtype=np.int64))
+    trees.nodes[0, 0], trees.nodes[1, 0] = q_start, q_goal
+    trees.parent[:, 0] = -1
+    trees.slack[0, 0], trees.slack[1, 0] = s_start, s_goal
+    prm = SearchParams(step=float(settings.step), halvings=int(settings.halvings),
+                       margin=float(margin), max_depth=int(settings.max_depth),
+                       max_nodes=int(settings.max_nodes), goal_bias=float(settings.goal_bias),
+                       connect=bool(settings.connect), balance=bool(settings.balance),
+                       deadline=float(deadline), check_every=int(settings.check_every))
     lo, span = _sampling_box(robot, q_start, q_goal, settings.sample_padding)
     rng = np.random.default_rng(settings.seed)
     while True:
         samples = rng.random((_CHUNK, n + 1))
-        code = _grow(w, ws, lo, span, nodes, parent, slack, count, state, samples,
-                     settings.step, settings.halvings, margin, settings.max_depth,
-                     settings.max_nodes, settings.goal_bias, settings.connect, settings.balance,
-                     deadline, settings.check_every)
+        code = _grow(w, ws, trees, prm, lo, span, samples)
         if code != _NEED_SAMPLES:
             break
-    total = int(count[0] + count[1])
+    nodes, parent = trees.nodes, trees.parent
+    total = int(trees.count[0] + trees.count[1])
+    iterations = int(trees.iterations[0])
     if code != _CONNECTED:
-        return code, None, int(state[_S_ITER]), total, margin
-    half0 = _trace(nodes[0], parent[0], int(state[_S_CONN0]))[::-1]
-    half1 = _trace(nodes[1], parent[1], int(state[_S_CONN1]))
+        return code, None, iterations, total, margin
+    half0 = _trace(nodes[0], parent[0], int(trees.meeting[0]))[::-1]
+    half1 = _trace(nodes[1], parent[1], int(trees.meeting[1]))
     path = np.array(half0 + half1[1:])  # the meeting configuration once
     path[0], path[-1] = q_start, q_goal
-    return code, path, int(state[_S_ITER]), total, margin
+    return code, path, iterations, total, margin
 
 
 def _not_reached(reason, nq, t0, seed, iterations=0, nodes=0, evaluations=0, margin=0.0,
