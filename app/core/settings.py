@@ -94,6 +94,10 @@ class IAPFFieldSettings:
     """Offset of the anti-S repulsion (Table 3: 8); half force at k_r2/k_r1 m."""
     d_0: float = defaults.INFLUENCE_DISTANCE
     """Influence distance of an obstacle, metres (surface to surface)."""
+    cartesian_attraction: bool = False
+    """Research only (the reproduction's ablation): apply the attraction as APF does, at every
+    frame origin and the tool through J^T with IAPF's magnitude of each point's distance to
+    its goal position (metres), instead of on the joint error (the paper's IAPF)."""
 
     def __post_init__(self) -> None:
         _check("k_a", self.k_a, 0.0, 1e6)

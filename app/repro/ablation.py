@@ -13,10 +13,10 @@ Variants (``VARIANTS``):
 * ``iapf``: IAPF as it stands;
 * ``iapf_no_sigmoid``: U_a,max = 0, the attraction is ``k_a d`` alone (the sigmoid term gone);
 * ``iapf_no_escape``: no temporary force F_t;
-* ``iapf_cartesian``: the attraction at the frame origins through J^T with IAPF's sigmoid
-  magnitude instead of on the joint error. The loop cannot do this through settings (the
-  method picks attraction and repulsion together), so it is recorded as not run; on the plane
-  it is identical to ``iapf`` (the point's joints are its coordinates, J = I);
+* ``iapf_cartesian``: the attraction at the frame origins and the tool through J^T with IAPF's
+  sigmoid magnitude of each point's distance (metres) instead of on the joint error
+  (``IAPFFieldSettings.cartesian_attraction``); IAPF's repulsion, F_t and step cap unchanged.
+  On the plane it is identical to ``iapf`` (the point's joints are its coordinates, J = I);
 * ``apf``: classic APF, the baseline;
 * ``apf_escape``: APF with IAPF's F_t, the nearest to ``iapf_cartesian`` that settings allow
   (Cartesian attraction, but APF's magnitude and APF's repulsion).
@@ -53,10 +53,7 @@ ARM_CANOPY = {"n_spheres": 40, "n_segments": 12}
 """Issue 8's hard canopies (``bench/bench_hard.py``)."""
 
 VARIANTS = ("iapf", "iapf_no_sigmoid", "iapf_no_escape", "iapf_cartesian", "apf", "apf_escape")
-NOT_RUN = {
-    "iapf_cartesian": "needs a loop change: the loop's method switch picks attraction and"
-                      " repulsion together (docs/reproduction.md, 'What each part buys')",
-}
+NOT_RUN: dict[str, str] = {}
 PLANE_SAME_AS = {"iapf_cartesian": "iapf"}
 """On the plane the point's joints are its coordinates (J = I): frame-origin attraction is the
 joint-space attraction, so that variant is ``iapf`` itself."""
@@ -72,6 +69,8 @@ def variant_settings(name: str, base_iapf: PlannerSettings, base_apf: PlannerSet
         return with_overrides(base_iapf, iapf={"u_a_max": 0.0})
     if name == "iapf_no_escape":
         return with_overrides(base_iapf, loop={"escape": False})
+    if name == "iapf_cartesian":
+        return with_overrides(base_iapf, iapf={"cartesian_attraction": True})
     if name == "apf":
         return base_apf
     if name == "apf_escape":

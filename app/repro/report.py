@@ -384,7 +384,7 @@ def block_many_arm(r: dict) -> list[str]:
     arm = r["many_scenes"]["arm"]
     return [f"{len(arm['seeds'])} canopies `{arm['family']}`, seeds 0-{len(arm['seeds']) - 1},"
             f" service defaults, the field alone. Collision model: {describe(arm)}.",
-            "", *_many_rows(arm, "rad", {"iapf_cartesian": "not run: needs a loop change"})]
+            "", *_many_rows(arm, "rad", {})]
 
 
 def block_many_table6(r: dict) -> list[str]:

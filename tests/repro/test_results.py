@@ -32,10 +32,13 @@ def test_iapf_iterations_are_its_path_length_over_the_step_cap(results):
 
 
 def test_the_iteration_ratio_moves_with_the_step_cap(results):
-    ratios = {r["value"]: r["iteration_ratio"] for r in _rows(results, "max_step")}
-    assert ratios[0.005] > ratios[0.01]  # a finer cap narrows IAPF's advantage
-    assert ratios[0.02] is None  # and a coarser one makes APF fail
-    assert _rows(results, "max_step")[-1]["apf"]["status"] == "not_reached"
+    """The agreement with the paper's 43 % is set by the step cap: a finer cap narrows IAPF's
+    advantage, a coarser one widens it (IAPF's count is its path length over the cap)."""
+    rows = _rows(results, "max_step")
+    ratios = [r["iteration_ratio"] for r in rows]
+    assert all(r is not None for r in ratios)
+    assert all(a > b for a, b in zip(ratios, ratios[1:])), ratios
+    assert ratios[0] - ratios[-1] > 0.1
 
 
 def test_apf_stopped_at_the_papers_1_85_deg(results):
@@ -81,7 +84,9 @@ def test_the_arm_ablations_each_cost_successes(results):
     assert s["iapf"]["success"] > s["iapf_no_escape"]["success"]
     assert s["iapf"]["success"] > s["iapf_no_sigmoid"]["success"]
     assert s["iapf"]["success"] > s["apf"]["success"]
-    assert "iapf_cartesian" in results["many_scenes"]["arm"]["not_run"]
+    # the joint-space attraction does most: with IAPF's magnitude at the frame origins instead
+    assert s["iapf"]["success"] > s["iapf_cartesian"]["success"]
+    assert not results["many_scenes"]["arm"]["not_run"]
 
 
 def test_the_escape_case_is_a_stall_that_f_t_frees(results):

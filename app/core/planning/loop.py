@@ -66,6 +66,9 @@ class LoopParams(NamedTuple):
     iapf_u_r_max: float
     iapf_k_r1: float
     iapf_k_r2: float
+    iapf_cartesian: bool
+    """IAPF's attraction at the attraction points through J^T (research), not on the joint
+    error."""
     eta: float
     max_step: float
     goal_tolerance: float
@@ -92,6 +95,7 @@ def loop_params(settings, budget_s: float) -> LoopParams:
         method=int(settings.method), apf_k_a=a.k_a, apf_k_r=a.k_r, d_0=settings.influence,
         iapf_k_a=i.k_a, iapf_u_a_max=i.u_a_max, iapf_k_a1=i.k_a1, iapf_k_a2=i.k_a2,
         iapf_blend=i.goal_blend, iapf_u_r_max=i.u_r_max, iapf_k_r1=i.k_r1, iapf_k_r2=i.k_r2,
+        iapf_cartesian=bool(i.cartesian_attraction),
         eta=lp.eta, max_step=lp.max_step, goal_tolerance=lp.goal_tolerance,
         max_iterations=int(lp.max_iterations), safety_margin=lp.safety_margin,
         max_backtracks=int(lp.max_backtracks), stall_window=int(lp.stall_window),
@@ -281,7 +285,7 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
         # error directly (joint space), each with its magnitude from app.core.planning.fields
         for j in range(n):
             tau_a[j] = 0.0
-        if method == 0:
+        if method == 0 or prm.iapf_cartesian:
             forward(world.placement, world.joint_type, world.axis, q, ws.rot, ws.pos)
             for p in range(npts):
                 to_world(ws.rot, ws.pos, point_joint[p], point_local[p], xp)
@@ -289,7 +293,11 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
                 dist = math.sqrt(ex * ex + ey * ey + ez * ez)
                 if dist <= 0.0:
                     continue
-                f = apf_attractive_force(dist, prm.apf_k_a)
+                if method == 0:
+                    f = apf_attractive_force(dist, prm.apf_k_a)
+                else:
+                    f = iapf_attractive_force(dist, prm.iapf_k_a, prm.iapf_u_a_max,
+                                              prm.iapf_k_a1, prm.iapf_k_a2, prm.iapf_blend)
                 force[0], force[1], force[2] = f * ex / dist, f * ey / dist, f * ez / dist
                 add_jacobian_transpose(ws.rot, ws.pos, world.joint_type, world.axis,
                                        point_joint[p], xp, force, tau_a)
