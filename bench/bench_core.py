@@ -116,11 +116,12 @@ class Phases:
 
     Phases: ``setup`` (entry to the loop's start: input checks, obstacle filter, coal checker
     and the two end checks, buffers), ``loop`` (the compiled field loop), ``finish`` (the
-    straight exact-finish certification), ``validation`` (thinning and coal certification)
+    straight exact-finish certification: what lies between the loop and the validation),
+    ``validation`` (thinning and coal certification)
     and ``tail`` (metrics and result). The wrappers add about a microsecond each.
     """
 
-    NAMES = ("run", "_certify", "validate_path")
+    NAMES = ("run", "validate_path")
 
     def __init__(self):
         self.spans: dict[str, float] = {}
@@ -153,8 +154,9 @@ class Phases:
                       environment=scenario.environment(robot))
         total = time.perf_counter() - t0
         loop = self.spans.get("run", 0.0)
-        finish = self.spans.get("_certify", 0.0)
         validation = self.spans.get("validate_path", 0.0)
+        finish = max(self.spans.get("validate_path.start", t0) - self.spans.get("run.start", t0)
+                     - loop, 0.0)
         setup = self.spans.get("run.start", t0) - t0
         return {
             "total": total * 1e3,
@@ -192,9 +194,10 @@ def part_table6(robot, reps: int) -> None:
     # interleaved, so that a burst of load from other processes hits both planners alike
     settings = {"IAPF": iapf_defaults(), "APF": apf_defaults()}
     res = {m: run_case(robot, sc, s, 0) for m, s in settings.items()}
+    env = sc.environment(robot)
     for _ in range(reps):
         for m, s in settings.items():
-            res[m].append(plan(robot, sc.scene, sc.start, sc.goal, s))
+            res[m].append(plan(robot, sc.scene, sc.start, sc.goal, s, environment=env))
     head = f"  {'':24s}{'IAPF':>22s}{'APF':>22s}   target (IAPF)"
     print(head)
 
