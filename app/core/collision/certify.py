@@ -54,7 +54,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from app.core.collision.geometry import capsule_box, capsule_box_bound, capsule_plane
+from app.core.collision.geometry import capsule_box, capsule_box_bound, capsule_plane, segment_pair
 from app.core.model.kinematics import forward, to_world
 
 SCENE, ENVIRONMENT, SELF = 0, 1, 2
@@ -191,58 +191,6 @@ def slot_bound(weight, slot, dq):
     return s
 
 
-@njit(cache=True)
-def _closest_params(p1x, p1y, p1z, d1x, d1y, d1z, p2x, p2y, p2z, d2x, d2y, d2z):
-    """Parameters (s, t) in [0, 1] of the closest points of segments p1 + s d1 and p2 + t d2
-    (Ericson, Real-Time Collision Detection, 5.1.9, degenerate cases first)."""
-    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    f = d2x * rx + d2y * ry + d2z * rz
-    eps = 1e-14
-    if a <= eps and e <= eps:
-        return 0.0, 0.0
-    if a <= eps:
-        return 0.0, min(max(f / e, 0.0), 1.0)
-    c = d1x * rx + d1y * ry + d1z * rz
-    if e <= eps:
-        return min(max(-c / a, 0.0), 1.0), 0.0
-    b = d1x * d2x + d1y * d2y + d1z * d2z
-    denom = a * e - b * b
-    s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > eps * a * e else 0.0
-    t = (b * s + f) / e
-    if t < 0.0:
-        return min(max(-c / a, 0.0), 1.0), 0.0
-    if t > 1.0:
-        return min(max((b - c) / a, 0.0), 1.0), 1.0
-    return s, t
-
-
-@njit(cache=True)
-def _capsules(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz):
-    """Closest points of segments a-b and c-d and the unit direction from the second to the
-    first: ``(dist, px, py, pz, qx, qy, qz, nx, ny, nz)``. When the axes touch, ``n`` is taken
-    perpendicular to a-b (or +z), so forces stay finite."""
-    ux, uy, uz = bx - ax, by - ay, bz - az
-    s, t = _closest_params(ax, ay, az, ux, uy, uz, cx, cy, cz, dx - cx, dy - cy, dz - cz)
-    px, py, pz = ax + s * ux, ay + s * uy, az + s * uz
-    qx, qy, qz = cx + t * (dx - cx), cy + t * (dy - cy), cz + t * (dz - cz)
-    ex, ey, ez = px - qx, py - qy, pz - qz
-    dist = math.sqrt(ex * ex + ey * ey + ez * ez)
-    if dist > 1e-12:
-        return dist, px, py, pz, qx, qy, qz, ex / dist, ey / dist, ez / dist
-    if abs(ux) <= abs(uy) and abs(ux) <= abs(uz):
-        nx, ny, nz = 0.0, -uz, uy
-    elif abs(uy) <= abs(uz):
-        nx, ny, nz = uz, 0.0, -ux
-    else:
-        nx, ny, nz = -uy, ux, 0.0
-    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-    if nn < 1e-12:
-        return dist, px, py, pz, qx, qy, qz, 0.0, 0.0, 1.0
-    return dist, px, py, pz, qx, qy, qz, nx / nn, ny / nn, nz / nn
-
-
 @njit(cache=True, inline="always")
 def place(world, ws, q):
     """Forward kinematics: joint frames and every capsule's world end points at ``q``."""
@@ -333,7 +281,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
         for k in range(ncap):
             if (skip >> k) & 1:
                 continue
-            dist, px, py, pz, qx, qy, qz, nx, ny, nz = _capsules(
+            dist, px, py, pz, qx, qy, qz, nx, ny, nz = segment_pair(
                 ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2],
                 obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3], obs[i, 4], obs[i, 5])
             d = dist - rad[k] - obs[i, 6]
@@ -417,7 +365,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     pairs = world.self_pairs
     for p in range(pairs.shape[0]):
         k1, k2 = pairs[p, 0], pairs[p, 1]
-        dist, px, py, pz, qx, qy, qz, nx, ny, nz = _capsules(
+        dist, px, py, pz, qx, qy, qz, nx, ny, nz = segment_pair(
             ca[k1, 0], ca[k1, 1], ca[k1, 2], cb[k1, 0], cb[k1, 1], cb[k1, 2],
             ca[k2, 0], ca[k2, 1], ca[k2, 2], cb[k2, 0], cb[k2, 1], cb[k2, 2])
         r1, r2 = rad[k1], rad[k2]

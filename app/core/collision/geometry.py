@@ -68,38 +68,42 @@ def closest_params(p1, q1, p2, q2):
 
 
 @njit(cache=True)
+def segment_pair(ax, ay, az, bx, by, bz, cx, cy, cz, dx, dy, dz):
+    """Closest points of segments a-b and c-d and the unit direction from the second to the
+    first: ``(dist, px, py, pz, qx, qy, qz, nx, ny, nz)`` (metres). When the axes touch the
+    direction is undefined; ``n`` is then taken perpendicular to a-b (or +z), so forces stay
+    finite."""
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    s, t = _closest_scalar(ax, ay, az, ux, uy, uz, cx, cy, cz, dx - cx, dy - cy, dz - cz)
+    px, py, pz = ax + s * ux, ay + s * uy, az + s * uz
+    qx, qy, qz = cx + t * (dx - cx), cy + t * (dy - cy), cz + t * (dz - cz)
+    ex, ey, ez = px - qx, py - qy, pz - qz
+    dist = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if dist > 1e-12:
+        return dist, px, py, pz, qx, qy, qz, ex / dist, ey / dist, ez / dist
+    # any unit vector perpendicular to the first axis: cross with its least aligned axis
+    if abs(ux) <= abs(uy) and abs(ux) <= abs(uz):
+        nx, ny, nz = 0.0, -uz, uy
+    elif abs(uy) <= abs(uz):
+        nx, ny, nz = uz, 0.0, -ux
+    else:
+        nx, ny, nz = -uy, ux, 0.0
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if nn < 1e-12:
+        return dist, px, py, pz, qx, qy, qz, 0.0, 0.0, 1.0
+    return dist, px, py, pz, qx, qy, qz, nx / nn, ny / nn, nz / nn
+
+
+@njit(cache=True)
 def pair_scalar(ax, ay, az, bx, by, bz, r1, cx, cy, cz, dx, dy, dz, r2):
     """Signed clearance of capsule a-b (radius r1, a link) to capsule c-d (r2, an obstacle).
 
     Returns ``(clearance, px, py, pz, nx, ny, nz)``: clearance in metres (negative: the
     penetration depth), ``p`` the point of the link's surface nearest to the obstacle and ``n``
-    the unit direction in which moving ``p`` increases the clearance. When the two axes touch
-    the direction is undefined; ``n`` is then taken perpendicular to the link's axis (or +z),
-    so forces stay finite.
+    the unit direction in which moving ``p`` increases the clearance (``segment_pair``).
     """
-    ux, uy, uz = bx - ax, by - ay, bz - az
-    s, t = _closest_scalar(ax, ay, az, ux, uy, uz, cx, cy, cz, dx - cx, dy - cy, dz - cz)
-    px = ax + s * ux
-    py = ay + s * uy
-    pz = az + s * uz
-    ex = px - (cx + t * (dx - cx))
-    ey = py - (cy + t * (dy - cy))
-    ez = pz - (cz + t * (dz - cz))
-    dist = math.sqrt(ex * ex + ey * ey + ez * ez)
-    if dist > 1e-12:
-        nx, ny, nz = ex / dist, ey / dist, ez / dist
-    else:
-        # any unit vector perpendicular to the link axis: cross with the least aligned axis
-        if abs(ux) <= abs(uy) and abs(ux) <= abs(uz):
-            nx, ny, nz = 0.0, -uz, uy
-        elif abs(uy) <= abs(uz):
-            nx, ny, nz = uz, 0.0, -ux
-        else:
-            nx, ny, nz = -uy, ux, 0.0
-        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if nn < 1e-12:
-            nx, ny, nz, nn = 0.0, 0.0, 1.0, 1.0
-        nx, ny, nz = nx / nn, ny / nn, nz / nn
+    dist, px, py, pz, _qx, _qy, _qz, nx, ny, nz = segment_pair(ax, ay, az, bx, by, bz,
+                                                               cx, cy, cz, dx, dy, dz)
     return dist - r1 - r2, px - r1 * nx, py - r1 * ny, pz - r1 * nz, nx, ny, nz
 
 
@@ -186,13 +190,6 @@ def relevant_obstacles(robot: RobotModel, scene: Scene, influence: float) -> np.
     t = np.clip(t, 0.0, 1.0)
     dist = np.linalg.norm(a + t[:, None] * ab - centre, axis=1) - r
     return dist <= robot.max_reach + influence + _SKIN
-
-
-def min_clearance(robot: RobotModel, scene: Scene, q: np.ndarray) -> float:
-    """Smallest link-obstacle clearance at ``q``, metres (inf without obstacles)."""
-    if len(scene) == 0:
-        return float("inf")
-    return float(clearances(robot.chain, scene, q)[0].min())
 
 
 # -- boxes and the mounting plane -------------------------------------------------------------
