@@ -162,7 +162,7 @@ class CollisionChecker:
     def __init__(self, robot: RobotModel, scene: Scene | CollisionModel,
                  obstacle_mask: np.ndarray | None = None, *, allowed=(),
                  environment: Environment | None = None, self_collision: bool = True,
-                 box_mask: np.ndarray | None = None):
+                 box_mask: np.ndarray | None = None, covered_mask: np.ndarray | None = None):
         if isinstance(scene, CollisionModel):
             model = scene
         else:
@@ -202,6 +202,14 @@ class CollisionChecker:
                     pairs.append((k, g))
                     kinds.append(int(w.box_kind[i]))
                     slots.append(k)
+        for c, (name, row, skip) in enumerate(model.covered):  # left to the plane by the
+            if covered_mask is not None and not covered_mask[c]:  # kernel, not by coal
+                continue
+            g = self.geom.addGeometryObject(_box_object(name, row))
+            for k in arm:
+                if not (int(skip) >> k) & 1:
+                    pairs.append((k, g))
+                    kinds.append(K.ENVIRONMENT)
         if np.isfinite(w.plane[0]):
             plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), float(w.plane[0]))
             g = self.geom.addGeometryObject(
@@ -442,6 +450,20 @@ def _thin(path, lower_bound, reach_norm, tolerance, min_clearance, kept):
     return count
 
 
+def _boxes_near(w, reach, path, boxes, margin) -> np.ndarray:
+    """Mask of the box rows the swept pre-filter keeps along ``path``. A box enters it as its
+    world bounding box: the filter reads a row's extent as min/max of its two ends grown by its
+    radius, so ends at the box's corners and radius 0 are exactly that box."""
+    keep = np.zeros(len(boxes), dtype=bool)
+    if len(boxes):
+        rot = boxes[:, 3:12].reshape(-1, 3, 3)
+        ext = np.einsum("bij,bj->bi", np.abs(rot), boxes[:, 12:15])  # world half-extents
+        rows = np.hstack([boxes[:, 0:3] - ext, boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
+        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+        swept_filter(arm, w.cap_radius, reach, path, np.ascontiguousarray(rows), margin, keep)
+    return keep
+
+
 def validate_path(
     robot: RobotModel,
     scene: Scene | CollisionModel,
@@ -477,29 +499,20 @@ def validate_path(
         chosen = np.empty(len(path), dtype=np.int64)
         path = path[chosen[: _spaced(path, reach, spacing, 0.5 * tolerance, chosen)]]
         tolerance *= 0.5
+    # An obstacle the filter drops is never seen by coal, so its margin must cover what is
+    # asked of the path (min_clearance) and how far a thinned chord may stray from the
+    # iterates (up to |reach|_2 * tolerance m of arm motion, see _thin); a fixed skin alone let
+    # a chord through an obstacle beyond it, or a too-close one pass.
+    margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
     obstacles = w.obstacles
     keep = np.zeros(len(obstacles), dtype=bool)
     if len(obstacles):
-        # An obstacle the filter drops is never seen by coal, so its margin must cover what
-        # is asked of the path (min_clearance) and how far a thinned chord may stray from the
-        # iterates (up to |reach|_2 * tolerance m of arm motion, see _thin); a fixed skin
-        # alone let a chord through an obstacle beyond it, or a too-close one pass.
-        margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
         arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
         swept_filter(arm, w.cap_radius, reach, path, obstacles, margin, keep)
-    keep_boxes = np.zeros(len(w.boxes), dtype=bool)
-    if len(w.boxes):
-        # a box enters the filter as its world bounding box: the filter reads a row's extent
-        # as min/max of its two ends grown by its radius, so ends at the box's corners and
-        # radius 0 are exactly that box
-        rot = w.boxes[:, 3:12].reshape(-1, 3, 3)
-        ext = np.einsum("bij,bj->bi", np.abs(rot), w.boxes[:, 12:15])  # world half-extents
-        rows = np.hstack([w.boxes[:, 0:3] - ext, w.boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
-        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
-        swept_filter(arm, w.cap_radius, reach, path, np.ascontiguousarray(rows), margin,
-                      keep_boxes)
-    checker = CollisionChecker(robot, model, keep, box_mask=keep_boxes)
+    keep_boxes = _boxes_near(w, reach, path, w.boxes, margin)
+    covered = np.array([row for _name, row, _skip in model.covered]).reshape(-1, 15)
+    keep_covered = _boxes_near(w, reach, path, covered, margin)
+    checker = CollisionChecker(robot, model, keep, box_mask=keep_boxes, covered_mask=keep_covered)
     slack = np.empty((len(path), checker.n_slots))
     least = np.inf
     for i, q in enumerate(path):

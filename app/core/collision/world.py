@@ -44,6 +44,9 @@ class CollisionModel:
     obstacle_names: list[str]
     box_names: list[str]
     plane_name: str | None
+    covered: tuple = ()
+    """``(name, box row, exempt bit mask)`` of the surroundings' boxes the kernel leaves to the
+    mounting plane (wholly below it); coal checks them still."""
 
     # -- queries (Python convenience over the compiled kernel) ------------------------------
 
@@ -118,6 +121,12 @@ class CollisionModel:
         d, body, other, _kind = self.closest(q)
         verb = "touches" if d <= 0.0 else "is closest to"
         return f"{body} {verb} {other} (clearance {d * 1000:.1f} mm)"
+
+
+def _below(box: np.ndarray, height: float) -> bool:
+    """Whether the box row lies wholly below z = ``height`` (its highest corner)."""
+    rot = box[3:12].reshape(3, 3)
+    return float(box[2] + np.abs(rot[2]) @ box[12:15]) <= height
 
 
 def _bits(indices) -> int:
@@ -233,7 +242,14 @@ def collision_model(
                     + [0] * len(env_caps), dtype=np.int64)
     obstacle_names = [_scene_name(scene, int(i)) for i in rows] + [e.name for e in env_caps]
 
-    env_boxes = env.boxes
+    plane = env.plane
+    plane_exempt = set(plane.exempt) if plane is not None else set()
+    # A box wholly below the mounting plane (the vehicle's body) can never be nearer a
+    # capsule than the plane is: the kernel leaves it to the plane, for every capsule the
+    # plane checks. Coal's independent check still has it.
+    covered = [e for e in env.boxes
+               if plane is not None and _below(e.box, plane.height) and plane_exempt <= set(e.exempt)]
+    env_boxes = [e for e in env.boxes if e not in covered]
     boxes = np.vstack([scene.boxes.reshape(-1, 15)] + [e.box.reshape(1, 15) for e in env_boxes])
     box_kinds = np.array([K.SCENE] * len(scene.boxes) + [K.ENVIRONMENT] * len(env_boxes),
                          dtype=np.int64)
@@ -242,7 +258,6 @@ def collision_model(
                         + [_bits(names.index(n) for n in e.exempt if n in names) for e in env_boxes],
                         dtype=np.int64)
 
-    plane = env.plane
     height = -np.inf if plane is None else plane.height
     exempt = [names.index(n) for n in plane.exempt if n in names] if plane is not None else []
 
@@ -264,4 +279,6 @@ def collision_model(
         slot_weight=weight,
     )
     return CollisionModel(world, K.workspace(world), names, obstacle_names, box_names,
-                          plane.name if plane is not None else None)
+                          plane.name if plane is not None else None,
+                          tuple((e.name, e.box, _bits(names.index(n) for n in e.exempt if n in names))
+                                for e in covered))
