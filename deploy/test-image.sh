@@ -200,6 +200,16 @@ docker build --network host -t citrus-planner-nginx:test deploy/nginx
 FLEET="$COMPOSE -f deploy/compose.fleet.yml -p citrus-fleet-test"
 export PLANNER_IMAGE=$IMAGE BALANCER_IMAGE=citrus-planner-nginx:test
 $FLEET up -d --no-build --scale planner=2
+# every replica ready, each asked directly: through nginx, /readyz answers 200 as soon as one
+# is, and a replica that answered 503 while warming is skipped for nginx's fail_timeout (10 s)
+for i in 1 2; do
+    for _ in $(seq 1 $((WAIT_S / 2))); do
+        $FLEET exec -T --index="$i" planner python -c "import sys, urllib.request; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=2).status == 200 else 1)" \
+            >/dev/null 2>&1 && break
+        sleep 2
+    done
+done
+sleep 11  # nginx's fail_timeout: a replica skipped during its warm-up is tried again
 for _ in $(seq 1 $((WAIT_S / 2))); do
     [ "$(curl -s -o /dev/null -w '%{http_code}' http://127.0.0.1:8080/readyz)" = 200 ] && break
     sleep 2
