@@ -493,18 +493,11 @@ def plan_cycle(
     scenes = _CycleScenes(scene, fruit_list, fruit_obstacles)
     everything = collision_model(robot, scenes.scene(range(n), []), environment,
                                  influence=np.inf)
-    if not everything.clearance(q_start) > 0.0:
-        raise StartInCollisionError(
-            f"the start configuration is in collision: {everything.describe_contact(q_start)}",
-            field="start",
-        )
+    everything.refuse_if_touching(q_start, StartInCollisionError, "start",
+                                  "the start configuration")
     for name in ("release", "initial"):
-        q = getattr(pre, name)
-        if not everything.clearance(q) > 0.0:
-            raise GoalInCollisionError(
-                f"the {name} preset is in collision: {everything.describe_contact(q)}",
-                field=f"presets.{name}",
-            )
+        everything.refuse_if_touching(getattr(pre, name), GoalInCollisionError,
+                                      f"presets.{name}", f"the {name} preset")
 
     if order == "shortest" and n > 1:
         from_start, from_initial = _order_picks(robot, scenes, fruit_list, q_start, pre,

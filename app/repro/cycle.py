@@ -17,7 +17,7 @@ Table 8 quantity) and after the certified exact finish.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np

@@ -185,40 +185,31 @@ class CollisionChecker:
             arm.append(n_arm)
         rows = (np.arange(len(w.obstacles)) if obstacle_mask is None
                 else np.flatnonzero(obstacle_mask))
-        pairs, kinds, slots = [], [], []
-        for i in rows:
-            g = self.geom.addGeometryObject(_obstacle_object(model.obstacle_names[i], w.obstacles[i]))
-            for k in arm:
-                if not (int(w.obstacle_skip[i]) >> k) & 1:
-                    pairs.append((k, g))
-                    kinds.append(int(w.obstacle_kind[i]))
-                    slots.append(k)
-        for i in range(len(w.boxes)):
-            if box_mask is not None and not box_mask[i]:
-                continue
-            g = self.geom.addGeometryObject(_box_object(model.box_names[i], w.boxes[i]))
-            for k in arm:
-                if not (int(w.box_skip[i]) >> k) & 1:
-                    pairs.append((k, g))
-                    kinds.append(int(w.box_kind[i]))
-                    slots.append(k)
-        for c, (name, row, skip) in enumerate(model.covered):  # left to the plane by the
-            if covered_mask is not None and not covered_mask[c]:  # kernel, not by coal
-                continue
-            g = self.geom.addGeometryObject(_box_object(name, row))
+        pairs, kinds = [], []
+
+        def against_arm(g: int, skip: int, kind: int) -> None:
+            """Pair geometry ``g`` with every arm capsule its exemption mask does not name."""
             for k in arm:
                 if not (int(skip) >> k) & 1:
                     pairs.append((k, g))
-                    kinds.append(K.ENVIRONMENT)
+                    kinds.append(int(kind))
+
+        for i in rows:
+            g = self.geom.addGeometryObject(_obstacle_object(model.obstacle_names[i], w.obstacles[i]))
+            against_arm(g, w.obstacle_skip[i], w.obstacle_kind[i])
+        for i in range(len(w.boxes)):
+            if box_mask is None or box_mask[i]:
+                g = self.geom.addGeometryObject(_box_object(model.box_names[i], w.boxes[i]))
+                against_arm(g, w.box_skip[i], w.box_kind[i])
+        # boxes the kernel leaves to the plane (wholly below it): coal checks them still
+        for c, (name, row, skip) in enumerate(model.covered):
+            if covered_mask is None or covered_mask[c]:
+                against_arm(self.geom.addGeometryObject(_box_object(name, row)), skip, K.ENVIRONMENT)
         if np.isfinite(w.plane[0]):
             plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), float(w.plane[0]))
             g = self.geom.addGeometryObject(
                 pin.GeometryObject(model.plane_name or "plane", 0, pin.SE3.Identity(), plane))
-            for k in arm:
-                if not (int(w.plane_skip[0]) >> k) & 1:
-                    pairs.append((k, g))
-                    kinds.append(K.ENVIRONMENT)
-                    slots.append(k)
+            against_arm(g, w.plane_skip[0], K.ENVIRONMENT)
         ncap = len(w.cap_radius)
         # one call for all pairs (a Python call per pair costs more than small scenes' distances)
         active = np.zeros((self.geom.ngeoms, self.geom.ngeoms), dtype=bool)

@@ -16,7 +16,7 @@ from app.core.collision import certify as K
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import relevant_obstacles
 from app.core.collision.scene import Scene
-from app.core.errors import InvalidGeometryError
+from app.core.errors import GoalInCollisionError, InvalidGeometryError, StartInCollisionError
 from app.core.model.acm import HELD_FRUIT
 from app.core.model.robot import RobotModel, joint_reach, capsule_reach
 
@@ -115,6 +115,19 @@ class CollisionModel:
 
         ca, cb = self.ws.ca[k], self.ws.cb[k]
         return abs(capsule_box(*ca, *cb, self.world.cap_radius[k], self.world.boxes, i)[0] - d) < 1e-9
+
+    def refuse_if_touching(self, q, error: type, field: str, what: str) -> None:
+        """Raise ``error`` (a ``PlannerInputError`` class) for ``field`` when ``q`` is not clear
+        of everything, naming both bodies: "the start configuration is in collision: gripper
+        touches vehicle_deck (clearance -3.0 mm)"."""
+        if not self.clearance(q) > 0.0:
+            raise error(f"{what} is in collision: {self.describe_contact(q)}", field=field)
+
+    def check_ends(self, q_start, q_goal) -> None:
+        """Refuse a start or goal in collision (``StartInCollisionError``,
+        ``GoalInCollisionError``), naming both bodies."""
+        self.refuse_if_touching(q_start, StartInCollisionError, "start", "the start configuration")
+        self.refuse_if_touching(q_goal, GoalInCollisionError, "goal", "the goal configuration")
 
     def describe_contact(self, q) -> str:
         """``"gripper touches vehicle_deck (clearance -3.0 mm)"`` for the closest pair at ``q``."""

@@ -22,7 +22,6 @@ from app.core.collision.scene import Scene
 from app.core.collision.validate import validate_path
 from app.core.collision.world import DEFAULT_MAX_DEPTH, CollisionModel, collision_model
 from app.core.defaults import CLAMP_TOL
-from app.core.errors import GoalInCollisionError, StartInCollisionError
 from app.core.model.robot import RobotModel, point_robot_2d
 from app.core.planning.loop import (
     NOT_REACHED,
@@ -113,7 +112,7 @@ def plan(
     reach_margin = max(settings.influence, settings.rrt.margin, settings.rrt.shortcut_margin)
     model = collision_model(robot, scene, environment, influence=reach_margin,
                             held_radius=held_radius, self_collision=self_collision)
-    check_ends(model, q_start, q_goal)
+    model.check_ends(q_start, q_goal)
     margin = end_margin(model, q_start, q_goal, settings.loop.safety_margin)
     if margin < settings.loop.safety_margin:
         settings = replace(settings, loop=replace(settings.loop, safety_margin=margin))
@@ -127,17 +126,6 @@ def plan(
     rrt = plan_fallback(robot, model, q_start, q_goal, settings.rrt, left,
                         simplify_tolerance=simplify_tolerance, validate=validate)
     return _combine(field, rrt, t0)
-
-
-def check_ends(model: CollisionModel, q_start: np.ndarray, q_goal: np.ndarray) -> None:
-    """Refuse a start or goal in collision, naming both bodies ("gripper touches
-    vehicle_deck (clearance -3.0 mm)")."""
-    if not model.clearance(q_start) > 0.0:
-        raise StartInCollisionError(f"the start configuration is in collision: "
-                                    f"{model.describe_contact(q_start)}", field="start")
-    if not model.clearance(q_goal) > 0.0:
-        raise GoalInCollisionError(f"the goal configuration is in collision: "
-                                   f"{model.describe_contact(q_goal)}", field="goal")
 
 
 def _combine(field: PlanResult, rrt: FallbackResult, t0: float) -> PlanResult:
@@ -287,4 +275,4 @@ def _field_stage(
     )
 
 
-__all__ = ["plan", "check_ends", "warm_up", "NOT_REACHED"]
+__all__ = ["plan", "warm_up", "NOT_REACHED"]

@@ -39,11 +39,9 @@ from app.core.collision.validate import validate_path
 from app.core.collision.world import CollisionModel, collision_model
 from app.core.defaults import CLAMP_TOL
 from app.core.errors import (
-    GoalInCollisionError,
     PlannerInputError,
     SettingsError,
     ShapeError,
-    StartInCollisionError,
 )
 from app.core.model.robot import RobotModel
 from app.core.result import Status
@@ -437,11 +435,7 @@ def _search(robot, model, q_start, q_goal, settings, deadline):
     """The search proper: returns (code, path or None, iterations, nodes, margin used)."""
     n = robot.nq
     w, ws = model.world, model.ws
-    for q, error, name in ((q_start, StartInCollisionError, "start"),
-                           (q_goal, GoalInCollisionError, "goal")):
-        if not model.clearance(q) > 0.0:
-            raise error(f"the {name} configuration is in collision: "
-                        f"{model.describe_contact(q)}", field=name)
+    model.check_ends(q_start, q_goal)
     margin = end_margin(model, q_start, q_goal, settings.margin)
     s_start = model.slacks(q_start, margin)
     s_goal = model.slacks(q_goal, margin)
