@@ -61,6 +61,10 @@ SCENE, ENVIRONMENT, SELF = 0, 1, 2
 """Kinds of obstacle, the index of ``Workspace.kind_min``."""
 KIND_NAMES = ("scene", "environment", "self")
 
+OBSTACLE, BOX, PLANE, LINK = 0, 1, 2, 3
+"""What ``Workspace.closest[3]`` says the closest pair's other body is: a capsule obstacle, a
+box, the mounting plane, or another of the arm's capsules."""
+
 ALL, NEAR, MIN = 0, 1, 2
 """Evaluation modes: every capsule obstacle (rebuilding the near list), only those on the
 near list, or the exact minimum with a bounding-sphere broad phase (no contacts recorded)."""
@@ -134,8 +138,9 @@ class Workspace(NamedTuple):
     cap_min: np.ndarray
     """(k,) least clearance per capsule at the last evaluation."""
     closest: np.ndarray
-    """(3,) int64 ``[kind, capsule, other]`` of the least clearance (other: obstacle, box,
-    0 for the plane, or the other capsule)."""
+    """(4,) int64 ``[kind, capsule, other, body]`` of the least clearance: ``other`` indexes
+    the obstacles, the boxes or the arm's capsules as ``body`` (``OBSTACLE``, ``BOX``,
+    ``PLANE``, ``LINK``) says."""
     slot_min: np.ndarray
     """(k + p,) least clearance per slot at the last evaluation."""
     queue_t: np.ndarray
@@ -164,7 +169,7 @@ def workspace(world: World) -> Workspace:
         rot=np.empty((n, 3, 3)), pos=np.empty((n, 3)), ca=np.empty((k, 3)), cb=np.empty((k, 3)),
         near=np.zeros(max(m, 1), dtype=np.int64), counts=np.zeros(3, dtype=np.int64),
         contacts=np.empty((k * (m + b + 1) + 2 * p + 1, 8)), kind_min=np.empty(3),
-        cap_min=np.empty(k), closest=np.zeros(3, dtype=np.int64), slot_min=np.empty(slots),
+        cap_min=np.empty(k), closest=np.zeros(4, dtype=np.int64), slot_min=np.empty(slots),
         queue_t=np.empty((_QUEUE, 2)), queue_c=np.empty((_QUEUE, 2, slots)),
         queue_d=np.empty(_QUEUE, dtype=np.int64), s_mid=np.empty(slots), dq=np.empty(n),
         qm=np.empty(n),
@@ -261,7 +266,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     for k in range(slot_min.shape[0]):
         slot_min[k] = np.inf
     kind_scene, kind_env, kind_self = np.inf, np.inf, np.inf
-    best, b_kind, b_k, b_other = np.inf, 0, 0, 0
+    best, b_kind, b_k, b_other, b_body = np.inf, 0, 0, 0, OBSTACLE
     nc = 0
 
     # capsule obstacles
@@ -290,7 +295,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
             if d < omin:
                 omin = d
             if d < best:
-                best, b_kind, b_k, b_other = d, (SCENE if scene else ENVIRONMENT), k, i
+                best, b_kind, b_k, b_other, b_body = d, (SCENE if scene else ENVIRONMENT), k, i, OBSTACLE
             if d <= d_contact:
                 r = rad[k]
                 contacts[nc, 0], contacts[nc, 1] = d, k
@@ -329,7 +334,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
             if d < slot_min[k]:
                 slot_min[k] = d
             if d < best:
-                best, b_kind, b_k, b_other = d, (SCENE if scene else ENVIRONMENT), k, i
+                best, b_kind, b_k, b_other, b_body = d, (SCENE if scene else ENVIRONMENT), k, i, BOX
             if scene:
                 if d < kind_scene:
                     kind_scene = d
@@ -350,7 +355,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
             if d < kind_env:
                 kind_env = d
             if d < best:
-                best, b_kind, b_k, b_other = d, ENVIRONMENT, k, 0
+                best, b_kind, b_k, b_other, b_body = d, ENVIRONMENT, k, 0, PLANE
             if d <= d_contact:
                 contacts[nc, 0], contacts[nc, 1] = d, k
                 contacts[nc, 2], contacts[nc, 3], contacts[nc, 4] = px, py, pz
@@ -372,7 +377,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
         d = dist - r1 - r2
         slot_min[ncap + p] = d
         if d < best:
-            best, b_kind, b_k, b_other = d, SELF, k1, k2
+            best, b_kind, b_k, b_other, b_body = d, SELF, k1, k2, LINK
         if d < kind_self:
             kind_self = d
         if d < cap_min[k1]:
@@ -390,7 +395,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
             nc += 2
     ws.counts[C_CONTACTS] = nc
     ws.kind_min[SCENE], ws.kind_min[ENVIRONMENT], ws.kind_min[SELF] = kind_scene, kind_env, kind_self
-    ws.closest[0], ws.closest[1], ws.closest[2] = b_kind, b_k, b_other
+    ws.closest[0], ws.closest[1], ws.closest[2], ws.closest[3] = b_kind, b_k, b_other, b_body
     return best
 
 

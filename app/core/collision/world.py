@@ -90,31 +90,13 @@ class CollisionModel:
     def closest(self, q) -> tuple[float, str, str, str]:
         """``(clearance, body, other, kind)`` of the closest pair at ``q`` (names)."""
         d = float(K.evaluate(self.world, self.ws, np.asarray(q, dtype=float), K.ALL, -1.0, -1.0, -1.0))
-        kind, k, other = (int(v) for v in self.ws.closest)
+        kind, k, other, what = (int(v) for v in self.ws.closest)
         if not np.isfinite(d):
             return d, "", "", ""
-        body = self.capsule_names[k]
-        if kind == K.SELF:
-            name = self.capsule_names[other]
-        elif other < len(self.obstacle_names) and self._is_obstacle(d, k, other):
-            name = self.obstacle_names[other]
-        elif other < len(self.box_names) and self._is_box(d, k, other):
-            name = self.box_names[other]
-        else:
-            name = self.plane_name or "plane"
-        return d, body, name, K.KIND_NAMES[kind]
-
-    def _is_obstacle(self, d: float, k: int, i: int) -> bool:
-        from app.core.collision.geometry import pair_scalar
-
-        ca, cb, o = self.ws.ca[k], self.ws.cb[k], self.world.obstacles[i]
-        return abs(pair_scalar(*ca, *cb, self.world.cap_radius[k], *o[:6], o[6])[0] - d) < 1e-9
-
-    def _is_box(self, d: float, k: int, i: int) -> bool:
-        from app.core.collision.geometry import capsule_box
-
-        ca, cb = self.ws.ca[k], self.ws.cb[k]
-        return abs(capsule_box(*ca, *cb, self.world.cap_radius[k], self.world.boxes, i)[0] - d) < 1e-9
+        name = {K.OBSTACLE: lambda: self.obstacle_names[other], K.BOX: lambda: self.box_names[other],
+                K.PLANE: lambda: self.plane_name or "plane",
+                K.LINK: lambda: self.capsule_names[other]}[what]()
+        return d, self.capsule_names[k], name, K.KIND_NAMES[kind]
 
     def refuse_if_touching(self, q, error: type, field: str, what: str) -> None:
         """Raise ``error`` (a ``PlannerInputError`` class) for ``field`` when ``q`` is not clear
