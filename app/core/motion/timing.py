@@ -22,21 +22,26 @@ interior exceeds a limit the whole motion is slowed by the exact factor ``k`` (t
 velocities ``1/k``, accelerations ``1/k^2``). ``Trajectory.peak_*_ratio`` report the result,
 never above 1.
 
-**2. Bounded deviation, re-checked for collision.** A spline through the waypoints leaves the
-certified straight segments between them. Per spline piece of length ``h``, linear
-interpolation theory bounds the gap to the chord: ``|q_j(s) - chord_j(s)| <= h^2/8 max|q_j''|``
-(``q''`` is linear on a piece, so its maximum is at an end). Knots are inserted along the
-waypoint segments (``knot_spacing``) and wherever that bound exceeds ``max_deviation`` (rad),
-so the motion stays within ``max_deviation`` of the polyline. With a scene, the spline is then
-certified collision-free with coal: each piece is sampled so finely that the spline is within
-``gap`` metres of the chords between samples (motion bound ``sum_j reach_j |dq_j|``), and each
-chord is certified to keep ``min_clearance + gap`` by bisection on the motion bound (the
-validator's method). A piece that fails is split and the spline refitted; after
-``max_refinements`` rounds the motion falls back to stopping at every waypoint (straight
-segments, each a synchronised trapezoid: exact, always as safe as the path itself).
+**2. Bounded deviation.** A spline through the waypoints leaves the certified straight
+segments between them. Per spline piece of length ``h``, linear interpolation theory bounds the
+gap to the chord: ``|q_j(s) - chord_j(s)| <= h^2/8 max|q_j''|`` (``q''`` is linear on a
+piece, so its maximum is at an end). Knots are inserted along the waypoint segments
+(``knot_spacing``) and wherever that bound exceeds ``max_deviation`` (rad), so the motion stays
+within ``max_deviation`` of the polyline; with a scene the kernel certifies the spline, and a
+piece that fails is split and the spline refitted. After ``max_refinements`` rounds the motion
+falls back to stopping at every waypoint (straight segments, each a synchronised trapezoid:
+always as safe as the path itself).
 
-**3. Rest at both ends, one time per waypoint.** TOPP-RA runs from and to ``s_dot = 0``; every
-waypoint is a knot and a grid point, so the motion passes through it exactly at ``times[i]``.
+**3. What the controller executes is what is checked.** The controller gets points with
+positions, velocities and accelerations and moves on the quintic between each two
+(``motion.quintic``). The points are taken from the profile averaged over ``SMOOTHING_S``
+(40 ms: TOPP-RA switches the acceleration instantly, a quintic cannot), at least every
+``SMOOTHING_S / POINTS_PER_SMOOTHING``; at rest with zero acceleration at both ends. That
+quintic motion (``Trajectory.executed``, which ``sample`` evaluates) is then certified by the
+kernel and by coal, chord by chord within ``gap`` metres of it, and held to the joint limits
+(positions, and velocities and accelerations by its exact peaks: the whole motion slowed by
+the exact factor they need, typically 1-4 %). An interval that fails gets a point more.
+Every waypoint has a time (``times``) at which the motion is on it (to ~1e-6 rad).
 
 ``smooth_path`` shortcuts an IAPF path before it is timed: the field's small zig-zags (up to
 370 waypoints in a dense canopy) cost up to 30 s of motion when followed, ~2 s after
@@ -46,8 +51,8 @@ with coal to keep ``clearance`` (default 5 mm, the planner's safety margin).
 ``MotionChecker`` is the check both use: the request's collision model (the arm against the
 scene, its surroundings and itself; obstacles listed as ``allowed``, the fruit being picked and
 its stem, may touch the tool's body and nothing else) through the one certification kernel.
-Once the kernel has accepted a timed motion, coal checks that same motion independently, chord
-by chord (``MotionChecker.coal``); a piece coal refuses is refined like any other.
+Once the kernel has accepted the executed motion, coal checks that same motion independently,
+chord by chord (``MotionChecker.coal``).
 """
 
 from __future__ import annotations
@@ -55,6 +60,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import toppra
@@ -68,6 +74,7 @@ from app.core.collision.validate import CollisionChecker, swept_filter
 from app.core.collision.world import CollisionModel, collision_model
 from app.core.errors import PlannerInputError, SettingsError, ShapeError
 from app.core.model.robot import RobotModel
+from app.core.motion.quintic import Quintic, chord_samples, overshoot, peaks, position_violations
 
 STOP_AND_GO = "stop_and_go"
 """``Trajectory.method`` when the motion stops at every waypoint (straight segments)."""
@@ -302,35 +309,19 @@ class Trajectory:
     """m per kind (``scene``, ``environment``, ``self``): the least clearance at the
     configurations where the executed motion was certified (``None`` without a check)."""
 
-    def sample(self, t):
-        """``(q, qd, qdd)`` at time(s) ``t`` (s): shapes (n,) for a scalar, (m, n) for m times.
+    executed: Quintic | None = field(default=None, repr=False)
+    """The motion the controller runs: points and the quintic between each two
+    (``motion.quintic``); ``sample`` evaluates it, and every check of the motion is made on it."""
 
-        Before 0 and after ``duration`` the arm is at rest at its first or last waypoint.
-        """
-        scalar = np.ndim(t) == 0
-        ts = np.atleast_1d(np.asarray(t, dtype=float))
-        inside = (ts >= 0.0) & (ts <= self.duration)
-        tc = np.clip(ts, 0.0, self.duration)
-        i = np.clip(np.searchsorted(self.grid_t, tc, side="right") - 1, 0, len(self.grid_u) - 1)
-        dt = tc - self.grid_t[i]
-        sd0 = np.sqrt(self.grid_x[i])
-        u = self.grid_u[i]
-        s = np.clip(self.grid_s[i] + sd0 * dt + 0.5 * u * dt * dt, self.grid_s[i],
-                    self.grid_s[i + 1])
-        sd = np.maximum(sd0 + u * dt, 0.0)
-        p = self.grid_piece[i]
-        sig = (s - self.breaks[p])[:, None]
-        c0, c1, c2, c3 = (self.coef[k][p] for k in range(4))
-        q = ((c0 * sig + c1) * sig + c2) * sig + c3
-        d1 = (3.0 * c0 * sig + 2.0 * c1) * sig + c2
-        d2 = 6.0 * c0 * sig + 2.0 * c1
-        qd = d1 * sd[:, None]
-        qdd = d2 * (sd * sd)[:, None] + d1 * u[:, None]
-        qd[~inside] = 0.0
-        qdd[~inside] = 0.0
-        if scalar:
-            return q[0], qd[0], qdd[0]
-        return q, qd, qdd
+    def sample(self, t):
+        """``(q, qd, qdd)`` of the executed motion at time(s) ``t`` (s): shapes (n,) for a
+        scalar, (m, n) for m times. Before 0 and after ``duration`` the arm is at rest."""
+        return self.executed.sample(t)
+
+    def profile(self, t):
+        """``(q, qd, qdd)`` of the TOPP-RA profile (before the quintic points were taken from
+        it) at time(s) ``t`` of its own clock (``grid_t``)."""
+        return _profile_sample(self, t)
 
     def reversed(self) -> "Trajectory":
         """The same motion backwards in time: ``q_r(t) = q(duration - t)``, through the
@@ -361,18 +352,46 @@ class Trajectory:
             grid_s=S - self.grid_s[::-1], grid_t=T - self.grid_t[::-1],
             grid_x=self.grid_x[::-1].copy(), grid_u=-self.grid_u[::-1],
             grid_piece=len(h) - 1 - self.grid_piece[::-1],
+            executed=self.executed.reversed(),
         )
         _readonly(out.waypoints, out.times, out.breaks, out.coef, out.grid_s, out.grid_t,
                   out.grid_x, out.grid_u, out.grid_piece)
         return out
 
     def sample_dense(self, dt: float):
-        """``(t, q, qd, qdd)`` every ``dt`` seconds from 0, the last sample at ``duration``."""
-        step = _number(dt, "dt", 0.0, 10.0)
-        t = np.arange(0.0, self.duration, step)
-        if len(t) == 0 or t[-1] < self.duration:
-            t = np.append(t, self.duration)
-        return (t, *self.sample(t))
+        """``(t, q, qd, qdd)`` of the executed motion every ``dt`` seconds from 0, the last
+        sample at ``duration``."""
+        return self.executed.sample_dense(_number(dt, "dt", 0.0, 10.0))
+
+
+def _profile_sample(traj: "Trajectory", t):
+    """The TOPP-RA profile's ``(q, qd, qdd)`` at times ``t`` of ``traj.grid_t``'s clock
+    (accelerations from the right at a grid point, from the left at the end)."""
+    scalar = np.ndim(t) == 0
+    ts = np.atleast_1d(np.asarray(t, dtype=float))
+    end = float(traj.grid_t[-1])
+    inside = (ts >= 0.0) & (ts <= end)
+    tc = np.clip(ts, 0.0, end)
+    i = np.clip(np.searchsorted(traj.grid_t, tc, side="right") - 1, 0, len(traj.grid_u) - 1)
+    dt = tc - traj.grid_t[i]
+    sd0 = np.sqrt(traj.grid_x[i])
+    u = traj.grid_u[i]
+    s = np.clip(traj.grid_s[i] + sd0 * dt + 0.5 * u * dt * dt, traj.grid_s[i],
+                traj.grid_s[i + 1])
+    sd = np.maximum(sd0 + u * dt, 0.0)
+    p = traj.grid_piece[i]
+    sig = (s - traj.breaks[p])[:, None]
+    c0, c1, c2, c3 = (traj.coef[k][p] for k in range(4))
+    q = ((c0 * sig + c1) * sig + c2) * sig + c3
+    d1 = (3.0 * c0 * sig + 2.0 * c1) * sig + c2
+    d2 = 6.0 * c0 * sig + 2.0 * c1
+    qd = d1 * sd[:, None]
+    qdd = d2 * (sd * sd)[:, None] + d1 * u[:, None]
+    qd[~inside] = 0.0
+    qdd[~inside] = 0.0
+    if scalar:
+        return q[0], qd[0], qdd[0]
+    return q, qd, qdd
 
 
 def _readonly(*arrays):
@@ -519,31 +538,169 @@ def kind_minima(checker: MotionChecker, points) -> dict:
     return out
 
 
-def _samples(checker, coef, breaks, gap):
-    """The configurations ``_collision_failures`` certifies the spline at."""
-    M = _second_derivative_bound(coef, breaks)
-    lengths = np.diff(breaks)
-    out = []
-    for p in range(len(lengths)):
-        G = float(checker.reach @ M[p])
-        m = 1 if G <= 0.0 else max(1, int(math.ceil(lengths[p] / math.sqrt(8.0 * gap / G))))
-        sig = np.linspace(0.0, lengths[p], m + 1)[:, None]
-        out.append(((coef[0][p] * sig + coef[1][p]) * sig + coef[2][p]) * sig + coef[3][p])
-    return np.vstack(out)
+def quintic_failures(checker, qu: Quintic, min_clearance: float, gap: float,
+                     acc_max: np.ndarray | None = None):
+    """Intervals of the executed motion ``qu`` that cannot be certified free, the smallest
+    clearance evaluated (m) and the configurations certified.
+
+    The motion is cut into chords within ``g <= gap`` metres of it (``quintic.chord_samples``);
+    each chord must keep ``min_clearance + g`` from obstacles and ``g`` more than the model's
+    own margin between the arm's links, so the motion itself keeps ``min_clearance``.
+    ``checker``: a ``MotionChecker`` (the kernel) or a ``CollisionChecker`` (coal).
+    """
+    qs, owner, g = chord_samples(qu, checker.reach, gap, acc_max)
+    if len(owner) == 0:
+        c = checker.clearance(qs[0])
+        return ([] if c > min_clearance else [0]), c, qs
+    failed: list[int] = []
+    lowest = math.inf
+    cb, g_b = None, None
+    for k in range(len(owner)):
+        i = int(owner[k])
+        if failed and failed[-1] == i:
+            continue
+        margin = min_clearance + g[k]
+        # a chord's end slacks carry its own margin; consecutive chords of one interval share it
+        ca = cb if g_b == g[k] else checker.slacks(qs[k], margin, self_margin=g[k])
+        cb, g_b = checker.slacks(qs[k + 1], margin, self_margin=g[k]), g[k]
+        if checker.certify(qs[k], qs[k + 1], margin, ca=ca, cb=cb, self_margin=g[k]) is None:
+            failed.append(i)
+            cb = g_b = None
+    for q in (qs[0], qs[-1]):
+        lowest = min(lowest, checker.clearance(q))
+    return failed, lowest, qs
 
 
 def motion_is_free(traj: "Trajectory", checker: MotionChecker, min_clearance: float = 0.0,
                    gap: float = 0.001) -> bool:
-    """Whether the timed motion ``traj`` is free in ``checker``'s model, by the kernel and
-    then by coal (e.g. a retreat checked again with the fruit held)."""
-    for c in (checker, checker.coal()):
-        if traj.method == STOP_AND_GO:
-            path = traj.waypoints
-            if any(c.certify(a, b, min_clearance) is None for a, b in zip(path[:-1], path[1:])):
-                return False
-        elif _collision_failures(c, traj.coef, traj.breaks, min_clearance, gap)[0]:
-            return False
-    return True
+    """Whether the executed motion of ``traj`` is free in ``checker``'s model, by the kernel
+    and then by coal (e.g. a retreat checked again with the fruit held)."""
+    acc_max = peaks(traj.executed)[1]
+    return all(not quintic_failures(c, traj.executed, min_clearance, gap, acc_max)[0]
+               for c in (checker, checker.coal()))
+
+
+SMOOTHING_S = 0.04
+"""Seconds of the moving average the executed motion takes of the time-optimal profile.
+
+TOPP-RA's profile switches the path acceleration instantly (bang-bang), and it starts and stops
+at full acceleration; the controller's quintic between points is C2 and would overshoot each
+step by up to 37 %. The executed motion follows instead ``s~(t) = (1/w) int_{t-w}^{t} s``: its
+path speed and acceleration are the profile's averaged over ``w`` (``sd~(t) = (s(t) - s(t-w))
+/ w``, ``sdd~(t) = (sd(t) - sd(t-w)) / w``), so the path acceleration is continuous, zero at
+rest at both ends, its rate bounded by ``2 max|u| / w``; the motion is ``w`` longer than the
+profile (40 ms) and passes through the same path ``q(s)``."""
+
+POINTS_PER_SMOOTHING = 3
+"""Executed points per ``SMOOTHING_S`` at least (one every ~13 ms): fine enough for the
+quintic between points to follow the smoothed profile's acceleration ramps."""
+
+_EXECUTE_ROUNDS = 4  # rounds of point insertion on intervals that fail a check
+
+
+def _integral_of_s(prof, t):
+    """``int_0^t s`` (rad s) on the profile's clock; beyond the end the path stays at its end."""
+    gt, gs, gx, gu = prof.grid_t, prof.grid_s, prof.grid_x, prof.grid_u
+    sd = np.sqrt(gx)
+    h = np.diff(gt)
+    cum = np.concatenate([[0.0], np.cumsum(gs[:-1] * h + sd[:-1] * h * h / 2 + gu * h ** 3 / 6)])
+    T = gt[-1]
+    tc = np.clip(t, 0.0, T)
+    i = np.clip(np.searchsorted(gt, tc, side="right") - 1, 0, len(gu) - 1)
+    tau = tc - gt[i]
+    inside = cum[i] + gs[i] * tau + sd[i] * tau * tau / 2 + gu[i] * tau ** 3 / 6
+    return np.where(t <= 0.0, 0.0, inside + np.maximum(t - T, 0.0) * gs[-1])
+
+
+def _path_state(prof, t):
+    """``(s, sd)`` of the profile at times ``t`` (at rest before 0 and after the end)."""
+    gt, gs, gx, gu = prof.grid_t, prof.grid_s, prof.grid_x, prof.grid_u
+    tc = np.clip(t, 0.0, gt[-1])
+    i = np.clip(np.searchsorted(gt, tc, side="right") - 1, 0, len(gu) - 1)
+    tau = tc - gt[i]
+    sd0 = np.sqrt(gx[i])
+    s = np.clip(gs[i] + sd0 * tau + 0.5 * gu[i] * tau * tau, gs[i], gs[i + 1])
+    sd = np.where((t > 0.0) & (t < gt[-1]), np.maximum(sd0 + gu[i] * tau, 0.0), 0.0)
+    return s, sd
+
+
+def _smoothed(prof, t, w: float = SMOOTHING_S):
+    """``(q, qd, qdd)`` of the executed (smoothed) motion at times ``t`` (``SMOOTHING_S``)."""
+    t = np.asarray(t, dtype=float)
+    s_t = (_integral_of_s(prof, t) - _integral_of_s(prof, t - w)) / w
+    s1, sd1 = _path_state(prof, t)
+    s0, sd0 = _path_state(prof, t - w)
+    s0 = np.where(t - w <= 0.0, 0.0, s0)
+    s_t = np.clip(s_t, prof.breaks[0], prof.breaks[-1])
+    sd_t = (s1 - s0) / w
+    sdd_t = (sd1 - sd0) / w
+    p = np.clip(np.searchsorted(prof.breaks, s_t, side="right") - 1, 0, len(prof.breaks) - 2)
+    sig = (s_t - prof.breaks[p])[:, None]
+    c0, c1, c2, c3 = (prof.coef[k][p] for k in range(4))
+    q = ((c0 * sig + c1) * sig + c2) * sig + c3
+    d1 = (3.0 * c0 * sig + 2.0 * c1) * sig + c2
+    d2 = 6.0 * c0 * sig + 2.0 * c1
+    return q, d1 * sd_t[:, None], d2 * (sd_t * sd_t)[:, None] + d1 * sdd_t[:, None]
+
+
+def _time_at(prof, s_target, w: float = SMOOTHING_S):
+    """Times at which the smoothed motion reaches path parameters ``s_target`` (bisection on
+    the monotone ``s~``)."""
+    lo = np.zeros(len(s_target))
+    hi = np.full(len(s_target), float(prof.grid_t[-1]) + w)
+    for _ in range(36):  # 2^-36 of the duration: below a nanosecond
+        mid = 0.5 * (lo + hi)
+        below = (_integral_of_s(prof, mid) - _integral_of_s(prof, mid - w)) / w < s_target
+        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
+             gap: float, w: float = SMOOTHING_S):
+    """The executed motion of a timed profile, certified: ``(quintic, time_scale, lowest
+    clearance, certified configurations)``, or None when some interval stays uncertified.
+
+    Points every ``w / POINTS_PER_SMOOTHING`` or closer on the smoothed profile
+    (``SMOOTHING_S``); an interval that leaves the joint limits or that the kernel, then coal,
+    cannot certify gets the smoothed profile's state at its middle as a new point (the quintic
+    then follows it more closely), ``_EXECUTE_ROUNDS`` times at most. The certified quintic is
+    then slowed by the exact factor its peaks need (``quintic.overshoot``; averaging mixes the
+    limits of nearby path points, so it is not exactly 1), which leaves its path, and so every
+    check, unchanged."""
+    T = float(prof.grid_t[-1]) + w
+    count = max(2, int(math.ceil(T * POINTS_PER_SMOOTHING / w)))
+    t = np.linspace(0.0, T, count + 1)
+    q, qd, qdd = _smoothed(prof, t, w)
+    qd[[0, -1]] = 0.0
+    qdd[[0, -1]] = 0.0
+    q[-1] = _smoothed(prof, np.array([T + w]), w)[0][0]  # the path's end exactly
+    qu = Quintic(t, q, qd, qdd)
+    checkers = () if checker is None else (checker, checker.coal())
+    lowest, qs = math.inf, qu.q
+    for round_ in range(_EXECUTE_ROUNDS + 1):
+        vel, acc = peaks(qu)
+        bad = set(position_violations(qu, robot.lower, robot.upper, acc).tolist())
+        if not bad:
+            for c in checkers:
+                failed, lowest, qs = quintic_failures(c, qu, min_clearance, gap, acc)
+                if failed:
+                    bad = set(failed)
+                    break
+        if not bad:
+            break
+        if round_ == _EXECUTE_ROUNDS:
+            return None
+        idx = np.array(sorted(bad))
+        mid = 0.5 * (qu.t[idx] + qu.t[idx + 1])
+        qu = qu.inserted(mid, *_smoothed(prof, mid, w))
+    vel, acc = peaks(qu)
+    k = float(overshoot(vel, acc, vlim, alim).max()) if len(vel) else 1.0
+    if k > 1.0 + _ROUNDING:
+        k *= 1.0 + _SCALE_SLACK
+        qu = qu.scaled(k)
+    else:
+        k = 1.0
+    return qu, k, lowest, qs
 
 
 # -- timing ---------------------------------------------------------------------------------------
@@ -709,15 +866,107 @@ def time_parameterize(
             breaks=np.array([0.0, 1.0]), coef=zero, grid_s=np.array([0.0, 1.0]),
             grid_t=np.array([0.0, 0.0]), grid_x=np.zeros(2), grid_u=np.zeros(1),
             grid_piece=np.zeros(1, dtype=np.int64),
+            executed=Quintic(np.zeros(1), path[:1], np.zeros((1, robot.nq)),
+                             np.zeros((1, robot.nq))),
         )
         _readonly(traj.waypoints, traj.times, traj.velocity_limit, traj.acceleration_limit)
         return traj
 
     knots, vertex = _densify(path, spacing)
+    profile = None
+    if method == TOPPRA_SPLINE:
+        profile = _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step,
+                                  clear_min, gap_m, rounds, grid_rounds)
+    done = None if profile is None else _execute(profile, checker, robot, vlim, alim,
+                                                 clear_min, gap_m)
+    if done is None:
+        if checker is not None:
+            for a, b in zip(path[:-1], path[1:]):
+                for c in (checker, checker.coal()):  # the kernel, then coal on what it accepted
+                    if c.certify(a, b, clear_min) is None:
+                        raise PlannerInputError(
+                            "the path's own segments are not collision-free in the scene",
+                            field="waypoints")
+        profile = _stop_and_go_profile(path, vlim, alim)
+        done = _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m)
+        executed, k_exec, clearance, certified, times = done
+    else:
+        executed, k_exec, clearance, certified = done
+        times = _time_at(profile, profile.breaks[profile.vertex_knots]) * k_exec
+    vel, acc = peaks(executed)
+    times[0], times[-1] = 0.0, executed.duration
+    times = times[owner]
+    traj = Trajectory(
+        waypoints=given,
+        times=times,
+        duration=executed.duration,
+        velocity_limit=vlim,
+        acceleration_limit=alim,
+        peak_velocity_ratio=float(np.max(vel.max(axis=0) / vlim)) if len(vel) else 0.0,
+        peak_acceleration_ratio=float(np.max(acc.max(axis=0) / alim)) if len(acc) else 0.0,
+        time_scale=profile.time_scale * k_exec,
+        deviation_bound=profile.deviation_bound,
+        min_clearance=clearance if checker is not None else math.inf,
+        method=profile.method,
+        refinements=profile.refinements,
+        parameterization_ms=(time.perf_counter() - t0) * 1e3,
+        clearance_by_kind=None if checker is None else kind_minima(checker, certified),
+        breaks=np.ascontiguousarray(profile.breaks),
+        coef=np.ascontiguousarray(profile.coef),
+        grid_s=profile.grid_s,
+        grid_t=profile.grid_t,
+        grid_x=profile.grid_x,
+        grid_u=profile.grid_u,
+        grid_piece=np.asarray(profile.grid_piece, dtype=np.int64),
+        executed=executed,
+    )
+    _readonly(traj.waypoints, traj.times, traj.velocity_limit, traj.acceleration_limit,
+              traj.breaks, traj.coef, traj.grid_s, traj.grid_t, traj.grid_x, traj.grid_u,
+              traj.grid_piece)
+    return traj
+
+
+class _Profile(NamedTuple):
+    """A timed profile within the limits: the path ``q(s)`` (cubic pieces) and ``s(t)`` on a
+    grid (``Trajectory``'s fields of the same names), before the executed points are taken."""
+
+    breaks: np.ndarray
+    coef: np.ndarray
+    grid_s: np.ndarray
+    grid_t: np.ndarray
+    grid_x: np.ndarray
+    grid_u: np.ndarray
+    grid_piece: np.ndarray
+    vertex_knots: np.ndarray
+    """Index into ``breaks`` of each distinct waypoint."""
+    time_scale: float
+    deviation_bound: float
+    method: str
+    refinements: int
+
+
+def _scaled_profile(breaks, coef, grid, piece, knot_at, x, u, t, vlim, alim, dev_bound, method,
+                    refinements) -> _Profile:
+    """The profile slowed by the exact factor its interval interiors need (``_peaks``)."""
+    vel, acc = _peaks(breaks, coef, piece, grid, x, u)
+    k = float(_overshoot(vel, acc, vlim, alim).max())
+    if k > 1.0 + _ROUNDING:
+        k *= 1.0 + _SCALE_SLACK
+        t, x, u = t * k, x / (k * k), u / (k * k)
+    else:
+        k = 1.0
+    return _Profile(breaks, coef, grid, t, x, u, np.asarray(piece, dtype=np.int64), knot_at,
+                    k, dev_bound, method, refinements)
+
+
+def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, clear_min, gap_m,
+                    rounds, grid_rounds) -> _Profile | None:
+    """TOPP-RA on a cubic spline through ``knots``, refined until it is within ``max_dev`` of
+    the polyline, inside the joint limits and certified by the kernel; None when that takes
+    more than ``rounds`` refinements or TOPP-RA fails. (Coal checks the executed motion.)"""
     result = None
     refinements = 0
-    clearance = math.inf
-    for refinements in range(rounds + 1 if method == TOPPRA_SPLINE else 0):
+    for refinements in range(rounds + 1):
         breaks = _chord_params(knots)
         spline = toppra.SplineInterpolator(breaks, knots, bc_type="natural")
         coef = np.asarray(spline.cspl.c)
@@ -727,12 +976,7 @@ def time_parameterize(
         bad = set(np.flatnonzero(dev > max_dev).tolist())
         bad |= set(_position_violations(coef, breaks, robot.lower, robot.upper).tolist())
         if not bad and checker is not None:
-            failed, clearance = _collision_failures(checker, coef, breaks, clear_min, gap_m)
-            if not failed:
-                # what the kernel accepted, coal checks independently: the executed motion
-                failed, clearance = _collision_failures(checker.coal(), coef, breaks,
-                                                        clear_min, gap_m)
-            bad = set(failed)
+            bad = set(_collision_failures(checker, coef, breaks, clear_min, gap_m)[0])
         if not bad:
             result = (breaks, spline, coef, float(dev.max()))
             break
@@ -748,90 +992,62 @@ def time_parameterize(
             if k in mids:
                 new_knots.append(mids[k])
         knots, vertex = np.array(new_knots), np.array(new_vertex)
-
+    if result is None:
+        return None
+    breaks, spline, coef, dev_bound = result
+    # at least _MIN_INTERVALS grid intervals: a short move inside one interval would get
+    # x = [0, 0] (at rest at both ends of the only interval) and an infinite duration
+    grid, piece, _ = _grid(breaks, min(step, float(breaks[-1] - breaks[0]) / _MIN_INTERVALS))
     x = None
-    if result is not None:
-        breaks, spline, coef, dev_bound = result
-        # at least _MIN_INTERVALS grid intervals: a short move inside one interval would get
-        # x = [0, 0] (at rest at both ends of the only interval) and an infinite duration
-        grid, piece, _ = _grid(breaks, min(step, float(breaks[-1] - breaks[0]) / _MIN_INTERVALS))
-        for round_ in range(grid_rounds + 1):
-            x = _toppra_profile(spline, grid, vlim, alim)
-            if x is None:
-                break
-            t, u = _times_of(grid, x)
-            vel, acc = _peaks(breaks, coef, piece, grid, x, u)
-            ratio = _overshoot(vel, acc, vlim, alim)
-            if ratio.max() <= _RESOLVE_ABOVE or round_ == grid_rounds:
-                break
-            over = np.flatnonzero(ratio > 1.0 + _GRID_TOLERANCE)
-            # TOPP-RA holds the limits at grid points only: where an interior exceeds them by
-            # more than 1 %, halve the intervals over 0.1 % and solve again (what is left is
-            # removed by the exact time scale below)
-            grid = np.insert(grid, over + 1, 0.5 * (grid[over] + grid[over + 1]))
-            piece = np.insert(piece, over + 1, piece[over])
-    kinds = None
-    if x is not None:
-        method = TOPPRA_SPLINE
-        times = t[np.searchsorted(grid, breaks)[vertex]]
-        if checker is not None:
-            kinds = kind_minima(checker, _samples(checker, coef, breaks, gap_m))
-    else:
-        if checker is not None:
-            clearance = math.inf
-            coal_checker = checker.coal()
-            for a, b in zip(path[:-1], path[1:]):
-                for c in (checker, coal_checker):  # the kernel, then coal on what it accepted
-                    if c.certify(a, b, clear_min) is None:
-                        raise PlannerInputError(
-                            "the path's own segments are not collision-free in the scene",
-                            field="waypoints")
-                clearance = min(clearance, coal_checker.clearance(a), coal_checker.clearance(b))
-        breaks, coef, grid, piece, knot_at, x, u, t = _stop_and_go(path, vlim, alim)
-        method, dev_bound = STOP_AND_GO, 0.0
-        if checker is not None:
-            kinds = kind_minima(checker, path)
-        times = t[knot_at]
+    for round_ in range(grid_rounds + 1):
+        x = _toppra_profile(spline, grid, vlim, alim)
+        if x is None:
+            return None
+        t, u = _times_of(grid, x)
         vel, acc = _peaks(breaks, coef, piece, grid, x, u)
-
-    k = float(_overshoot(vel, acc, vlim, alim).max())
-    if k > 1.0 + _ROUNDING:
-        k *= 1.0 + _SCALE_SLACK
-        t, times, x, u = t * k, times * k, x / (k * k), u / (k * k)
-        vel, acc = vel / k, acc / (k * k)
-    else:
-        k = 1.0
-    vel, acc = vel.max(axis=0), acc.max(axis=0)
-    times = times[owner]
-    times[-1] = t[-1]
-    traj = Trajectory(
-        waypoints=given,
-        times=times,
-        duration=float(t[-1]),
-        velocity_limit=vlim,
-        acceleration_limit=alim,
-        peak_velocity_ratio=float(np.max(vel / vlim)),
-        peak_acceleration_ratio=float(np.max(acc / alim)),
-        time_scale=k,
-        deviation_bound=dev_bound,
-        min_clearance=clearance,
-        method=method,
-        refinements=refinements,
-        parameterization_ms=(time.perf_counter() - t0) * 1e3,
-        clearance_by_kind=kinds,
-        breaks=np.ascontiguousarray(breaks),
-        coef=np.ascontiguousarray(coef),
-        grid_s=grid,
-        grid_t=t,
-        grid_x=x,
-        grid_u=u,
-        grid_piece=np.asarray(piece, dtype=np.int64),
-    )
-    _readonly(traj.waypoints, traj.times, traj.velocity_limit, traj.acceleration_limit,
-              traj.breaks, traj.coef, traj.grid_s, traj.grid_t, traj.grid_x, traj.grid_u,
-              traj.grid_piece)
-    return traj
+        ratio = _overshoot(vel, acc, vlim, alim)
+        if ratio.max() <= _RESOLVE_ABOVE or round_ == grid_rounds:
+            break
+        over = np.flatnonzero(ratio > 1.0 + _GRID_TOLERANCE)
+        # TOPP-RA holds the limits at grid points only: where an interior exceeds them by
+        # more than 1 %, halve the intervals over 0.1 % and solve again (what is left is
+        # removed by the exact time scale)
+        grid = np.insert(grid, over + 1, 0.5 * (grid[over] + grid[over + 1]))
+        piece = np.insert(piece, over + 1, piece[over])
+    return _scaled_profile(breaks, coef, grid, piece, np.asarray(vertex), x, u, t, vlim, alim, dev_bound,
+                           TOPPRA_SPLINE, refinements)
 
 
-__all__ = ["MotionChecker", "Trajectory", "kind_minima", "motion_is_free", "smooth_path", "time_parameterize",
+def _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m):
+    """The executed motion that stops at every waypoint: each straight segment its own
+    smoothed trapezoid (the average must not cross a rest: the path turns there), certified,
+    one after the other on one clock. Returns ``_execute``'s tuple plus each waypoint's time;
+    raises ``PlannerInputError`` (field ``waypoints``) when a segment's motion fails."""
+    parts, lowest, certified, k_max = [], math.inf, [], 1.0
+    for a, b in zip(path[:-1], path[1:]):
+        done = _execute(_stop_and_go_profile(np.stack([a, b]), vlim, alim), checker, robot,
+                        vlim, alim, clear_min, gap_m)
+        if done is None:
+            raise PlannerInputError("no executed motion along the path's own segments passes "
+                                    "the collision and limit checks", field="waypoints")
+        parts.append(done[0])
+        k_max = max(k_max, done[1])
+        lowest = min(lowest, done[2])
+        certified.append(done[3])
+    executed = parts[0]
+    times = [0.0, parts[0].duration]
+    for part in parts[1:]:
+        executed = executed.then(part)
+        times.append(executed.duration)
+    return executed, k_max, lowest, np.vstack(certified), np.array(times)
+
+
+def _stop_and_go_profile(path, vlim, alim) -> _Profile:
+    breaks, coef, grid, piece, _, x, u, t = _stop_and_go(path, vlim, alim)
+    return _scaled_profile(breaks, coef, grid, piece, np.arange(len(path)), x, u, t, vlim, alim, 0.0,
+                           STOP_AND_GO, 0)
+
+
+__all__ = ["MotionChecker", "SMOOTHING_S", "Trajectory", "kind_minima", "motion_is_free", "smooth_path",
+           "time_parameterize",
            "STOP_AND_GO", "TOPPRA_SPLINE"]

@@ -19,6 +19,7 @@ from app.core.planning.planner import plan
 from app.core.scenarios import WORK_RANGES, paper_table6, random_canopy
 from app.core.collision.scene import Scene
 from app.core.motion.timing import (
+    SMOOTHING_S,
     STOP_AND_GO,
     TOPPRA_SPLINE,
     MotionChecker,
@@ -107,12 +108,13 @@ def check_motion(robot, traj, waypoints, vlim=None, alim=None):
     np.testing.assert_allclose(q0, waypoints[0], atol=1e-12)
     np.testing.assert_allclose(q1, waypoints[-1], atol=1e-9)
     assert np.abs(qd0).max() == 0.0 and np.abs(qd1).max() < 1e-9
-    # one time per waypoint, monotonic, passed through exactly
+    # one time per waypoint, monotonic; the executed quintic is there to within 1e-4 rad (it
+    # interpolates the TOPP-RA profile, which passes through each waypoint exactly)
     assert traj.times.shape == (len(waypoints),)
     assert traj.times[0] == 0.0 and traj.times[-1] == pytest.approx(traj.duration)
     assert np.all(np.diff(traj.times) >= 0.0)
     q_at, _, _ = traj.sample(traj.times)
-    np.testing.assert_allclose(q_at, waypoints, atol=1e-9)
+    np.testing.assert_allclose(q_at, waypoints, atol=1e-4)
     # within the joint position limits
     assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
     return v_ratio, a_ratio
@@ -248,8 +250,10 @@ def test_scales_are_respected(robot, timed):
     slow = time_parameterize(robot, wp, scene=scene, velocity_scale=0.5, acceleration_scale=0.25)
     check_motion(robot, slow, wp, 0.5 * robot.velocity_limit, 0.25 * robot.acceleration_limit)
     # the same geometry at a quarter of the acceleration and half the speed takes about twice
-    # as long (both limits scale time by 2)
-    assert slow.duration == pytest.approx(2.0 * full.duration, rel=0.02)
+    # as long (both limits scale time by 2; the smoothing's SMOOTHING_S does not scale, and
+    # relative to a slower profile it averages less: the quintic's few % of slow-down shrink)
+    assert slow.duration - SMOOTHING_S == pytest.approx(2.0 * (full.duration - SMOOTHING_S),
+                                                        rel=0.04)
     only_v = time_parameterize(robot, wp, velocity_scale=0.3)
     check_motion(robot, only_v, wp, 0.3 * robot.velocity_limit, robot.acceleration_limit)
     assert only_v.duration > full.duration
@@ -277,10 +281,11 @@ def test_one_joint_moves_take_the_trapezoid_time(robot, method, joint, distance)
     wp[1, joint] = distance
     traj = time_parameterize(robot, wp, method=method)
     assert traj.method == method
+    # the bang-bang trapezoid, then averaged over SMOOTHING_S for a continuous acceleration
     exact = _trapezoid(distance, robot.velocity_limit[joint], robot.acceleration_limit[joint])
-    rel = 1e-9 if method == STOP_AND_GO else 0.01
-    assert traj.duration == pytest.approx(exact, rel=rel)
-    assert traj.duration >= exact * (1 - 1e-9)  # nothing beats the bang-bang profile
+    # (the quintic between points rounds the average's acceleration ramps: < 1 % slower)
+    assert traj.duration == pytest.approx(exact + SMOOTHING_S, rel=0.01)
+    assert traj.duration >= (exact + SMOOTHING_S) * (1 - 1e-9)  # nothing beats bang-bang
     check_motion(robot, traj, wp)
 
 
@@ -293,8 +298,9 @@ def test_stop_and_go_follows_the_polyline_exactly_and_rests_at_every_waypoint(ro
     assert polyline_distance(q, wp).max() < 1e-12
     for t in traj.times:
         assert np.abs(traj.sample(t)[1]).max() < 1e-9
-    seg = [_trapezoid_along(robot, a, b) for a, b in zip(wp[:-1], wp[1:])]
-    np.testing.assert_allclose(np.diff(traj.times), seg, rtol=1e-9)
+    seg = [_trapezoid_along(robot, a, b) + SMOOTHING_S for a, b in zip(wp[:-1], wp[1:])]
+    np.testing.assert_allclose(np.diff(traj.times), seg, rtol=0.01)
+    assert np.all(np.diff(traj.times) >= np.array(seg) * (1 - 1e-9))
 
 
 def _trapezoid_along(robot, a, b):
@@ -439,11 +445,11 @@ def test_reversed_is_the_same_motion_backwards(robot, timed):
 @pytest.mark.parametrize("move", [1e-6, 1e-3, 0.01, 0.019])
 def test_a_tiny_motion_has_a_finite_bang_bang_duration(robot, move):
     """Inside one TOPP-RA grid step a move used to get an infinite duration (a 500 found by the
-    schema fuzzer). Acceleration-bound: the optimum is 2 sqrt(d / a_max)."""
+    schema fuzzer). Acceleration-bound: the optimum is 2 sqrt(d / a_max), then SMOOTHING_S."""
     wp = np.array([np.zeros(6), [0.0, 0.0, 0.0, move, 0.0, 0.0]])
     traj = time_parameterize(robot, wp)
     a_max = robot.acceleration_limit[3]
-    assert traj.duration == pytest.approx(2.0 * np.sqrt(move / a_max), rel=0.05)
+    assert traj.duration == pytest.approx(2.0 * np.sqrt(move / a_max) + SMOOTHING_S, rel=0.05)
     _, _, qd, qdd = traj.sample_dense(traj.duration / 200)
     assert np.all(np.abs(qdd) <= robot.acceleration_limit * 1.001)
     assert np.all(np.abs(qd) <= robot.velocity_limit * 1.001)

@@ -1,0 +1,349 @@
+"""The executed motion: trajectory points and the quintic polynomial between each two.
+
+A controller given points with positions, velocities and accelerations (ROS 2's
+``joint_trajectory_controller``, any ``trajectory_msgs/JointTrajectory`` consumer) moves
+between two consecutive points on the unique quintic polynomial that matches both points'
+position, velocity and acceleration. ``Quintic`` is that motion, evaluated exactly as the
+controller does, so that every check the planner makes (limits, collision) is made on what
+the arm executes and not on another curve through the same points.
+
+On one interval of length ``h`` with ``tau`` in ``[0, h]`` (per joint):
+
+    q(tau) = c0 + c1 tau + c2 tau^2 + c3 tau^3 + c4 tau^4 + c5 tau^5
+    c0 = p0, c1 = v0, c2 = a0 / 2, and with what the first three terms leave at tau = h,
+    P = p1 - p0 - v0 h - a0 h^2 / 2,  V = v1 - v0 - a0 h,  A = a1 - a0:
+    c3 h^3 = 10 P - 4 V h + A h^2 / 2,
+    c4 h^4 = -15 P + 7 V h - A h^2,
+    c5 h^5 = 6 P - 3 V h + A h^2 / 2
+    (the solution of the three end conditions; tests/core/motion/test_quintic.py checks them).
+
+Two facts the rest of ``app.core.motion`` relies on:
+
+- **Exact peaks.** ``qdd`` is a cubic on each interval, so ``|qdd|`` peaks at an end or at a
+  root of the jerk (a quadratic, closed form); ``qd`` is a quartic whose extrema are the roots
+  of ``qdd`` (a cubic: the eigenvalues of its companion matrix, all intervals at once); ``q``
+  peaks at an end or a root of ``qd``. ``peaks`` returns all three maxima per interval.
+- **Exact time scaling.** Stretching every time by ``k`` and dividing velocities by ``k`` and
+  accelerations by ``k^2`` gives the same path, ``q_k(k t) = q(t)`` (the interpolant is
+  unique), so a collision check made before the scaling holds after it, and the peaks scale
+  as ``1/k`` and ``1/k^2``.
+
+Units: seconds, radians, rad/s, rad/s^2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class Quintic:
+    """Points ``(t, q, qd, qdd)`` and the quintic between each two. Arrays are read-only.
+
+    ``t`` (K,) seconds, strictly increasing from 0; ``q``, ``qd``, ``qdd`` (K, n).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    coef: np.ndarray = field(init=False, repr=False)
+    """(6, K-1, n): ``c0..c5`` of each interval, in ``tau`` from the interval's start."""
+
+    def __post_init__(self) -> None:
+        arrays = [np.ascontiguousarray(np.asarray(a, dtype=float))
+                  for a in (self.t, self.q, self.qd, self.qdd)]
+        t, q, qd, qdd = arrays
+        if t.ndim != 1 or len(t) < 1 or q.shape != (len(t), q.shape[1]) or \
+                qd.shape != q.shape or qdd.shape != q.shape:
+            raise ValueError(f"points of inconsistent shapes: t {t.shape}, q {q.shape}, "
+                             f"qd {qd.shape}, qdd {qdd.shape}")
+        if len(t) > 1 and not np.all(np.diff(t) > 0.0):
+            raise ValueError("point times must be strictly increasing")
+        for name, a in zip(("t", "q", "qd", "qdd"), arrays):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        coef = _coefficients(t, q, qd, qdd)
+        coef.setflags(write=False)
+        object.__setattr__(self, "coef", coef)
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first point to the last."""
+        return float(self.t[-1] - self.t[0])
+
+    @property
+    def intervals(self) -> np.ndarray:
+        """(K-1,) seconds between consecutive points."""
+        return np.diff(self.t)
+
+    def sample(self, t):
+        """``(q, qd, qdd)`` at time(s) ``t`` (s): (n,) each for a scalar, (m, n) for m times.
+
+        Outside ``[t[0], t[-1]]`` the arm is at the first or last point, at rest."""
+        scalar = np.ndim(t) == 0
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        if len(self.t) == 1:
+            q = np.repeat(self.q, len(ts), axis=0)
+            z = np.zeros_like(q)
+            return (q[0], z[0], z[0]) if scalar else (q, z, z.copy())
+        inside = (ts >= self.t[0]) & (ts <= self.t[-1])
+        tc = np.clip(ts, self.t[0], self.t[-1])
+        i = np.clip(np.searchsorted(self.t, tc, side="right") - 1, 0, len(self.t) - 2)
+        tau = (tc - self.t[i])[:, None]
+        c = self.coef[:, i, :]
+        q = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
+        qd = c[1] + tau * (2 * c[2] + tau * (3 * c[3] + tau * (4 * c[4] + tau * 5 * c[5])))
+        qdd = 2 * c[2] + tau * (6 * c[3] + tau * (12 * c[4] + tau * 20 * c[5]))
+        qd[~inside] = 0.0
+        qdd[~inside] = 0.0
+        if scalar:
+            return q[0], qd[0], qdd[0]
+        return q, qd, qdd
+
+    def sample_dense(self, dt: float):
+        """``(t, q, qd, qdd)`` every ``dt`` seconds from the first point, the last sample at
+        the last point."""
+        t = np.arange(self.t[0], self.t[-1], dt)
+        if len(t) == 0 or t[-1] < self.t[-1]:
+            t = np.append(t, self.t[-1])
+        return (t, *self.sample(t))
+
+    def scaled(self, k: float) -> "Quintic":
+        """The same path ``k`` times slower (``k`` > 0): times times ``k``, velocities over
+        ``k``, accelerations over ``k^2`` (exact: module docstring)."""
+        return Quintic(self.t * k, self.q, self.qd / k, self.qdd / (k * k))
+
+    def reversed(self) -> "Quintic":
+        """The same motion backwards in time, ``q_r(t) = q(T - t)``: the same geometry, the
+        same peaks."""
+        T = self.t[-1]
+        return Quintic(T - self.t[::-1], self.q[::-1], -self.qd[::-1], self.qdd[::-1])
+
+    def then(self, other: "Quintic") -> "Quintic":
+        """This motion followed by ``other``, on one clock; ``other`` must start where this
+        one ends, in the same state (the shared point appears once)."""
+        if not (np.allclose(self.q[-1], other.q[0], atol=1e-9)
+                and np.allclose(self.qd[-1], other.qd[0], atol=1e-9)
+                and np.allclose(self.qdd[-1], other.qdd[0], atol=1e-9)):
+            raise ValueError("the second motion does not start where the first ends, at the "
+                             "same velocity and acceleration")
+        shift = self.t[-1] - other.t[0]
+        return Quintic(np.concatenate([self.t, other.t[1:] + shift]),
+                       np.vstack([self.q, other.q[1:]]), np.vstack([self.qd, other.qd[1:]]),
+                       np.vstack([self.qdd, other.qdd[1:]]))
+
+    def inserted(self, times, q, qd, qdd) -> "Quintic":
+        """These points plus new ones at ``times`` (strictly inside intervals, none equal to an
+        existing time), merged in time order."""
+        t = np.concatenate([self.t, np.asarray(times, dtype=float)])
+        order = np.argsort(t, kind="stable")
+        return Quintic(t[order], np.vstack([self.q, q])[order], np.vstack([self.qd, qd])[order],
+                       np.vstack([self.qdd, qdd])[order])
+
+
+def _coefficients(t, q, qd, qdd) -> np.ndarray:
+    K, n = q.shape
+    if K < 2:
+        return np.zeros((6, 0, n))
+    return interval_coefficients(np.diff(t), q[:-1], q[1:], qd[:-1], qd[1:], qdd[:-1], qdd[1:])
+
+
+def interval_coefficients(h, p0, p1, v0, v1, a0, a1) -> np.ndarray:
+    """(6, M, n) quintic coefficients of M intervals of lengths ``h`` (M,) between the states
+    ``(p0, v0, a0)`` and ``(p1, v1, a1)``, (M, n) each (module docstring)."""
+    h = np.asarray(h, dtype=float)[:, None]
+    P = p1 - p0 - v0 * h - 0.5 * a0 * h * h
+    V = (v1 - v0 - a0 * h) * h
+    A = (a1 - a0) * h * h
+    h3 = h * h * h
+    c3 = (10.0 * P - 4.0 * V + 0.5 * A) / h3
+    c4 = (-15.0 * P + 7.0 * V - A) / (h3 * h)
+    c5 = (6.0 * P - 3.0 * V + 0.5 * A) / (h3 * h * h)
+    return np.ascontiguousarray(np.stack([p0, v0, 0.5 * a0, c3, c4, c5]))
+
+
+# -- exact peaks ----------------------------------------------------------------------------------
+
+
+def _real_roots_in(poly: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Real roots in (0, h) of the polynomials ``poly`` (d+1, M), highest power first, for M
+    intervals of lengths ``h`` (M,): an (M, d) array with NaN where there is none.
+
+    Roots of a polynomial with a vanishing leading coefficient are those of the lower degree
+    (the leading term is dropped until one is not negligible)."""
+    d = poly.shape[0] - 1
+    M = poly.shape[1]
+    out = np.full((M, d), np.nan)
+    scale = np.max(np.abs(poly), axis=0)
+    for deg in range(d, 0, -1):
+        lead = poly[d - deg]
+        sel = (np.abs(lead) > 1e-12 * scale) & np.isnan(out[:, 0]) & (scale > 0)
+        if deg < d:
+            higher = np.abs(poly[: d - deg]).max(axis=0)
+            sel &= higher <= 1e-12 * scale
+        if not np.any(sel):
+            continue
+        p = poly[d - deg:, sel] / lead[sel]  # monic, (deg+1, m)
+        m = p.shape[1]
+        comp = np.zeros((m, deg, deg))
+        comp[:, 0, :] = -p[1:].T
+        if deg > 1:
+            comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
+        roots = np.linalg.eigvals(comp)
+        real = np.where(np.abs(roots.imag) <= 1e-9 * np.maximum(1.0, np.abs(roots.real)),
+                        roots.real, np.nan)
+        hh = h[sel][:, None]
+        real = np.where((real > 0.0) & (real < hh), real, np.nan)
+        block = np.full((m, d), np.nan)
+        block[:, :deg] = real
+        out[sel] = block
+    return out
+
+
+def peaks(qu: Quintic) -> tuple[np.ndarray, np.ndarray]:
+    """Per interval and joint, exact ``(max |qd|, max |qdd|)``: (K-1, n) each.
+
+    ``qdd`` is a cubic: its extrema are at the ends or the roots of the jerk (a quadratic);
+    ``qd`` is a quartic: its extrema are at the ends or the roots of ``qdd`` (a cubic, by
+    Cardano's formula polished with Newton steps), all intervals and joints at once."""
+    return interval_peaks(qu.coef, qu.intervals)
+
+
+def interval_peaks(coef: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``peaks`` of quintic coefficients ``coef`` (6, M, n) on intervals of lengths ``h`` (M,)."""
+    M, n = coef.shape[1], coef.shape[2]
+    if M == 0:
+        z = np.zeros((0, n))
+        return z, z
+    hh = np.broadcast_to(np.asarray(h, dtype=float)[:, None], (M, n))
+    _, c1, c2, c3, c4, c5 = coef
+    zero = np.zeros_like(hh)
+    acc_roots = _cubic_roots(20 * c5, 12 * c4, 6 * c3, 2 * c2)
+    jerk_roots = _quadratic_roots(60 * c5, 24 * c4, 6 * c3)
+
+    def vel(t):
+        return c1 + t * (2 * c2 + t * (3 * c3 + t * (4 * c4 + t * 5 * c5)))
+
+    def acc(t):
+        return 2 * c2 + t * (6 * c3 + t * (12 * c4 + t * 20 * c5))
+
+    def best(f, taus):
+        out = np.maximum(np.abs(f(zero)), np.abs(f(hh)))
+        for t in taus:
+            ok = np.isfinite(t) & (t > 0.0) & (t < hh)
+            out = np.maximum(out, np.where(ok, np.abs(f(np.where(ok, t, 0.0))), 0.0))
+        return out
+
+    return best(vel, acc_roots), best(acc, jerk_roots)
+
+
+def _quadratic_roots(a, b, c):
+    """The real roots of ``a x^2 + b x + c`` elementwise (NaN where none; the linear case
+    where ``a`` vanishes), as a list of arrays."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        disc = b * b - 4.0 * a * c
+        root = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
+        qq = -0.5 * (b + np.where(b >= 0.0, root, -root))
+        return [qq / a, c / qq, -c / b]
+
+
+def _cubic_roots(a, b, c, d):
+    """The real roots of ``a x^3 + b x^2 + c x + d`` elementwise (NaN where none), as a list
+    of arrays: Cardano's formula in complex arithmetic, then two Newton steps; where ``a`` is
+    negligible, the quadratic's."""
+    scale = np.maximum.reduce([np.abs(a), np.abs(b), np.abs(c), np.abs(d)])
+    cubic = np.abs(a) > 1e-9 * scale
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        A = np.where(cubic, a, 1.0)
+        B, C, D = b / A, c / A, d / A  # monic: x^3 + B x^2 + C x + D
+        d0 = B * B - 3.0 * C
+        d1 = 2.0 * B ** 3 - 9.0 * B * C + 27.0 * D
+        sq = np.sqrt((d1 * d1 - 4.0 * d0 ** 3).astype(complex))
+        big = np.where(np.abs(d1 + sq) >= np.abs(d1 - sq), d1 + sq, d1 - sq)
+        Cc = (0.5 * big) ** (1.0 / 3.0)
+        xi = complex(-0.5, math.sqrt(3.0) / 2.0)
+        out = []
+        for k in range(3):
+            ck = Cc * xi ** k
+            safe = np.where(np.abs(ck) > 0.0, ck, 1.0)
+            x = np.where(np.abs(ck) > 0.0, -(B + ck + d0 / safe) / 3.0, -B / 3.0)
+            real = np.abs(x.imag) <= 1e-6 * np.maximum(1.0, np.abs(x.real))
+            r = x.real
+            for _ in range(2):  # Newton polish
+                f = ((r + B) * r + C) * r + D
+                df = (3.0 * r + 2.0 * B) * r + C
+                r = np.where(np.abs(df) > 0.0, r - f / np.where(df == 0.0, 1.0, df), r)
+            out.append(np.where(cubic & real, r, np.nan))
+    quad = _quadratic_roots(b, c, d)
+    return out + [np.where(cubic, np.nan, r) for r in quad]
+
+
+def position_violations(qu: Quintic, lower: np.ndarray, upper: np.ndarray,
+                        acc_max: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Intervals on which some joint leaves ``[lower - tol, upper + tol]`` (rad).
+
+    Between its ends a joint is within ``h^2/8 max|qdd|`` of its chord, which clears most
+    intervals at once; the few this bound cannot clear get the exact extrema, at the real
+    roots of ``qd`` (a quartic: companion-matrix eigenvalues)."""
+    if len(qu.t) < 2:
+        return np.zeros(0, dtype=np.int64)
+    h = qu.intervals[:, None]
+    dev = h * h / 8.0 * acc_max
+    lo = np.minimum(qu.q[:-1], qu.q[1:]) - dev
+    hi = np.maximum(qu.q[:-1], qu.q[1:]) + dev
+    maybe = (lo < lower - tol) | (hi > upper + tol)
+    ii, jj = np.nonzero(maybe)
+    if len(ii) == 0:
+        return np.zeros(0, dtype=np.int64)
+    c = qu.coef[:, ii, jj]  # (6, m)
+    roots = _real_roots_in(np.array([5 * c[5], 4 * c[4], 3 * c[3], 2 * c[2], c[1]]),
+                           qu.intervals[ii])
+    taus = np.concatenate([np.zeros((len(ii), 1)), qu.intervals[ii][:, None], roots], axis=1)
+    ok = ~np.isnan(taus)
+    tau = np.where(ok, taus, 0.0)
+    val = np.zeros_like(tau)
+    for k in range(5, -1, -1):
+        val = val * tau + c[k][:, None]
+    out = ok & ((val < lower[jj][:, None] - tol) | (val > upper[jj][:, None] + tol))
+    return np.unique(ii[out.any(axis=1)])
+
+
+def overshoot(vel: np.ndarray, acc: np.ndarray, vlim: np.ndarray, alim: np.ndarray) -> np.ndarray:
+    """(M,) time factor each interval needs to be within the limits (<= 1: within them)."""
+    return np.maximum((vel / vlim).max(axis=1), np.sqrt((acc / alim).max(axis=1)))
+
+
+def chord_samples(qu: Quintic, reach: np.ndarray, gap: float,
+                  acc_max: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Configurations along the motion so that it stays within ``gap`` metres of arm motion of
+    the straight joint chords between consecutive samples.
+
+    On a sub-interval of length ``d`` a joint's deviation from its chord is at most
+    ``d^2/8 max|qdd_j|`` (linear interpolation error), so interval ``i`` is cut into
+    ``m_i = ceil(h_i sqrt(G_i / (8 gap)))`` pieces, ``G_i = sum_j reach_j max|qdd_j|`` (m per
+    radian of joint j; ``acc_max``: the interval maxima of ``peaks``, computed when omitted).
+    Returns ``(qs, interval, g)``: the (S, n) samples from the first point to the last, the
+    interval of each chord (S-1,) and each chord's own bound (S-1,) metres, at most ``gap``.
+    """
+    if len(qu.t) < 2:
+        return qu.q.copy(), np.zeros(0, dtype=np.int64), np.zeros(0)
+    if acc_max is None:
+        acc_max = peaks(qu)[1]
+    h = qu.intervals
+    G = acc_max @ np.asarray(reach, dtype=float)
+    m = np.maximum(1, np.ceil(h * np.sqrt(np.maximum(G, 0.0) / (8.0 * gap)))).astype(np.int64)
+    owner = np.repeat(np.arange(len(h)), m)
+    frac = np.concatenate([np.arange(k) / k for k in m.tolist()])
+    times = np.append(qu.t[:-1][owner] + frac * h[owner], qu.t[-1])
+    qs = qu.sample(times)[0]
+    qs[-1] = qu.q[-1]
+    g = G[owner] * (h[owner] / m[owner]) ** 2 / 8.0
+    return qs, owner, g
+
+
+__all__ = ["Quintic", "chord_samples", "interval_coefficients", "interval_peaks", "overshoot",
+           "peaks", "position_violations"]
