@@ -13,8 +13,8 @@ leaves the same way. Here (``docs/motion.md`` has the geometry and the figures):
   waypoints the joints move on a straight segment; it is sampled so that the tool's motion
   bound ``sum_j reach_j |dq_j|`` between samples is at most ``resolution``, so every point of
   the segment is within ``resolution / 2`` of a sample and its distance to the line is at most
-  the sampled distance plus that (``path_line_deviation``). The timed motion (a spline through
-  the waypoints) is bounded the same way plus the spline's gap to its chords
+  the sampled distance plus that (``path_line_deviation``). The executed motion (the quintic
+  through the timed motion's points) is bounded the same way plus its gap to its chords
   (``trajectory_line_deviation``).
 - ``plan_approach``: for a fruit, the IK branches at the grasp (nearest the start first) and,
   when every branch's line is blocked, approach directions tilted away from the requested one
@@ -48,6 +48,7 @@ from app.core.collision.scene import Scene
 from app.core.model.ik import levenberg_marquardt
 from app.core.model.kinematics import tool_positions
 from app.core.collision.environment import Environment
+from app.core.motion.quintic import peaks
 from app.core.motion.timing import MotionChecker, Trajectory, motion_is_free, time_parameterize
 
 
@@ -128,33 +129,34 @@ def path_line_deviation(robot: RobotModel, path, p0, p1, *, resolution: float = 
 
 def trajectory_line_deviation(robot: RobotModel, trajectory: Trajectory, p0, p1, *,
                               resolution: float = 2e-4) -> float:
-    """A bound (m) on the tool's distance from the segment p0-p1 along a timed motion.
+    """A bound (m) on the tool's distance from the segment p0-p1 along the executed motion.
 
-    The motion's path ``q(s)`` is cubic per piece; each piece is sampled so that the chords
-    between samples are within ``g_j = h^2/8 max|q_j''|`` of it and the tool's motion bound
-    along each chord is at most ``resolution``: the bound is the sampled distance plus half
-    the chord's motion bound plus ``sum_j reach_j g_j``.
+    Each interval of the executed quintic (``trajectory.executed``) is cut into chords short
+    enough that the tool's motion bound along a chord (``sum_j reach_j |dq_j|``, at most
+    ``h max|qd_j|`` per joint) is at most ``resolution`` and the motion is within
+    ``g = sum_j reach_j d^2/8 max|qdd_j|`` of the chords: the bound is the sampled distance
+    plus half the chord's motion bound plus ``g``.
     """
     line = _Line(np.asarray(p0, float), np.asarray(p1, float), np.eye(3), np.zeros(3))
     data = robot.model.createData()
     reach = robot.chain.reach
-    breaks, coef = trajectory.breaks, trajectory.coef
-    worst = float(line.distance(_tool_positions(robot, data, trajectory.waypoints[:1]))[0])
-    for p in range(len(breaks) - 1):
-        h = breaks[p + 1] - breaks[p]
-        if h <= 0.0:
-            continue
-        c = coef[:, p]
-        speed = np.abs(c[2]) + 2.0 * np.abs(c[1]) * h + 3.0 * np.abs(c[0]) * h * h  # >= |q'|
-        curv = np.maximum(np.abs(2.0 * c[1]), np.abs(6.0 * c[0] * h + 2.0 * c[1]))  # max |q''|
-        m = max(1, int(math.ceil(float(reach @ speed) * h / resolution)))
-        sig = np.linspace(0.0, h, m + 1)[:, None]
-        qs = ((c[0] * sig + c[1]) * sig + c[2]) * sig + c[3]
-        gap = float(reach @ curv) * (h / m) ** 2 / 8.0
-        chord = float(np.max(np.abs(np.diff(qs, axis=0)) @ reach))
-        worst = max(worst, float(line.distance(_tool_positions(robot, data, qs)).max())
-                    + 0.5 * chord + gap)
-    return worst
+    qu = trajectory.executed
+    worst = float(line.distance(_tool_positions(robot, data, qu.q[:1]))[0])
+    if len(qu.t) < 2:
+        return worst
+    vel, acc = peaks(qu)
+    h = qu.intervals
+    V, A = vel @ reach, acc @ reach
+    m = np.maximum(1, np.ceil(np.maximum(V * h / resolution,
+                                         h * np.sqrt(A / (8.0 * resolution))))).astype(int)
+    owner = np.repeat(np.arange(len(h)), m)
+    frac = np.concatenate([np.arange(k) / k for k in m.tolist()])
+    times = np.append(qu.t[:-1][owner] + frac * h[owner], qu.t[-1])
+    qs = qu.sample(times)[0]
+    dist = line.distance(_tool_positions(robot, data, qs))
+    chord = np.abs(np.diff(qs, axis=0)) @ reach
+    gap = A[owner] * (h[owner] / m[owner]) ** 2 / 8.0
+    return max(worst, float(np.max(np.maximum(dist[:-1], dist[1:]) + 0.5 * chord + gap)))
 
 
 def _solve_near(robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarray,
