@@ -524,6 +524,7 @@ def plan_cycle(
                     distance=distance, fruit_radius=f.radius,
                     velocity_scale=options.velocity_scale,
                     acceleration_scale=options.acceleration_scale, environment=environment,
+                    max_duration=options.max_duration_s,
                 )
                 pick_goal = approach.q_pregrasp
             else:

@@ -68,3 +68,17 @@ class FruitUnreachableError(PlannerInputError):
     """No configuration within the joint limits puts the tool at the fruit."""
 
     reason = "fruit_unreachable"
+
+
+class ResponseTooLargeError(SettingsError):
+    """The answer would be larger than the service sends; the field names the option that
+    makes it so."""
+
+    reason = "response_too_large"
+
+
+class MotionTooSlowError(SettingsError):
+    """At the requested velocity and acceleration scales the motion would last longer than
+    the service allows (or for ever)."""
+
+    reason = "motion_too_slow"

@@ -166,6 +166,9 @@ class RobotModel:
         self.presets: dict[str, np.ndarray] = {}
         """Named configurations (rad), e.g. the cycle's ``initial`` and ``release``."""
         self.joint_names = [model.names[j] for j in range(1, model.njoints)]
+        self.controller_joint_names = list(self.joint_names)
+        """The names the robot's controller knows its joints by, in ``joint_names``' order
+        (``[controller] joint_names`` of ``robots/<name>.toml``; default the URDF's)."""
         self.chain = self._build_chain()
         self.max_reach = self._max_reach()
         self.capsule_links = [model.frames[o.parentFrame].name if o.parentFrame < model.nframes
@@ -201,6 +204,14 @@ class RobotModel:
             self.acceleration_limit = acc
         for name, q in table.get("presets", {}).items():
             self.presets[name] = self.check_configuration(q, f"{source}: presets.{name}")
+        names = table.get("controller", {}).get("joint_names")
+        if names is not None:
+            if (not isinstance(names, list) or len(names) != self.nq
+                    or not all(isinstance(n, str) and n for n in names)
+                    or len(set(names)) != self.nq):
+                raise ValueError(f"{source}: controller.joint_names must be {self.nq} distinct"
+                                 " non-empty names, one per URDF joint in order")
+            self.controller_joint_names = list(names)
         if "environment" in table:
             self.environment = Environment.parse(table["environment"], f"{source}: environment")
             for entry in self.environment.entries:

@@ -41,7 +41,7 @@ from app.core.errors import (
     PlannerInputError,
     SettingsError,
 )
-from app.core.defaults import DEFAULT_APPROACH_DISTANCE, DEFAULT_FRUIT_RADIUS
+from app.core.defaults import DEFAULT_APPROACH_DISTANCE, DEFAULT_FRUIT_RADIUS, MAX_MOTION_DURATION_S
 from app.core.model.ik import fruit_target, solve_pose
 from app.core.model.robot import RobotModel
 from app.core.collision.scene import Scene
@@ -317,6 +317,7 @@ def plan_approach(
     velocity_scale: float = 1.0,
     acceleration_scale: float = 1.0,
     environment: Environment | None = None,
+    max_duration: float = MAX_MOTION_DURATION_S,
 ) -> ApproachPlan:
     """The straight approach into the fruit at ``fruit`` (3,) m and the retreat from it.
 
@@ -400,7 +401,7 @@ def plan_approach(
                 rejected.append(f"{where}: the straight line is blocked")
                 continue
             timed = _time_line(robot, path, touching, pre.translation, target.translation, dev,
-                               clear_min, velocity_scale, acceleration_scale)
+                               clear_min, velocity_scale, acceleration_scale, max_duration)
             if timed is None:
                 rejected.append(f"{where}: the timed motion leaves the line or its clearance")
                 continue
@@ -440,7 +441,8 @@ def _frozen(a) -> np.ndarray:
     return out
 
 
-def _time_line(robot, path, checker, p0, p1, max_deviation, min_clearance, vs, acs):
+def _time_line(robot, path, checker, p0, p1, max_deviation, min_clearance, vs, acs,
+               max_duration):
     """The approach timed and the retreat as its time reversal (the same geometry, so the
     same checks), with the tool's line deviation proven on the timed motion; None when the
     spline cannot be brought within ``max_deviation``."""
@@ -449,7 +451,7 @@ def _time_line(robot, path, checker, p0, p1, max_deviation, min_clearance, vs, a
         try:
             forward = time_parameterize(robot, path, velocity_scale=vs, acceleration_scale=acs,
                                         checker=checker, max_deviation=joint_dev,
-                                        min_clearance=min_clearance)
+                                        min_clearance=min_clearance, max_duration=max_duration)
         except PlannerInputError as exc:
             if isinstance(exc, SettingsError):
                 raise

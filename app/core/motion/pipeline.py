@@ -27,10 +27,12 @@ from app.core.result import PlanResult, Reason, Status
 from app.core.model.robot import RobotModel
 from app.core.collision.scene import Scene
 from app.core.settings import PlannerSettings
+from app.core.motion.quintic import Quintic
 from app.core.motion.timing import (
     MotionChecker,
     Trajectory,
     kind_minima,
+    merge_kinds,
     smooth_path,
     time_parameterize,
 )
@@ -54,6 +56,9 @@ class MotionOptions:
     """For a fruit whose own ``approach_distance`` is None: plan to a pre-grasp pose this far
     back along the approach (metres), then move straight into the fruit. 0: plan to the grasp
     configuration directly."""
+    max_duration_s: float = defaults.MAX_MOTION_DURATION_S
+    """Longest a timed motion may last, seconds; longer at these scales is refused
+    (``MotionTooSlowError``, 422 ``motion_too_slow``)."""
 
     def __post_init__(self) -> None:
         for name in ("velocity_scale", "acceleration_scale"):
@@ -84,19 +89,45 @@ class Motion:
     timing_time_ms: float = 0.0
     clearance_by_kind: dict | None = None
     """m per kind (``scene``, ``environment``, ``self``) of what is executed: the timed motion
-    at its certified configurations, or the untimed path at its waypoints (None: not reached)."""
+    at its certified configurations (the approach's, allowed contacts excepted, included), or
+    the untimed path at its waypoints (None: not reached)."""
 
     @property
     def reached(self) -> bool:
         return self.result.reached
 
     @property
-    def duration_s(self) -> float:
-        """Seconds of the transfer, plus the approach when there is one (0 if not reached)."""
+    def executed(self) -> Quintic | None:
+        """The motion the controller runs, start to goal on one clock: the transfer, then (for
+        a fruit with an approach) the straight approach into the fruit; both certified, joined
+        at the pre-grasp pose where both are at rest. None unless reached and timed."""
         if self.trajectory is None:
-            return 0.0
-        extra = self.approach.approach.duration if self.approach is not None else 0.0
-        return float(self.trajectory.duration + extra)
+            return None
+        if self.approach is None:
+            return self.trajectory.executed
+        return self.trajectory.executed.then(self.approach.approach.executed)
+
+    @property
+    def retreat(self) -> Quintic | None:
+        """The retreat from the grasp, run after the gripper closes (None without approach)."""
+        if self.trajectory is None or self.approach is None:
+            return None
+        return self.approach.retreat.executed
+
+    @property
+    def path(self) -> np.ndarray:
+        """(W, n) the certified joint path the motion follows, start to goal: the transfer's
+        waypoints, then the approach line's (empty unless reached)."""
+        wp = self.result.waypoints if self.trajectory is None else self.trajectory.waypoints
+        if len(wp) == 0 or self.approach is None:
+            return np.asarray(wp)
+        return np.vstack([wp, self.approach.approach_path[1:]])
+
+    @property
+    def duration_s(self) -> float:
+        """Seconds of the executed motion, the approach included (0 if not reached)."""
+        executed = self.executed
+        return 0.0 if executed is None else executed.duration
 
 
 def time_path(robot: RobotModel, scene: Scene, waypoints: np.ndarray,
@@ -114,7 +145,8 @@ def time_path(robot: RobotModel, scene: Scene, waypoints: np.ndarray,
     path = smooth_path(robot, checker, waypoints) if options.smooth else waypoints
     t1 = time.perf_counter()
     traj = time_parameterize(robot, path, checker=checker, velocity_scale=options.velocity_scale,
-                             acceleration_scale=options.acceleration_scale)
+                             acceleration_scale=options.acceleration_scale,
+                             max_duration=options.max_duration_s)
     t2 = time.perf_counter()
     return traj, (t1 - t0) * 1e3, (t2 - t1) * 1e3
 
@@ -165,6 +197,7 @@ def plan_motion(
                 allowed=allowed, distance=distance,
                 fruit_radius=fruit.radius, velocity_scale=options.velocity_scale,
                 acceleration_scale=options.acceleration_scale, environment=environment,
+                max_duration=options.max_duration_s,
             )
             goal = approach.q_pregrasp
         else:
@@ -196,5 +229,7 @@ def plan_motion(
                          waypoints=np.zeros((0, robot.nq)))
         return Motion(failed, None, approach, picking, ik_ms)
     metrics = replace(result.metrics, min_clearance_m=float(traj.min_clearance))
+    kinds = merge_kinds(traj.clearance_by_kind,
+                        None if approach is None else approach.approach.clearance_by_kind)
     return Motion(replace(result, metrics=metrics), traj, approach, picking, ik_ms, smooth_ms,
-                  timing_ms, traj.clearance_by_kind)
+                  timing_ms, kinds)

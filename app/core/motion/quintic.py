@@ -112,6 +112,23 @@ class Quintic:
             t = np.append(t, self.t[-1])
         return (t, *self.sample(t))
 
+    def path_length(self, per_interval: int = 8) -> float:
+        """Joint-space length of the motion, radians (each interval sampled ``per_interval``
+        times: the points are ~13 ms apart, so this is the arc length to ~1e-6)."""
+        if len(self.t) < 2:
+            return 0.0
+        frac = np.arange(per_interval) / per_interval
+        t = np.append((self.t[:-1, None] + frac * self.intervals[:, None]).ravel(), self.t[-1])
+        return float(np.linalg.norm(np.diff(self.sample(t)[0], axis=0), axis=1).sum())
+
+    def peak_ratios(self, vlim, alim) -> tuple[float, float]:
+        """Largest ``|qd_j| / vlim_j`` and ``|qdd_j| / alim_j`` over the motion (exact)."""
+        if len(self.t) < 2:
+            return 0.0, 0.0
+        vel, acc = peaks(self)
+        return (float(np.max(vel.max(axis=0) / np.asarray(vlim))),
+                float(np.max(acc.max(axis=0) / np.asarray(alim))))
+
     def scaled(self, k: float) -> "Quintic":
         """The same path ``k`` times slower (``k`` > 0): times times ``k``, velocities over
         ``k``, accelerations over ``k^2`` (exact: module docstring)."""

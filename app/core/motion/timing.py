@@ -72,7 +72,8 @@ from app.core.collision.geometry import chain_arrays
 from app.core.collision.scene import Scene
 from app.core.collision.validate import CollisionChecker, swept_filter
 from app.core.collision.world import CollisionModel, collision_model
-from app.core.errors import PlannerInputError, SettingsError, ShapeError
+from app.core.defaults import MAX_MOTION_DURATION_S
+from app.core.errors import MotionTooSlowError, PlannerInputError, SettingsError, ShapeError
 from app.core.model.robot import RobotModel
 from app.core.motion.quintic import Quintic, chord_samples, overshoot, peaks, position_violations
 
@@ -529,6 +530,15 @@ def _collision_failures(checker, coef, breaks, min_clearance, gap):
     return failed, lowest
 
 
+def merge_kinds(*kinds: dict | None) -> dict | None:
+    """The least clearance per kind over several motions' ``clearance_by_kind`` (None ones
+    skipped; None when all are)."""
+    given = [k for k in kinds if k is not None]
+    if not given:
+        return None
+    return {name: min(k[name] for k in given) for name in given[0]}
+
+
 def kind_minima(checker: MotionChecker, points) -> dict:
     """Least clearance per kind over ``points`` (configurations), metres."""
     out = {"scene": math.inf, "environment": math.inf, "self": math.inf}
@@ -739,10 +749,12 @@ def _toppra_profile(spline, grid, vlim, alim) -> np.ndarray | None:
 
 
 def _times_of(grid, x):
-    sd = np.sqrt(x)
-    dt = 2.0 * np.diff(grid) / (sd[:-1] + sd[1:])
-    u = np.diff(x) / (2.0 * np.diff(grid))
-    return np.concatenate([[0.0], np.cumsum(dt)]), u
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        # denormal limits give infinite times: refused afterwards as motion_too_slow
+        sd = np.sqrt(x)
+        dt = 2.0 * np.diff(grid) / (sd[:-1] + sd[1:])
+        u = np.diff(x) / (2.0 * np.diff(grid))
+        return np.concatenate([[0.0], np.cumsum(dt)]), u
 
 
 def _stop_and_go(path: np.ndarray, vlim: np.ndarray, alim: np.ndarray):
@@ -809,6 +821,7 @@ def time_parameterize(
     max_refinements: int = 8,
     grid_rounds: int = 2,
     method: str = TOPPRA_SPLINE,
+    max_duration: float = MAX_MOTION_DURATION_S,
 ) -> Trajectory:
     """The fastest motion (TOPP-RA) from rest to rest through ``waypoints`` (W, n) rad.
 
@@ -828,8 +841,10 @@ def time_parameterize(
     ``grid_rounds`` times at most, before the exact time scale removes what is left.
 
     Raises ``ShapeError``/``NonFiniteError``/``JointLimitError`` for bad waypoints (field
-    ``waypoints[i]``), ``SettingsError`` for bad options, and ``PlannerInputError`` (field
-    ``waypoints``) when the polyline itself is not collision-free in ``scene``.
+    ``waypoints[i]``), ``SettingsError`` for bad options, ``MotionTooSlowError`` (field the
+    smaller scale's) when the motion would last more than ``max_duration`` seconds, and
+    ``PlannerInputError`` (field ``waypoints``) when the polyline itself is not collision-free
+    in ``scene``.
     """
     t0 = time.perf_counter()
     vlim, alim = _limits(robot, velocity_scale, acceleration_scale)
@@ -862,6 +877,7 @@ def time_parameterize(
             time_scale=1.0, deviation_bound=0.0,
             min_clearance=checker.coal().clearance(path[0]) if checker else math.inf,
             method=TOPPRA_SPLINE, refinements=0,
+            clearance_by_kind=None if checker is None else kind_minima(checker, path[:1]),
             parameterization_ms=(time.perf_counter() - t0) * 1e3,
             breaks=np.array([0.0, 1.0]), coef=zero, grid_s=np.array([0.0, 1.0]),
             grid_t=np.array([0.0, 0.0]), grid_x=np.zeros(2), grid_u=np.zeros(1),
@@ -877,6 +893,8 @@ def time_parameterize(
     if method == TOPPRA_SPLINE:
         profile = _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step,
                                   clear_min, gap_m, rounds, grid_rounds)
+    if profile is not None:
+        _refuse_slow(profile, max_duration, velocity_scale, acceleration_scale)
     done = None if profile is None else _execute(profile, checker, robot, vlim, alim,
                                                  clear_min, gap_m)
     if done is None:
@@ -888,6 +906,7 @@ def time_parameterize(
                             "the path's own segments are not collision-free in the scene",
                             field="waypoints")
         profile = _stop_and_go_profile(path, vlim, alim)
+        _refuse_slow(profile, max_duration, velocity_scale, acceleration_scale)
         done = _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m)
         executed, k_exec, clearance, certified, times = done
     else:
@@ -924,6 +943,20 @@ def time_parameterize(
               traj.breaks, traj.coef, traj.grid_s, traj.grid_t, traj.grid_x, traj.grid_u,
               traj.grid_piece)
     return traj
+
+
+def _refuse_slow(profile: "_Profile", max_duration: float, vs, acs) -> None:
+    """``MotionTooSlowError`` when the profile lasts longer than ``max_duration`` s (or for
+    ever: limits scaled to denormals); checked before any point is taken from it."""
+    duration = float(profile.grid_t[-1]) + SMOOTHING_S
+    if math.isfinite(duration) and duration <= max_duration:
+        return
+    name = "velocity_scale" if float(vs) <= float(acs) else "acceleration_scale"
+    took = f"{duration:.3g} s" if math.isfinite(duration) else "for ever"
+    raise MotionTooSlowError(
+        f"at velocity_scale {float(vs):.3g} and acceleration_scale {float(acs):.3g} the motion "
+        f"would take {took}, more than the {max_duration:g} s a plan may last (raise the scales)",
+        field=f"motion.{name}")
 
 
 class _Profile(NamedTuple):
@@ -1048,6 +1081,7 @@ def _stop_and_go_profile(path, vlim, alim) -> _Profile:
                            STOP_AND_GO, 0)
 
 
-__all__ = ["MotionChecker", "SMOOTHING_S", "Trajectory", "kind_minima", "motion_is_free", "smooth_path",
+__all__ = ["MotionChecker", "SMOOTHING_S", "Trajectory", "kind_minima", "merge_kinds",
+           "motion_is_free", "smooth_path",
            "time_parameterize",
            "STOP_AND_GO", "TOPPRA_SPLINE"]
