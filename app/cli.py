@@ -1,7 +1,7 @@
 """``citrus-planner``: serve the API, plan a request file, reproduce the paper.
 
     citrus-planner serve [--host H] [--port P] [--workers N] [--queue-size Q]
-    citrus-planner plan request.json [--url URL]     # prints the response JSON
+    citrus-planner plan request.json [--url URL [--api-key KEY]]  # prints the response JSON
     citrus-planner reproduce --out DIR
 
 Exit codes of ``plan``: 0 a plan was made (``status`` says whether it reached), 1 the request
@@ -89,6 +89,11 @@ def load_request(path: Path) -> dict:
     return payload
 
 
+API_KEY_ENV = "CITRUS_API_KEY"
+"""The environment variable ``plan --url`` reads the service's API key from (as the service
+reads its own)."""
+
+
 def plan_in_process(payload: dict) -> dict:
     """Validate and plan ``payload`` here, as a worker would; returns the response JSON.
 
@@ -99,7 +104,7 @@ def plan_in_process(payload: dict) -> dict:
     from app.api.errors import core_error_body, validation_error_body
     from app.api.jobs import job_from_request
     from app.api.settings import get_settings
-    from app.api.worker import plan_job
+    from app.api.worker import initialize, plan_job
     from app.core.errors import PlannerInputError
     from app.models import PlanRequest, PlanResponse
 
@@ -113,6 +118,9 @@ def plan_in_process(payload: dict) -> dict:
         request = model.model_validate(payload)
     except ValidationError as exc:
         raise RequestRefused(validation_error_body(exc, prefix=("body",)), 422) from None
+    # as a service's worker does before it says ready: the kernels load (or compile) here,
+    # not inside the request's time budget
+    initialize(get_settings().robot, warmup=True)
     try:
         if cycle:
             result = cycle_job(cycle_job_from_request(request, get_settings()))
@@ -120,6 +128,8 @@ def plan_in_process(payload: dict) -> dict:
             result = plan_job(job_from_request(request, get_settings()))
     except PlannerInputError as exc:
         raise RequestRefused(core_error_body(exc), 422) from None
+    if not cycle and not request.wants_diagnostics:
+        result["diagnostics"] = None  # as the service answers
     return response_model.model_validate(result).model_dump(mode="json")
 
 
@@ -128,17 +138,20 @@ def is_cycle(payload: dict) -> bool:
     return "fruits" in payload
 
 
-def plan_over_http(payload: dict, url: str, timeout_s: float) -> dict:
-    """Send ``payload`` to a running service; returns the response JSON."""
+def plan_over_http(payload: dict, url: str, timeout_s: float,
+                   api_key: str | None = None) -> dict:
+    """Send ``payload`` to a running service (``api_key``: its bearer key); returns the
+    response JSON."""
     from app.client import PlannerClient, PlannerError
 
-    with PlannerClient(url, timeout=timeout_s) as client:
+    with PlannerClient(url, timeout=timeout_s, api_key=api_key) as client:
         try:
             if is_cycle(payload):
                 return client.plan_cycle(payload).model_dump(mode="json")
             return client.plan(payload).model_dump(mode="json")
         except PlannerError as exc:
-            body = {"detail": exc.detail, "reason": exc.reason}
+            body = {"detail": exc.detail, "reason": exc.reason,
+                    "moveit_error_code": exc.moveit_error_code}
             if not exc.detail:
                 body["message"] = str(exc)
             raise RequestRefused(body, exc.status_code) from None
@@ -149,7 +162,7 @@ _PLOT_SAMPLE_DT = 0.01
 
 
 def plan_file(path: Path, url: str | None = None, timeout_s: float = 30.0, *,
-              sample_dt: float | None = None) -> tuple[dict, dict]:
+              sample_dt: float | None = None, api_key: str | None = None) -> tuple[dict, dict]:
     """``(request, response)`` for the request in ``path``: planned here or by ``url``.
 
     The one entry point for anything that wants the plan of a file (``--plot`` draws from the
@@ -161,7 +174,8 @@ def plan_file(path: Path, url: str | None = None, timeout_s: float = 30.0, *,
         motion = payload.setdefault("motion", {})
         if isinstance(motion, dict):
             motion.setdefault("sample_dt", sample_dt)
-    response = plan_over_http(payload, url, timeout_s) if url else plan_in_process(payload)
+    response = plan_over_http(payload, url, timeout_s, api_key) if url \
+        else plan_in_process(payload)
     return payload, response
 
 
@@ -178,7 +192,8 @@ def _print_json(data: Any, out: TextIO, compact: bool) -> None:
 def _cmd_plan(args: argparse.Namespace) -> int:
     try:
         request, response = plan_file(Path(args.request), args.url, args.timeout,
-                                      sample_dt=_PLOT_SAMPLE_DT if args.plot else None)
+                                      sample_dt=_PLOT_SAMPLE_DT if args.plot else None,
+                                      api_key=args.api_key or os.environ.get(API_KEY_ENV))
     except RequestRefused as exc:
         _print_json(exc.body, sys.stdout, args.compact)
         return EXIT_REFUSED
@@ -266,6 +281,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--url", default=None,
                    help="plan through a running service at URL instead of in this process")
     p.add_argument("--timeout", type=float, default=30.0, help="HTTP timeout with --url, seconds")
+    p.add_argument("--api-key", default=None,
+                   help=f"the service's API key with --url (default: ${API_KEY_ENV}); sent as "
+                   "a bearer token")
     p.add_argument("--compact", action="store_true", help="print the JSON on one line")
     p.add_argument("--plot", default=None, metavar="PNG",
                    help="also draw the scene, the arm at start and goal, the tool's path and "

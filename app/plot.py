@@ -360,13 +360,16 @@ def plot_plan_response(request: dict, response: dict, out_png, robot: RobotModel
     target = None if fruit is None else (fruit["position"], fruit.get("radius", 0.04))
     status = response.get("status", "?") + (f" ({response['reason']})" if response.get("reason") else "")
     metrics = response.get("metrics") or {}
-    default = (f"{response.get('method', 'plan')}: {status}, {metrics.get('iterations', '?')} iterations,"
-               f" {metrics.get('planning_time_ms', float('nan')):.1f} ms")
+    duration = metrics.get("duration_s")
+    default = (f"{response.get('planner', 'plan')}: {status},"
+               f" planned in {metrics.get('planning_time_ms', float('nan')):.1f} ms"
+               + (f", {duration:.2f} s of motion" if duration is not None else ""))
     motion = None
-    traj = response.get("trajectory") or {}
-    if traj.get("samples"):
-        motion = {**traj["samples"], "velocity_limit": traj.get("velocity_limit"),
-                  "acceleration_limit": traj.get("acceleration_limit")}
+    diag = response.get("diagnostics") or {}
+    if diag.get("samples"):
+        timing = diag.get("timing") or {}
+        motion = {**diag["samples"], "velocity_limit": timing.get("velocity_limit"),
+                  "acceleration_limit": timing.get("acceleration_limit")}
     return plot_plan(robot, scene, response["start"], response["goal"], response.get("waypoints") or [],
                      out_png, title=title or default, fruit=target, motion=motion)
 
@@ -398,7 +401,8 @@ def plot_cycle_response(request: dict, response: dict, out_png, robot: RobotMode
             index=f["index"], picked=f["status"] == "picked", reason=f.get("reason"),
             fruit=NS(position=np.asarray(given.get("position", f["start"][:3])),
                      radius=given.get("radius", 0.04)),
-            motions=[motion(m) for m in f.get("motions", [])],
+            motions=[motion(m) for m in f.get("steps", [])
+                     if m.get("type") == "motion" and m.get("kind") != "retreat"],
         ))
     result = NS(start=np.asarray(response["start"]),
                 presets=NS(release=np.asarray(response["presets"]["release"])),

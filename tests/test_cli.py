@@ -31,8 +31,10 @@ def test_plan_of_the_small_tree_reaches_the_fruit(capsys):
     out = capsys.readouterr().out
     assert out.count("\n") == 1
     body = json.loads(out)
-    assert body["status"] == "reached" and body["picking"]["collision_free"] >= 1
+    assert body["status"] == "reached" and body["retreat"] is not None
     np.testing.assert_allclose(body["waypoints"][-1], body["goal"], atol=1e-9)
+    np.testing.assert_allclose(body["trajectory"]["points"][-1]["positions"], body["goal"],
+                               atol=1e-9)
 
 
 def test_plan_with_plot_writes_a_picture_of_the_plan(tmp_path, capsys):
@@ -40,8 +42,9 @@ def test_plan_with_plot_writes_a_picture_of_the_plan(tmp_path, capsys):
     assert cli.main(["plan", str(EXAMPLES / "small_tree.json"), "--compact", "--plot", str(out)]) == 0
     response = json.loads(capsys.readouterr().out)
     assert response["status"] == "reached"
-    samples = response["trajectory"]["samples"]  # asked for, to draw the curves against time
-    assert samples["t"][0] == 0.0 and samples["t"][-1] == pytest.approx(response["times"][-1])
+    samples = response["diagnostics"]["samples"]  # asked for, to draw the curves against time
+    assert samples["t"][0] == 0.0 and samples["t"][-1] == pytest.approx(
+        response["metrics"]["duration_s"])
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
 

@@ -14,22 +14,25 @@ from app.models import PlanRequest
 from app.models.examples import PAPER_TABLE6_EXAMPLE
 
 PLAN = {
-    "status": "reached", "reason": None, "method": "iapf", "planner": "iapf", "seed": 0,
-    "stages": {"iapf": {"status": "reached", "reason": None, "planning_time_ms": 1.0}},
+    "status": "reached", "reason": None, "moveit_error_code": 1, "planner": "iapf", "seed": 0,
     "start": [0.0] * 6, "goal": [1.0] * 6, "waypoints": [[0.0] * 6, [1.0] * 6],
+    "trajectory": {"joint_names": [f"joint{i}" for i in range(1, 7)], "points": [
+        {"positions": [0.0] * 6, "velocities": [0.0] * 6, "accelerations": [0.0] * 6,
+         "time_from_start": 0.0},
+        {"positions": [1.0] * 6, "velocities": [0.0] * 6, "accelerations": [0.0] * 6,
+         "time_from_start": 1.5}]},
     "metrics": {
-        "iterations": 10, "planning_time_ms": 1.0, "loop_time_ms": 0.8, "validation_time_ms": 0.1,
-        "joint_error_deg": [0.0] * 6, "total_error_deg": 0.0, "field_joint_error_deg": [0.1] * 6,
-        "field_total_error_deg": 0.2, "exact_finish": True, "min_clearance_m": 0.03,
-        "path_length_rad": 2.4, "lmt_escapes": 0, "checked_configurations": 40,
-        "worker_time_ms": 1.2, "a_field_from_a_newer_service": 1,
+        "duration_s": 1.5, "path_length_rad": 2.4, "min_clearance_m": 0.03,
+        "clearance_m": {"scene": 0.03, "environment": None, "self": 0.05},
+        "peak_velocity_ratio": 0.9, "peak_acceleration_ratio": 1.0, "goal_error_deg": 0.0,
+        "planning_time_ms": 1.0, "worker_time_ms": 1.2, "a_field_from_a_newer_service": 1,
     },
-    "picking": None,
 }
-BUSY = {"detail": [{"loc": [], "msg": "busy", "type": "queue_full", "reason": "queue_full"}],
-        "reason": "queue_full"}
+BUSY = {"detail": [{"loc": [], "msg": "busy", "type": "queue_full", "reason": "queue_full",
+                    "moveit_error_code": -30}], "reason": "queue_full", "moveit_error_code": -30}
 REFUSED = {"detail": [{"loc": ["body", "start"], "msg": "touches", "type": "start_in_collision",
-                       "reason": "start_in_collision"}], "reason": "start_in_collision"}
+                       "reason": "start_in_collision", "moveit_error_code": -10}],
+           "reason": "start_in_collision", "moveit_error_code": -10}
 
 
 class Server:
@@ -65,8 +68,17 @@ def test_plan_returns_the_typed_response_and_tolerates_new_fields():
     server = Server((200, PLAN, {}))
     with sync_client(server) as client:
         plan = client.plan(PAPER_TABLE6_EXAMPLE)
-    assert plan.status == "reached" and plan.metrics.iterations == 10
-    assert server.requests[0].url.path == "/plan"
+    assert plan.status == "reached" and plan.metrics.duration_s == 1.5
+    assert plan.trajectory.points[-1].time_from_start == 1.5  # the typed trajectory
+    assert server.requests[0].url.path == "/v1/plan"
+    assert "authorization" not in server.requests[0].headers
+
+
+def test_an_api_key_is_sent_as_a_bearer_token():
+    server = Server((200, PLAN, {}))
+    with sync_client(server, api_key="s3cret") as client:
+        client.plan(PAPER_TABLE6_EXAMPLE)
+    assert server.requests[0].headers["authorization"] == "Bearer s3cret"
 
 
 def test_a_request_model_is_sent_without_nulls():
@@ -109,6 +121,7 @@ def test_refusals_raise_with_the_reason_and_are_not_retried(waits):
             client.plan(PAPER_TABLE6_EXAMPLE)
     error = caught.value
     assert (error.status_code, error.reason) == (422, "start_in_collision")
+    assert error.moveit_error_code == -10
     assert error.detail[0]["loc"] == ["body", "start"]
     assert "body.start: touches" in str(error)
     assert waits == [] and len(server.requests) == 1

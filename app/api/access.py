@@ -25,6 +25,7 @@ from starlette.middleware.cors import CORSMiddleware
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from app.api.logs import REQUEST_ID_HEADER, note_scope
+from app.models import moveit
 
 OPEN_PATHS = frozenset({"/health", "/docs", "/docs/oauth2-redirect", "/redoc", "/openapi.json"})
 """Routes that never need the key: readiness probes and the API's own description."""
@@ -37,9 +38,10 @@ def _digest(value: bytes) -> bytes:
 
 
 def unauthorized_body(msg: str) -> dict[str, Any]:
+    code = moveit.code_for("unauthorized")
     item = {"loc": ["header", "Authorization"], "msg": msg, "type": "unauthorized",
-            "reason": "unauthorized"}
-    return {"detail": [item], "reason": "unauthorized"}
+            "reason": "unauthorized", "moveit_error_code": code}
+    return {"detail": [item], "reason": "unauthorized", "moveit_error_code": code}
 
 
 class BearerAuth:

@@ -21,14 +21,17 @@ from pathlib import Path
 import numpy as np
 
 from app.core.collision.environment import Environment
+from app.core.collision.certify import BOX_CAP as NEAR_M
 from app.core.collision.scene import Scene
 from app.core.cycle import CycleResult, plan_cycle
 from app.core.defaults import CLAMP_TOL
-from app.core.errors import PlannerInputError, SettingsError, ShapeError
+from app.core.errors import PlannerInputError, ResponseTooLargeError, SettingsError, ShapeError
 from app.core.fruit import Fruit, as_fruit
 from app.core.model.robot import RobotModel
 from app.core.motion.pipeline import Motion, MotionOptions, plan_motion
+from app.core.motion.timing import merge_kinds
 from app.core.settings import PlannerSettings, apf_defaults, iapf_defaults, with_overrides
+from app.models import moveit
 from app.models.cycle import CycleRequest
 from app.models.plan import (
     Fruit as FruitSpec,
@@ -120,14 +123,16 @@ def planner_settings(opts: PlannerOptions, time_budget_s: float | None = None) -
     return with_overrides(base, **groups)
 
 
-def motion_options(spec: MotionSpec) -> MotionOptions:
+def motion_options(spec: MotionSpec, max_motion_s: float | None = None) -> MotionOptions:
     """The core's ``MotionOptions`` from a request's ``motion`` block (a fruit carries its own
-    approach distance)."""
+    approach distance); ``max_motion_s``: the service's cap on a motion's duration."""
+    extra = {} if max_motion_s is None else {"max_duration_s": max_motion_s}
     return MotionOptions(
         velocity_scale=spec.velocity_scale,
         acceleration_scale=spec.acceleration_scale,
         smooth=spec.smooth,
         timing=spec.timing,
+        **extra,
     )
 
 
@@ -135,7 +140,7 @@ def motion_options(spec: MotionSpec) -> MotionOptions:
 
 
 def plan_request(robot: RobotModel, request: PlanRequest, *, time_budget_s: float | None = None,
-                 clamp_tol: float = CLAMP_TOL) -> Motion:
+                 clamp_tol: float = CLAMP_TOL, max_motion_s: float | None = None) -> Motion:
     """``plan_motion`` with everything ``request`` says (``time_budget_s`` as in
     ``planner_settings``). Raises the core's ``PlannerInputError`` subclasses."""
     sc = scene(request.scene)
@@ -144,13 +149,14 @@ def plan_request(robot: RobotModel, request: PlanRequest, *, time_budget_s: floa
     env = environment(robot, request.environment)
     target = None if request.fruit is None else fruit(request.fruit)
     return plan_motion(robot, sc, start, goal=request.goal, fruit=target, settings=settings,
-                       options=motion_options(request.motion), clamp_tol=clamp_tol,
+                       options=motion_options(request.motion, max_motion_s), clamp_tol=clamp_tol,
                        seed=request.planner.seed or 0, environment=env)
 
 
 def plan_cycle_request(robot: RobotModel, request: CycleRequest, *,
                        options: MotionOptions | None = None, time_budget_s: float | None = None,
-                       clamp_tol: float = CLAMP_TOL) -> CycleResult:
+                       clamp_tol: float = CLAMP_TOL,
+                       max_motion_s: float | None = None) -> CycleResult:
     """``plan_cycle`` with everything ``request`` says: start, tree, fruits (with their stems
     and approach distances), order, presets, the fruit rule, the ``planner`` options (applied
     to every motion; ``time_budget_s`` as in ``planner_settings``, per motion) and the
@@ -162,7 +168,7 @@ def plan_cycle_request(robot: RobotModel, request: CycleRequest, *,
         [fruit(f, i) for i, f in enumerate(request.fruits)],
         settings=planner_settings(request.planner, time_budget_s),
         presets=presets, order=request.order, fruit_obstacles=request.fruit_obstacles,
-        clamp_tol=clamp_tol, options=options or motion_options(request.motion),
+        clamp_tol=clamp_tol, options=options or motion_options(request.motion, max_motion_s),
         environment=environment(robot, request.environment),
     )
 
@@ -177,41 +183,190 @@ def load_cycle_request(path: Path | str) -> CycleRequest:
 # -- results as the responses' plain JSON types --------------------------------------------------
 
 
-def plan_response(motion: Motion, request: PlanRequest, *, max_samples: int) -> dict:
-    """The ``PlanResponse`` of a planned request, as plain JSON types (``metrics`` without the
-    worker's own time, which its caller adds)."""
-    result, traj, spec = motion.result, motion.trajectory, request.motion
-    metrics = dataclasses.asdict(result.metrics)
-    waypoints = result.waypoints if traj is None else np.asarray(traj.waypoints)
-    metrics["path_length_rad"] = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum()) \
-        if len(waypoints) > 1 else 0.0
-    metrics["motion_duration_s"] = None if traj is None else float(traj.duration)
-    metrics["smoothing_time_ms"] = motion.smoothing_time_ms
-    metrics["timing_time_ms"] = motion.timing_time_ms
-    metrics["clearance_m"] = motion.clearance_by_kind
-    radius = request.fruit.radius if request.fruit is not None else None
-    return json_safe({
-        "status": result.status.value,
-        "reason": result.reason.value if result.reason is not None else None,
-        "method": result.method,
-        "planner": result.planner,
+def joint_trajectory(robot: RobotModel, executed) -> dict:
+    """A ``JointTrajectory`` of an executed motion (``motion.quintic.Quintic``): the
+    controller's joint names and every point with its positions, velocities, accelerations
+    and time from start."""
+    return {
+        "joint_names": list(robot.controller_joint_names),
+        "points": [{"positions": q, "velocities": v, "accelerations": a, "time_from_start": t}
+                   for q, v, a, t in zip(executed.q.tolist(), executed.qd.tolist(),
+                                         executed.qdd.tolist(), executed.t.tolist())],
+    }
+
+
+def _near(kinds: dict | None) -> dict | None:
+    """Clearance per kind with what is not near as None: the kernel measures boxes exactly only
+    within ``NEAR_M`` (``collision.certify.BOX_CAP``), so a larger figure would be a cap."""
+    if kinds is None:
+        return None
+    return {k: (v if v < NEAR_M else None) for k, v in kinds.items()}
+
+
+def _kinds_min(kinds: dict | None) -> float | None:
+    values = [v for v in (kinds or {}).values() if v is not None]
+    return min(values) if values else None
+
+
+def executed_metrics(robot: RobotModel, result, executed, path: np.ndarray, goal: np.ndarray,
+                     kinds: dict | None, vlim, alim) -> dict:
+    """``PlanMetrics`` of what is executed: the quintic ``executed`` when timed, else the
+    straight moves through ``path``; every motion figure null when nothing is executed."""
+    out = {"duration_s": None, "path_length_rad": None, "min_clearance_m": None,
+           "clearance_m": None, "peak_velocity_ratio": None, "peak_acceleration_ratio": None,
+           "goal_error_deg": None,
+           "planning_time_ms": float(result.metrics.planning_time_ms) if result else 0.0}
+    if executed is not None:
+        out["duration_s"] = executed.duration
+        out["path_length_rad"] = executed.path_length()
+        out["peak_velocity_ratio"], out["peak_acceleration_ratio"] = \
+            executed.peak_ratios(vlim, alim)
+        end = executed.q[-1]
+    elif len(path):
+        out["path_length_rad"] = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        end = path[-1]
+    else:
+        return out
+    out["goal_error_deg"] = math.degrees(float(np.linalg.norm(end - goal)))
+    out["clearance_m"] = _near(kinds)
+    out["min_clearance_m"] = _kinds_min(out["clearance_m"])
+    return out
+
+
+def _diagnostics(result, *, ik_ms: float, smoothing_ms: float, timing_ms: float, traj,
+                 picking: dict | None, spec: MotionSpec, max_samples: int, executed,
+                 with_samples: bool = True) -> dict:
+    m = result.metrics
+    out = {
         "stages": result.stages,
+        "iterations": m.iterations,
+        "lmt_escapes": m.lmt_escapes,
+        "loop_time_ms": m.loop_time_ms,
+        "validation_time_ms": m.validation_time_ms,
+        "checked_configurations": m.checked_configurations,
+        "field_joint_error_deg": list(m.field_joint_error_deg),
+        "exact_finish": m.exact_finish,
+        "ik_time_ms": ik_ms,
+        "smoothing_time_ms": smoothing_ms,
+        "timing_time_ms": timing_ms,
+        "picking": picking,
+        "timing": None,
+        "samples": None,
+    }
+    if traj is not None:
+        out["timing"] = {
+            "method": traj.method, "time_scale": float(traj.time_scale),
+            "points": int(len(executed.t)),
+            "velocity_limit": np.asarray(traj.velocity_limit).tolist(),
+            "acceleration_limit": np.asarray(traj.acceleration_limit).tolist(),
+        }
+        if spec.sample_dt and with_samples:
+            out["samples"] = samples(executed, spec.sample_dt, max_samples)
+    return out
+
+
+def samples(executed, dt: float, max_samples: int) -> dict:
+    """The executed motion every ``dt`` seconds; ``SettingsError`` (field
+    ``motion.sample_dt``) when that is more than ``max_samples`` samples."""
+    count = float(executed.duration) / dt
+    if not count <= max_samples:
+        raise SettingsError(
+            f"{float(executed.duration):.3g} s sampled every {dt:g} s would be {count:.3g} "
+            f"samples; at most {max_samples} per response (raise sample_dt or the velocity and "
+            "acceleration scales)", field="motion.sample_dt")
+    t, q, qd, qdd = executed.sample_dense(dt)
+    return {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist(), "qdd": qdd.tolist()}
+
+
+POINT_BYTES = 480
+"""JSON bytes of one trajectory point or dense sample (18-19 numbers), a bound measured
+on real answers (~450); a waypoint is ~130."""
+
+
+def check_size(points: int, samples: int, waypoints: int, limit: int | None, *,
+               many: str | None = None) -> None:
+    """Refuse (``ResponseTooLargeError``) an answer whose estimate exceeds ``limit`` bytes,
+    before it is built: naming ``motion.sample_dt`` when the samples make it large, else the
+    scales (a slow motion has many points) or ``many`` (e.g. ``fruits``)."""
+    if limit is None:
+        return
+    estimate = POINT_BYTES * (points + samples) + 130 * waypoints + 4096
+    if estimate <= limit:
+        return
+    if samples >= points:
+        field, hint = "motion.sample_dt", "raise sample_dt"
+    elif many is not None:
+        field, hint = many, f"send fewer {many.split('.')[-1]}"
+    else:
+        field, hint = "motion.velocity_scale", "raise the velocity and acceleration scales"
+    raise ResponseTooLargeError(
+        f"the answer would be about {estimate / 2**20:.1f} MiB ({points} trajectory points, "
+        f"{samples} samples), more than the service's {limit / 2**20:.1f} MiB ({hint})",
+        field=field)
+
+
+def _sample_count(duration: float, dt: float | None) -> int:
+    return 0 if not dt else int(min(duration / dt, 1e12)) + 1
+
+
+def plan_response(robot: RobotModel, motion: Motion, request: PlanRequest, *,
+                  max_samples: int, max_bytes: int | None = None) -> dict:
+    """The ``PlanResponse`` of a planned request, as plain JSON types (``metrics`` without the
+    worker's own time, which its caller adds). ``diagnostics`` is always filled in: the
+    service's metrics read its stage times; the route drops it unless the request asked."""
+    result, traj, spec = motion.result, motion.trajectory, request.motion
+    executed, retreat = motion.executed, motion.retreat
+    path = motion.path
+    n_points = sum(len(q.t) for q in (executed, retreat) if q is not None)
+    check_size(n_points, 0 if executed is None or not request.wants_diagnostics else
+               _sample_count(executed.duration, spec.sample_dt), len(path), max_bytes)
+    goal = motion.approach.q_grasp if motion.approach is not None else result.goal
+    reason = result.reason.value if result.reason is not None else None
+    vlim, alim = _limits_of(robot, spec)
+    radius = request.fruit.radius if request.fruit is not None else None
+    out = {
+        "status": result.status.value,
+        "reason": reason,
+        "moveit_error_code": moveit.code_for(reason),
+        "planner": result.planner,
         "seed": int(result.seed),
         "start": result.start.tolist(),
-        "goal": result.goal.tolist(),
-        "waypoints": waypoints.tolist(),
-        "times": None if traj is None else np.asarray(traj.times).tolist(),
-        "trajectory": None if traj is None else trajectory_info(traj, spec, max_samples),
-        "approach": None if motion.approach is None else approach_info(motion.approach),
-        "metrics": metrics,
-        "picking": picking_info(motion, radius),
-    })
+        "goal": np.asarray(goal).tolist(),
+        "waypoints": np.asarray(path).tolist(),
+        "trajectory": None if executed is None else joint_trajectory(robot, executed),
+        "retreat": None if retreat is None else joint_trajectory(robot, retreat),
+        "approach": None if motion.approach is None else approach_info(
+            motion.approach, None if traj is None else float(traj.executed.duration)),
+        "metrics": executed_metrics(robot, result, executed, path, np.asarray(goal),
+                                    motion.clearance_by_kind, vlim, alim),
+        "diagnostics": _diagnostics(
+            result, ik_ms=motion.ik_time_ms, smoothing_ms=motion.smoothing_time_ms,
+            timing_ms=motion.timing_time_ms, traj=traj, picking=picking_info(motion, radius),
+            spec=spec, max_samples=max_samples, executed=executed,
+            with_samples=request.wants_diagnostics),
+    }
+    return json_safe(out)
 
 
-def cycle_response(res: CycleResult, request: CycleRequest, *, max_samples: int) -> dict:
+def _limits_of(robot: RobotModel, spec: MotionSpec):
+    return (spec.velocity_scale * np.asarray(robot.velocity_limit),
+            spec.acceleration_scale * np.asarray(robot.acceleration_limit))
+
+
+def cycle_response(robot: RobotModel, res: CycleResult, request: CycleRequest, *,
+                   max_samples: int, max_bytes: int | None = None) -> dict:
     """The ``CycleResponse`` of a planned cycle, as plain JSON types (without the worker's own
-    time, which its caller adds)."""
-    spec = request.motion
+    time, which its caller adds). Refused before it is built when larger than ``max_bytes``."""
+    points = samples = waypoints = 0
+    for f in res.fruits:
+        trajs = [m.trajectory for m in f.motions if m.trajectory is not None]
+        if f.approach is not None:
+            trajs += [f.approach.approach, f.approach.retreat]
+        points += sum(len(t.executed.t) for t in trajs)
+        waypoints += sum(len(t.waypoints) for t in trajs)
+        if request.diagnostics:
+            samples += sum(_sample_count(t.duration, request.motion.sample_dt) for t in trajs)
+    check_size(points, samples, waypoints, max_bytes, many="fruits")
     return json_safe({
         "order": list(res.order),
         "order_mode": res.order_mode,
@@ -220,7 +375,7 @@ def cycle_response(res: CycleResult, request: CycleRequest, *, max_samples: int)
         "start": res.start.tolist(),
         "end": np.asarray(res.end).tolist(),
         "presets": {"initial": res.presets.initial.tolist(), "release": res.presets.release.tolist()},
-        "fruits": [_fruit_out(f, spec, max_samples) for f in res.fruits],
+        "fruits": [_fruit_out(robot, f, request, max_samples) for f in res.fruits],
         "planning_time_ms": res.planning_time_ms,
         "ik_time_ms": res.ik_time_ms,
         "wall_time_ms": res.wall_time_ms,
@@ -228,105 +383,108 @@ def cycle_response(res: CycleResult, request: CycleRequest, *, max_samples: int)
     })
 
 
-def _fruit_out(f, spec: MotionSpec, max_samples: int) -> dict:
-    picking = None
-    if f.picking is not None or f.approach is not None:
-        picking = picking_info(_PickingView(f.picking, f.approach, f.ik_time_ms), f.fruit.radius)
+def _fruit_out(robot: RobotModel, f, request: CycleRequest, max_samples: int) -> dict:
+    steps = []
+    for m in f.motions:
+        steps.append(_motion_out(robot, m, request, max_samples,
+                                 f.approach if m.kind.value == "picking" else None))
+        if not f.picked:
+            continue  # nothing of a skipped fruit is executed: no gripper action
+        if m.kind.value == "picking":
+            steps.append({"type": "gripper", "action": "close"})
+            if f.approach is not None:
+                steps.append(_retreat_out(robot, f.approach, request))
+        elif m.kind.value == "releasing":
+            steps.append({"type": "gripper", "action": "open"})
     return {
         "index": f.index,
         "status": f.status.value,
         "reason": f.reason,
+        "moveit_error_code": moveit.code_for(f.reason),
         "message": f.message,
         "failed_motion": None if f.failed_motion is None else f.failed_motion.value,
         "start": np.asarray(f.start).tolist(),
-        "picking": picking,
-        "approach": None if f.approach is None else approach_info(f.approach),
-        "motions": [_motion_out(m, spec, max_samples) for m in f.motions],
+        "approach": None if f.approach is None else approach_info(
+            f.approach, _picking_transfer_duration(f)),
+        "steps": steps,
         "planning_time_ms": f.planning_time_ms,
         "ik_time_ms": f.ik_time_ms,
         "motion_time_s": f.motion_time_s,
     }
 
 
-def _motion_out(m, spec: MotionSpec, max_samples: int) -> dict:
-    r, traj = m.result, m.trajectory
-    waypoints = r.waypoints if traj is None else np.asarray(traj.waypoints)
-    metrics = dataclasses.asdict(r.metrics)
-    metrics["motion_duration_s"] = None if traj is None else float(traj.duration)
-    metrics["clearance_m"] = None if traj is None else traj.clearance_by_kind
-    return {
+def _picking_transfer_duration(f) -> float | None:
+    picking = next((m for m in f.motions if m.kind.value == "picking"), None)
+    if picking is None or picking.trajectory is None:
+        return None
+    return float(picking.trajectory.executed.duration)
+
+
+def _motion_out(robot: RobotModel, m, request: CycleRequest, max_samples: int,
+                approach) -> dict:
+    r, traj, spec = m.result, m.trajectory, request.motion
+    executed = None if traj is None else traj.executed
+    path = r.waypoints if traj is None else np.asarray(traj.waypoints)
+    goal = r.goal
+    kinds = None if traj is None else traj.clearance_by_kind
+    if approach is not None and len(path):
+        # the picking motion runs on into the fruit: one trajectory, one path
+        path = np.vstack([path, approach.approach_path[1:]])
+        goal = approach.q_grasp
+        if executed is not None:
+            executed = executed.then(approach.approach.executed)
+            kinds = merge_kinds(kinds, approach.approach.clearance_by_kind)
+    reason = r.reason.value if r.reason is not None else None
+    vlim, alim = _limits_of(robot, spec)
+    out = {
+        "type": "motion",
         "kind": m.kind.value,
         "status": r.status.value,
-        "reason": r.reason.value if r.reason is not None else None,
+        "reason": reason,
+        "moveit_error_code": moveit.code_for(reason),
         "planner": r.planner,
         "start": r.start.tolist(),
-        "goal": r.goal.tolist(),
-        "waypoints": waypoints.tolist(),
-        "times": None if traj is None else np.asarray(traj.times).tolist(),
-        "trajectory": None if traj is None else trajectory_info(traj, spec, max_samples),
-        "stages": r.stages,
-        "metrics": metrics,
+        "goal": np.asarray(goal).tolist(),
+        "waypoints": np.asarray(path).tolist(),
+        "trajectory": None if executed is None else joint_trajectory(robot, executed),
+        "metrics": executed_metrics(robot, r, executed, path, np.asarray(goal), kinds, vlim,
+                                    alim),
+        "diagnostics": None,
     }
-
-
-@dataclasses.dataclass(frozen=True)
-class _PickingView:
-    """What ``picking_info`` reads, for a fruit of the cycle."""
-
-    picking: object
-    approach: object
-    ik_time_ms: float
-
-
-def trajectory_info(traj, spec: MotionSpec, max_samples: int) -> dict:
-    """``TrajectoryInfo`` of a timed motion; derivatives and samples when ``spec`` asks.
-
-    Raises ``SettingsError`` (field ``motion.sample_dt``) when the samples would be more than
-    ``max_samples`` (the service's ``max_samples``).
-    """
-    out = {
-        "duration_s": float(traj.duration),
-        "method": traj.method,
-        "time_scale": float(traj.time_scale),
-        "peak_velocity_ratio": float(traj.peak_velocity_ratio),
-        "peak_acceleration_ratio": float(traj.peak_acceleration_ratio),
-        "velocity_limit": np.asarray(traj.velocity_limit).tolist(),
-        "acceleration_limit": np.asarray(traj.acceleration_limit).tolist(),
-    }
-    if spec.include_derivatives:
-        _, qd, qdd = traj.sample(np.asarray(traj.times))
-        out["velocities"], out["accelerations"] = qd.tolist(), qdd.tolist()
-    if spec.sample_dt:
-        count = float(traj.duration) / spec.sample_dt
-        if not count <= max_samples:  # also NaN: a tiny scale makes the motion last for ever
-            raise SettingsError(
-                f"{float(traj.duration):.3g} s sampled every {spec.sample_dt:g} s would be "
-                f"{count:.3g} samples; at most {max_samples} per response (raise sample_dt or "
-                "the velocity and acceleration scales)",
-                field="motion.sample_dt",
-            )
-        t, q, qd, qdd = traj.sample_dense(spec.sample_dt)
-        out["samples"] = {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist(), "qdd": qdd.tolist()}
+    if request.diagnostics:
+        out["diagnostics"] = _diagnostics(
+            r, ik_ms=0.0, smoothing_ms=0.0, timing_ms=0.0, traj=traj, picking=None, spec=spec,
+            max_samples=max_samples, executed=executed)
     return out
 
 
-def _timed(traj) -> dict:
-    return {"waypoints": np.asarray(traj.waypoints).tolist(),
-            "times": np.asarray(traj.times).tolist(), "duration_s": float(traj.duration)}
+def _retreat_out(robot: RobotModel, approach, request: CycleRequest) -> dict:
+    """The retreat as a cycle step: the approach line backwards, the fruit held."""
+    back = approach.retreat
+    path = np.asarray(approach.retreat_path)
+    vlim, alim = _limits_of(robot, request.motion)
+    executed = back.executed
+    figures = executed_metrics(robot, None, executed, path, path[-1], back.clearance_by_kind,
+                               vlim, alim)
+    return {
+        "type": "motion", "kind": "retreat", "status": "reached", "reason": None,
+        "moveit_error_code": moveit.code_for(None), "planner": "line",
+        "start": path[0].tolist(), "goal": path[-1].tolist(), "waypoints": path.tolist(),
+        "trajectory": joint_trajectory(robot, executed), "metrics": figures,
+        "diagnostics": None,
+    }
 
 
-def approach_info(ap) -> dict:
-    """``ApproachInfo`` of an approach plan."""
+def approach_info(ap, pregrasp_time_s: float | None) -> dict:
+    """``ApproachInfo`` of an approach plan (``pregrasp_time_s``: when the trajectory is at
+    the pre-grasp pose)."""
     return {
         "direction": np.asarray(ap.direction).tolist(),
         "requested_direction": np.asarray(ap.requested_direction).tolist(),
         "distance_m": float(ap.distance),
         "q_pregrasp": np.asarray(ap.q_pregrasp).tolist(),
-        "q_grasp": np.asarray(ap.q_grasp).tolist(),
-        "approach": _timed(ap.approach),
-        "retreat": _timed(ap.retreat),
+        "pregrasp_time_s": pregrasp_time_s,
         "line_deviation_m": float(ap.line_deviation),
-        "min_clearance_m": float(ap.min_clearance),
         "candidates_tried": int(ap.candidates_tried),
     }
 
@@ -341,7 +499,6 @@ def picking_info(motion, fruit_radius: float | None) -> dict | None:
             "collision_free": int(np.count_nonzero(sol.collision_free)),
             "configurations": sol.configurations.tolist(),
             "fruit_radius": float(fruit_radius),
-            "ik_time_ms": motion.ik_time_ms,
         }
     if motion.approach is not None:
         ap = motion.approach
@@ -351,7 +508,6 @@ def picking_info(motion, fruit_radius: float | None) -> dict | None:
             "collision_free": int(ap.collision_free),
             "configurations": np.asarray(ap.configurations).tolist(),
             "fruit_radius": float(fruit_radius),
-            "ik_time_ms": motion.ik_time_ms,
         }
     return None
 

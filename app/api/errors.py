@@ -36,6 +36,7 @@ from app.api.pool import (
 )
 from app.api.logs import REQUEST_ID_HEADER, note, request_id
 from app.core.errors import PlannerInputError, SettingsError
+from app.models import moveit
 
 log = logging.getLogger("citrus_planner.api")
 
@@ -49,8 +50,13 @@ class ClientDisconnected(Exception):
 
 
 def error_body(items: list[dict]) -> dict:
-    """The error JSON: the items and the first one's reason at the top level."""
-    return {"detail": items, "reason": items[0]["reason"] if items else "invalid_request"}
+    """The error JSON: the items, each with its ``moveit_error_code`` beside its reason, and
+    the first one's reason and code at the top level."""
+    for item in items:
+        item.setdefault("moveit_error_code", moveit.code_for(item["reason"], item.get("loc", ())))
+    reason = items[0]["reason"] if items else "invalid_request"
+    code = items[0]["moveit_error_code"] if items else moveit.code_for(reason)
+    return {"detail": items, "reason": reason, "moveit_error_code": code}
 
 
 def error_item(loc: list, msg: str, reason: str, type_: str | None = None) -> dict:

@@ -33,6 +33,10 @@ class _Job:
     """Radians: a start or goal this far outside a joint limit is clamped."""
     max_samples: int
     """Most dense samples (``motion.sample_dt``) the response may carry."""
+    max_response_bytes: int = 32 * 1024 * 1024
+    """Largest answer, bytes, estimated before serialising (larger: 422)."""
+    max_motion_s: float = 600.0
+    """Longest a planned motion may last, seconds (slower: 422 ``motion_too_slow``)."""
     timeout_s: float
     """Hard wall-clock timeout of the job in its worker, seconds (the pool kills it after)."""
     queue_timeout_s: float
@@ -87,6 +91,8 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
         time_budget_s=budget_s,
         clamp_tol=settings.clamp_tol_rad,
         max_samples=settings.max_samples,
+        max_motion_s=settings.max_motion_s,
+        max_response_bytes=settings.max_response_bytes,
         timeout_s=budget_s + settings.timeout_margin_ms / 1000.0,
         queue_timeout_s=settings.queue_timeout_ms / 1000.0,
     )
@@ -110,6 +116,8 @@ def cycle_job_from_request(request: CycleRequest, settings: ServiceSettings) -> 
         time_budget_s=budget_s,
         clamp_tol=settings.clamp_tol_rad,
         max_samples=settings.max_samples,
+        max_motion_s=settings.max_motion_s,
+        max_response_bytes=settings.max_response_bytes,
         timeout_s=3 * n * budget_s + n * settings.cycle_fruit_extra_ms / 1000.0
         + settings.timeout_margin_ms / 1000.0,
         queue_timeout_s=settings.queue_timeout_ms / 1000.0,

@@ -26,7 +26,7 @@ from app.api.metrics import METRICS_PATH, install_metrics
 from app.api.pool import WorkerPool
 from app.api.probes import PROBE_PATHS
 from app.api.probes import router as probes_router
-from app.api.routes import router
+from app.api.routes import API_PREFIX, health_router, router
 from app.api.settings import ServiceSettings, get_settings
 from app.api.static_docs import asset_paths, install_offline_docs
 
@@ -35,8 +35,10 @@ log = logging.getLogger("citrus_planner.service")
 DESCRIPTION = """\
 Collision-free motion planning for the EC63 arm of a citrus-picking robot (IAPF, Tang et al.
 2021). POST a scene of spheres and branch segments, the arm's start and a fruit (or a goal
-configuration); get validated joint waypoints. Metres, radians, the robot's base frame.
-See docs/service.md.
+configuration) to `/v1/plan`; get a certified, timed joint trajectory (trajectory_msgs/
+JointTrajectory semantics) and a MoveIt error code. Metres, radians, seconds, the robot's base
+frame. The unversioned planning paths are deprecated aliases of `/v1`. See docs/service.md and
+docs/integration.md.
 """
 
 
@@ -112,7 +114,9 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         app.dependency_overrides[get_settings] = lambda: settings
     settings = _settings_of(app)
     install_handlers(app)
-    app.include_router(router)
+    app.include_router(router, prefix=API_PREFIX)
+    app.include_router(router, deprecated=True)  # the unversioned paths of before /v1
+    app.include_router(health_router)
     app.include_router(probes_router)
     install_offline_docs(app, "citrus-planner")
     # add_middleware puts each one outside the ones before it

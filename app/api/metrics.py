@@ -83,7 +83,7 @@ class ServiceMetrics:
         """Record a ``PlanResponse`` (or any object with ``status``, ``reason``, ``metrics``)."""
         self.plans.labels(route, response.status, response.reason or "").inc()
         self._stages(route, response.metrics, _PLAN_STAGES)
-        self._stages(route, getattr(response, "picking", None), {"ik": "ik_time_ms"})
+        self._stages(route, getattr(response, "diagnostics", None), _DIAGNOSTIC_STAGES)
 
     def observe_cycle(self, route: str, response: Any) -> None:
         """Record a ``CycleResponse``: its outcome and its planning, IK and worker times."""
@@ -101,9 +101,10 @@ class ServiceMetrics:
         return generate_latest(self.registry)
 
 
-_PLAN_STAGES = {"planning": "planning_time_ms", "loop": "loop_time_ms",
-                "validation": "validation_time_ms", "smoothing": "smoothing_time_ms",
-                "timing": "timing_time_ms", "worker": "worker_time_ms"}
+_PLAN_STAGES = {"planning": "planning_time_ms", "worker": "worker_time_ms"}
+_DIAGNOSTIC_STAGES = {"loop": "loop_time_ms", "validation": "validation_time_ms",
+                      "smoothing": "smoothing_time_ms", "timing": "timing_time_ms",
+                      "ik": "ik_time_ms"}
 _CYCLE_STAGES = {"planning": "planning_time_ms", "ik": "ik_time_ms", "worker": "worker_time_ms"}
 """Stage label -> the answer's field, ms."""
 

@@ -22,6 +22,13 @@ from app.models.cycle import CycleRequest, CycleResponse
 from app.models.examples import CYCLE_EXAMPLE, PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 
 router = APIRouter()
+"""The planning routes; ``create_app`` mounts them under ``API_PREFIX`` and, deprecated, at
+the root (the same handlers: the unversioned paths answer exactly as ``/v1`` does)."""
+
+health_router = APIRouter()
+"""``/health``: at the root, with the probes, ``/metrics`` and the docs."""
+
+API_PREFIX = "/v1"
 
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
@@ -58,14 +65,17 @@ async def post_plan(
     run: Runner,
     job_fn: PlanJobFn,
 ) -> PlanResponse:
-    """Metres, radians, the robot's base frame. `status` is `reached` (with validated
-    `waypoints` from `start` to `goal`) or `not_reached` (with `reason`); bad input is a 422
-    whose `reason` names the problem."""
+    """Metres, radians, the robot's base frame. `status` is `reached` (with the certified
+    `waypoints` and, timed, the `trajectory` to execute from `start` to `goal`, and for a fruit
+    the `retreat`) or `not_reached` (with `reason`); bad input is a 422 whose `reason` names
+    the problem. Every outcome carries its `moveit_error_code`."""
     response = PlanResponse.model_validate(await run(job_fn, job_from_request(body, settings)))
     note(request, plan_status=response.status, plan_reason=response.reason,
          planning_time_ms=round(response.metrics.planning_time_ms, 3),
          worker_time_ms=round(response.metrics.worker_time_ms, 3))
     observe(request, response)
+    if not body.wants_diagnostics:
+        response.diagnostics = None  # the worker always sends them: the metrics read them
     return response
 
 
@@ -83,11 +93,12 @@ async def post_plan_cycle(
     run: Runner,
     job_fn: CycleJobFn,
 ) -> CycleResponse:
-    """For each fruit, in the given or the shortest order: the picking motion to the pre-grasp
-    pose, the straight approach and retreat, the releasing motion to the release preset and
-    the initialization motion back to the initial preset, each with the metrics of `/plan`
-    and its timing. Fruits that cannot be reached are reported and skipped. The time budget
-    (`planner.time_budget_ms`) applies to each motion."""
+    """For each fruit, in the given or the shortest order, its `steps` in execution order:
+    the picking motion (to the pre-grasp pose and straight into the fruit, one trajectory),
+    the gripper closing, the retreat, the releasing motion to the release preset, the gripper
+    opening and the initialization motion back to the initial preset, each motion with the
+    metrics of `/plan`. Fruits that cannot be reached are reported and skipped. The time
+    budget (`planner.time_budget_ms`) applies to each motion."""
     response = CycleResponse.model_validate(
         await run(job_fn, cycle_job_from_request(body, settings)))
     note(request, cycle_picked=len(response.picked), cycle_skipped=len(response.skipped),
@@ -97,7 +108,7 @@ async def post_plan_cycle(
     return response
 
 
-@router.get(
+@health_router.get(
     "/health",
     response_model=HealthResponse,
     responses={503: {"model": HealthResponse, "description": "No worker can plan."}},

@@ -14,7 +14,8 @@ from typing import Annotated, Literal
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
-from app.core.defaults import CLAMP_TOL, ROBOTS_DIR  # pure Python: the web process stays light
+from app.core.defaults import CLAMP_TOL, MAX_MOTION_DURATION_S, ROBOTS_DIR  # pure Python: the
+# web process stays light
 
 _ROBOT_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 
@@ -85,6 +86,17 @@ class ServiceSettings(BaseSettings):
         description="Most dense samples (motion.sample_dt) one motion of a response carries: "
         "20 s of motion at 1 ms is ~8 MB of JSON; beyond it 422 invalid_settings on "
         "motion.sample_dt.",
+    )
+    max_response_bytes: int = Field(
+        default=32 * 1024 * 1024, ge=64 * 1024, le=1024 * 1024 * 1024,
+        description="Largest answer the service sends, bytes, estimated from the planned motions "
+        "before anything is serialised; larger: 422 response_too_large naming the option "
+        "(motion.sample_dt, the scales, fruits).",
+    )
+    max_motion_s: float = Field(
+        default=MAX_MOTION_DURATION_S, gt=0.0, le=86_400.0,
+        description="Longest a planned motion may last, seconds; slower scales are refused with "
+        "422 motion_too_slow naming the scale.",
     )
     robot: str = Field(
         default="ec63m",

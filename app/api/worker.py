@@ -64,8 +64,9 @@ def plan_job(job: PlanJob) -> dict:
     t0 = time.perf_counter()
     robot = load_robot(job.robot)
     motion = convert.plan_request(robot, job.request, time_budget_s=job.time_budget_s,
-                                  clamp_tol=job.clamp_tol)
-    out = convert.plan_response(motion, job.request, max_samples=job.max_samples)
+                                  clamp_tol=job.clamp_tol, max_motion_s=job.max_motion_s)
+    out = convert.plan_response(robot, motion, job.request, max_samples=job.max_samples,
+                                max_bytes=job.max_response_bytes)
     out["metrics"]["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
     return out
 
@@ -75,7 +76,8 @@ def cycle_job(job: CycleJob) -> dict:
     t0 = time.perf_counter()
     robot = load_robot(job.robot)
     res = convert.plan_cycle_request(robot, job.request, time_budget_s=job.time_budget_s,
-                                     clamp_tol=job.clamp_tol)
-    out = convert.cycle_response(res, job.request, max_samples=job.max_samples)
+                                     clamp_tol=job.clamp_tol, max_motion_s=job.max_motion_s)
+    out = convert.cycle_response(robot, res, job.request, max_samples=job.max_samples,
+                                 max_bytes=job.max_response_bytes)
     out["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
     return out

@@ -19,6 +19,8 @@ class ErrorItem(BaseModel):
     msg: str = Field(description="Human-readable message.")
     type: str = Field(description="Pydantic's error type, or the reason code for core errors.")
     reason: str = Field(description="Machine-readable reason code (see docs/service.md).")
+    moveit_error_code: int = Field(description="The reason as moveit_msgs/MoveItErrorCodes "
+                                   "(docs/integration.md has the table).")
 
 
 class ErrorResponse(BaseModel):
@@ -33,3 +35,5 @@ class ErrorResponse(BaseModel):
         "invalid_settings, invalid_request, body_too_large, queue_full, worker_died, "
         "worker_timeout, unavailable, internal_error, not_found, method_not_allowed."
     )
+    moveit_error_code: int = Field(description="The first problem's moveit_msgs/"
+                                   "MoveItErrorCodes value (docs/integration.md).")

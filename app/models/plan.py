@@ -279,21 +279,18 @@ class MotionSpec(_Request):
     )
     timing: bool = Field(
         default=defaults.TIMING,
-        description="Time the motion (times, trajectory). false: the validated waypoints only, "
-        "~5-10 ms sooner, for a controller that times them itself.",
+        description="Time the motion (trajectory, retreat). false: the validated waypoints "
+        "only, a few ms sooner, for a controller that times them itself.",
     )
     smooth: bool = Field(
         default=defaults.SMOOTH,
         description="Shorten the field's path by certified shortcuts before timing it.",
     )
-    include_derivatives: bool = Field(
-        default=False,
-        description="Also return joint velocities and accelerations at every waypoint.",
-    )
     sample_dt: float | None = Field(
         default=None, ge=0.001, le=1.0, allow_inf_nan=False,
-        description="Also return the motion sampled every sample_dt seconds (t, q, qd, qdd): "
-        "between waypoints the motion is a spline, not a straight line.",
+        description="Also return the executed motion sampled every sample_dt seconds (t, q, "
+        "qd, qdd) in diagnostics.samples, for plots; the trajectory's points are what a "
+        "controller needs.",
     )
 
 
@@ -316,6 +313,14 @@ class PlanRequest(_Request):
     environment: Environment
     planner: PlannerOptions = Field(default_factory=PlannerOptions, description="Overrides.")
     motion: MotionSpec = Field(default_factory=MotionSpec, description="Timing of the motion.")
+    diagnostics: bool = Field(default=False, description="Also return the per-stage figures of "
+                              "the planner, the IK solutions and the timing (diagnostics); "
+                              "motion.sample_dt implies it.")
+
+    @property
+    def wants_diagnostics(self) -> bool:
+        """Whether the answer carries ``diagnostics``: asked for, or samples asked for."""
+        return self.diagnostics or self.motion.sample_dt is not None
 
     @model_validator(mode="after")
     def _one_target(self) -> "PlanRequest":
@@ -329,15 +334,39 @@ class PlanRequest(_Request):
 # -- response ----------------------------------------------------------------------------------
 
 
-SERVICE_METRICS = ("worker_time_ms", "motion_duration_s", "smoothing_time_ms", "timing_time_ms",
-                   "clearance_m")
-"""What the response's ``PlanMetrics`` adds to the core's (``app.core.result.PlanMetrics``,
-whose fields it carries one for one): the worker's own time and the timed motion's figures,
-filled in by ``app.api.convert``. ``tests/api/test_health.py`` holds the two to exactly this."""
+class JointTrajectoryPoint(_Response):
+    """One point of a ``trajectory_msgs/JointTrajectoryPoint``, with seconds as a number."""
+
+    positions: list[float] = Field(description="Joint positions, radians, in joint_names' order.")
+    velocities: list[float] = Field(description="Joint velocities, rad/s.")
+    accelerations: list[float] = Field(description="Joint accelerations, rad/s^2.")
+    time_from_start: float = Field(description="Seconds from the trajectory's start (ROS: "
+                                   "builtin_interfaces/Duration sec + nanosec).")
+
+
+class JointTrajectory(_Response):
+    """A timed motion as ``trajectory_msgs/JointTrajectory``, ready for a controller.
+
+    Points are strictly increasing in time from 0, at rest (zero velocity and acceleration) at
+    the first and the last. Between two points the motion is the quintic polynomial through
+    both points' positions, velocities and accelerations (what ROS 2's
+    joint_trajectory_controller interpolates when all three are given), and that motion is the
+    one the service certified collision-free and within the limits (docs/integration.md)."""
+
+    joint_names: list[str] = Field(description="The controller's joint names (the robot's "
+                                   "description maps the URDF's onto them), in order.")
+    points: list[JointTrajectoryPoint] = Field(description="At least one point.")
+
+
+SERVICE_METRICS = ("duration_s", "path_length_rad", "min_clearance_m", "clearance_m",
+                   "peak_velocity_ratio", "peak_acceleration_ratio", "goal_error_deg",
+                   "planning_time_ms", "worker_time_ms")
+"""The response's ``PlanMetrics``: the executed motion and the times an integrator watches."""
 
 
 class ClearanceByKind(_Response):
-    """Least clearance per kind of obstacle, metres; null when none of that kind is near."""
+    """Least clearance per kind of obstacle, metres; null when nothing of that kind comes
+    within 0.1 m (beyond it the kernel does not measure boxes exactly)."""
 
     scene: float | None = Field(description="To the request's scene (canopy, branches, boxes).")
     environment: float | None = Field(description="To the robot's surroundings: the mounting "
@@ -346,110 +375,43 @@ class ClearanceByKind(_Response):
 
 
 class PlanMetrics(_Response):
-    """Numbers of one plan: the core's ``PlanMetrics`` field for field, plus ``SERVICE_METRICS``."""
+    """The executed motion (``trajectory``, else the untimed ``waypoints``) and its times.
+    A figure that was not measured is null (e.g. every motion figure of a not_reached plan)."""
 
-    iterations: int = Field(description="Iterations of the field loop.")
-    planning_time_ms: float = Field(
-        description="Core time until a validated path was in hand (loop, exact finish, validation)."
-    )
-    loop_time_ms: float = Field(description="Time of the field loop alone, ms.")
-    validation_time_ms: float = Field(description="Time of the coal validation, ms.")
-    joint_error_deg: list[float] = Field(
-        description="Per-joint error of the last waypoint against the goal, degrees."
-    )
-    total_error_deg: float = Field(description="Euclidean norm of joint_error_deg, degrees.")
-    field_joint_error_deg: list[float] = Field(
-        description="Per-joint error where the field itself stopped, degrees."
-    )
-    field_total_error_deg: float = Field(description="Norm of field_joint_error_deg, degrees.")
-    exact_finish: bool = Field(description="The last move went straight onto the goal, certified.")
-    min_clearance_m: float | None = Field(
-        description="Smallest link-obstacle clearance along the path, metres; null when no "
-        "obstacle is within the arm's reach."
-    )
-    path_length_rad: float = Field(description="Joint-space length of the path, radians.")
-    lmt_escapes: int = Field(description="Times the temporary force F_t was triggered.")
-    checked_configurations: int = Field(description="Configurations checked with coal.")
-    worker_time_ms: float | None = Field(
-        default=None,
-        description="Time in the worker for the whole request: scene, IK, plan, timing, "
-        "conversion, ms (null for the motions of a cycle: see the cycle's own).",
-    )
-    motion_duration_s: float | None = Field(
-        default=None,
-        description="Seconds the arm takes for the returned waypoints (the transfer), at rest at "
-        "both ends; the approach's duration is in approach.duration_s. Null unless reached.",
-    )
-    smoothing_time_ms: float = Field(default=0.0, description="Time of the path smoothing, ms.")
-    timing_time_ms: float = Field(default=0.0, description="Time of the parameterisation, ms.")
-    clearance_m: ClearanceByKind | None = Field(
-        default=None,
-        description="Least clearance of what is executed, per kind, metres: the timed motion at "
-        "the configurations where it was certified (the untimed path at its waypoints). Null "
-        "unless reached.",
-    )
-
-
-class PickingInfo(_Response):
-    """How the picking configuration was chosen (only for a request with ``fruit``)."""
-
-    chosen: int = Field(description="Index of the planned-to solution among the IK solutions.")
-    solutions: int = Field(description="IK solutions found within the joint limits.")
-    collision_free: int = Field(description="How many of them are free of the scene.")
-    configurations: list[list[float]] = Field(
-        description="All IK solutions found, radians (goal = configurations[chosen])."
-    )
-    fruit_radius: float = Field(description="Fruit radius used, metres.")
-    ik_time_ms: float = Field(description="Time of the inverse kinematics, ms.")
-
-
-class Samples(_Response):
-    """The motion sampled at a fixed step."""
-
-    t: list[float] = Field(description="Seconds from the start of the motion.")
-    q: list[list[float]] = Field(description="Joint positions, radians.")
-    qd: list[list[float]] = Field(description="Joint velocities, rad/s.")
-    qdd: list[list[float]] = Field(description="Joint accelerations, rad/s^2.")
-
-
-class TrajectoryInfo(_Response):
-    """How the waypoints were timed: within the limits, at rest at both ends."""
-
-    duration_s: float = Field(description="Duration of the motion, seconds.")
-    method: str = Field(description="toppra_spline (TOPP-RA on a certified spline) or "
-                        "stop_and_go (straight segments, at rest at every waypoint).")
-    time_scale: float = Field(description="Slow-down applied after TOPP-RA to keep every "
-                              "limit between grid points (1: none).")
-    peak_velocity_ratio: float = Field(description="Largest |velocity| / limit over the motion.")
-    peak_acceleration_ratio: float = Field(description="Largest |acceleration| / limit.")
-    velocity_limit: list[float] = Field(description="Limits used (scaled), rad/s.")
-    acceleration_limit: list[float] = Field(description="Limits used (scaled), rad/s^2.")
-    velocities: list[list[float]] | None = Field(default=None, description="At each waypoint, rad/s.")
-    accelerations: list[list[float]] | None = Field(default=None, description="At each waypoint, rad/s^2.")
-    samples: Samples | None = Field(default=None, description="With motion.sample_dt.")
-
-
-class TimedPath(_Response):
-    """A straight move of the tool: joint waypoints and their times."""
-
-    waypoints: list[list[float]] = Field(description="Joint waypoints, radians.")
-    times: list[float] = Field(description="Seconds from the start of this move, one per waypoint.")
-    duration_s: float = Field(description="Duration, seconds (from rest to rest).")
+    duration_s: float | None = Field(description="Seconds of the trajectory, from rest to rest "
+                                     "(the retreat not included: its own last time_from_start).")
+    path_length_rad: float | None = Field(description="Joint-space length of what is executed, "
+                                          "radians.")
+    min_clearance_m: float | None = Field(description="Least clearance of what is executed to "
+                                          "anything (the least of clearance_m), metres; null "
+                                          "when nothing comes within 0.1 m.")
+    clearance_m: ClearanceByKind | None = Field(description="The least clearance per kind, "
+                                                "metres, where the motion was certified.")
+    peak_velocity_ratio: float | None = Field(description="Largest |velocity| / limit over the "
+                                              "executed motion (exact; at most 1).")
+    peak_acceleration_ratio: float | None = Field(description="Largest |acceleration| / limit.")
+    goal_error_deg: float | None = Field(description="Joint-space distance of the motion's end "
+                                         "from the goal, degrees (0 with an exact finish).")
+    planning_time_ms: float = Field(description="Core planning time: the field, the fallback "
+                                    "and its validation (IK and timing apart), ms.")
+    worker_time_ms: float | None = Field(default=None, description="Time in the worker for the "
+                                         "whole request: scene, IK, plan, timing, conversion, "
+                                         "ms (null for the motions of a cycle).")
 
 
 class ApproachInfo(_Response):
-    """The straight approach into the fruit that follows the waypoints, and the retreat."""
+    """The straight approach into the fruit at the end of ``trajectory`` (and the retreat)."""
 
     direction: list[float] = Field(description="Unit approach direction used (tool z at the grasp).")
     requested_direction: list[float] = Field(description="The direction asked for (or the default).")
     distance_m: float = Field(description="Pre-grasp tool position to fruit centre, metres.")
-    q_pregrasp: list[float] = Field(description="Where the waypoints end, radians.")
-    q_grasp: list[float] = Field(description="The picking configuration at the fruit, radians.")
-    approach: TimedPath = Field(description="Pre-grasp to grasp, the tool on a straight line.")
-    retreat: TimedPath = Field(description="Grasp back to pre-grasp along the same line.")
-    line_deviation_m: float = Field(description="Bound on the tool's distance from the line.")
-    min_clearance_m: float | None = Field(description="Least clearance on the straight parts, "
-                                          "allowed contacts (fruit, stem) excepted, metres.")
+    q_pregrasp: list[float] = Field(description="Where the transfer ends and the straight "
+                                    "approach begins, radians.")
+    pregrasp_time_s: float | None = Field(description="trajectory's time_from_start at the "
+                                          "pre-grasp pose (the arm is at rest there); null "
+                                          "when not timed.")
+    line_deviation_m: float = Field(description="Bound on the tool's distance from the line "
+                                    "over the executed approach and retreat, metres.")
     candidates_tried: int = Field(description="IK branches and directions tried.")
 
 
@@ -468,41 +430,92 @@ class StageMetrics(_Response):
     planning_time_ms: float = Field(description="Wall time of this stage, ms.")
 
 
+class PickingInfo(_Response):
+    """How the picking configuration was chosen (only for a request with ``fruit``)."""
+
+    chosen: int = Field(description="Index of the planned-to solution among the IK solutions.")
+    solutions: int = Field(description="IK solutions found within the joint limits.")
+    collision_free: int = Field(description="How many of them are free of the scene.")
+    configurations: list[list[float]] = Field(
+        description="All IK solutions found, radians (goal = configurations[chosen])."
+    )
+    fruit_radius: float = Field(description="Fruit radius used, metres.")
+
+
+class Samples(_Response):
+    """The executed motion sampled at a fixed step."""
+
+    t: list[float] = Field(description="Seconds from the start of the motion.")
+    q: list[list[float]] = Field(description="Joint positions, radians.")
+    qd: list[list[float]] = Field(description="Joint velocities, rad/s.")
+    qdd: list[list[float]] = Field(description="Joint accelerations, rad/s^2.")
+
+
+class TimingDiagnostics(_Response):
+    """How the path was timed."""
+
+    method: str = Field(description="toppra_spline (TOPP-RA on a certified spline) or "
+                        "stop_and_go (straight segments, at rest at every waypoint).")
+    time_scale: float = Field(description="Slow-down applied to keep every limit between "
+                              "points (1: none).")
+    points: int = Field(description="Points of the trajectory.")
+    velocity_limit: list[float] = Field(description="Limits used (scaled), rad/s.")
+    acceleration_limit: list[float] = Field(description="Limits used (scaled), rad/s^2.")
+
+
+class PlanDiagnostics(_Response):
+    """What the planner did, for debugging and research (``diagnostics: true``)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    stages: dict[str, StageMetrics] = Field(
+        description="Each stage's figures, keyed 'iapf'/'apf' and (when it ran) 'rrt_connect'.")
+    iterations: int = Field(description="Iterations of the field loop.")
+    lmt_escapes: int = Field(description="Times the temporary force F_t was triggered.")
+    loop_time_ms: float = Field(description="Time of the field loop alone, ms.")
+    validation_time_ms: float = Field(description="Time of the coal validation of the path, ms.")
+    checked_configurations: int = Field(description="Configurations checked with coal.")
+    field_joint_error_deg: list[float] = Field(description="Per-joint error where the field "
+                                               "itself stopped, degrees (the paper's Table 7).")
+    exact_finish: bool = Field(description="The last move went straight onto the goal, certified.")
+    ik_time_ms: float = Field(description="IK and the approach line, ms.")
+    smoothing_time_ms: float = Field(description="Time of the path smoothing, ms.")
+    timing_time_ms: float = Field(description="Time of the parameterisation and its checks, ms.")
+    picking: PickingInfo | None = Field(default=None, description="IK solutions (fruit only).")
+    timing: TimingDiagnostics | None = Field(default=None, description="Null unless timed.")
+    samples: Samples | None = Field(default=None, description="With motion.sample_dt.")
+
+
 class PlanResponse(_Response):
-    """A plan: reached with validated waypoints, or not reached with the reason."""
+    """A plan: reached with a certified motion, or not reached with the reason."""
 
     status: Literal["reached", "not_reached"] = Field(description="Outcome of the plan.")
     reason: Reason | None = Field(description="Why the goal was not reached; null when reached.")
-    method: Literal["iapf", "apf"] = Field(description="The field method requested.")
+    moveit_error_code: int = Field(description="moveit_msgs/MoveItErrorCodes of the outcome: "
+                                   "1 SUCCESS, else the reason's (docs/integration.md).")
     planner: Literal["iapf", "apf", "iapf+rrt_connect"] = Field(
-        description="What produced the path: the field alone, or the field then the "
-        "RRT-Connect fallback (when the field stopped short)."
-    )
-    stages: dict[str, StageMetrics] = Field(
-        description="Each stage's figures, keyed 'iapf'/'apf' and (when it ran) 'rrt_connect'; "
-        "the field's carry the metrics above for that stage alone, the fallback's its search, "
-        "shortcut and validation times, tree nodes and path lengths."
+        description="What produced the path: the field method requested (planner.method) "
+        "alone, or the field then the RRT-Connect fallback (when the field stopped short)."
     )
     seed: int = Field(description="Seed used (echo of planner.seed or the default).")
     start: list[float] = Field(description="Start planned from (after clamping), radians.")
-    goal: list[float] = Field(description="The configuration the waypoints end at, radians: the "
-                              "goal, or for a fruit the picking (or, with an approach, the "
-                              "pre-grasp) configuration.")
+    goal: list[float] = Field(description="Where the motion ends, radians: the goal, or for a "
+                              "fruit the grasp configuration.")
     waypoints: list[list[float]] = Field(
-        description="Joint waypoints from start to goal, radians; empty unless reached. The "
-        "timed motion passes through each (a spline between them, certified collision-free "
-        "with coal, within 0.05 rad of the validated straight path)."
+        description="The certified joint path from start to goal (for a fruit: through the "
+        "pre-grasp pose and the straight approach to the grasp), radians; empty unless "
+        "reached. The straight joint moves between them are collision-free; trajectory "
+        "passes through each. For a controller that times the path itself."
     )
-    times: list[float] | None = Field(
-        default=None,
-        description="Seconds from the start of the motion, one per waypoint; null unless reached.",
-    )
-    trajectory: TrajectoryInfo | None = Field(default=None, description="Timing details.")
+    trajectory: JointTrajectory | None = Field(
+        default=None, description="The motion to execute, start to goal on one clock; null "
+        "unless reached and timed.")
+    retreat: JointTrajectory | None = Field(
+        default=None, description="For a fruit: from the grasp back out along the approach, "
+        "with the fruit held; run after the gripper closes. Null otherwise.")
     approach: ApproachInfo | None = Field(
-        default=None, description="For a fruit with approach_distance > 0: the straight approach "
-        "from the waypoints' end into the fruit, and the retreat."
-    )
+        default=None, description="For a fruit with approach_distance > 0: the straight "
+        "approach that ends the trajectory.")
     metrics: PlanMetrics
-    picking: PickingInfo | None = Field(
-        default=None, description="IK details when the request gave a fruit; null for a goal."
-    )
+    diagnostics: PlanDiagnostics | None = Field(
+        default=None, description="With diagnostics: true in the request.")

@@ -76,20 +76,42 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float = 30.0, what: str
         time.sleep(0.01)
 
 
+def assert_trajectory(traj: dict, start=None, end=None) -> None:
+    """A JointTrajectory as a controller needs it: six named joints, points strictly
+    increasing in time from 0, at rest (zero velocity and acceleration) at both ends,
+    starting exactly at ``start`` and ending at ``end`` when given."""
+    assert len(traj["joint_names"]) == 6 and len(set(traj["joint_names"])) == 6
+    points = traj["points"]
+    assert len(points) >= 2
+    times = np.array([p["time_from_start"] for p in points])
+    assert times[0] == 0.0 and np.all(np.diff(times) > 0.0)
+    for key in ("positions", "velocities", "accelerations"):
+        assert all(len(p[key]) == 6 for p in points)
+    for p in (points[0], points[-1]):
+        assert p["velocities"] == [0.0] * 6 and p["accelerations"] == [0.0] * 6
+    if start is not None:
+        assert points[0]["positions"] == list(start)
+    if end is not None:
+        np.testing.assert_allclose(points[-1]["positions"], end, atol=1e-9)
+
+
 def assert_path(body: dict, start=None, goal=None, tolerance_deg: float = 1.0) -> None:
-    """A reached plan's waypoints run from its start to its goal (exactly when the last move
-    was certified straight onto it, else within the goal tolerance), and those echo the
-    request's start and goal."""
+    """A reached plan's waypoints and trajectory run from its start to its goal (exactly when
+    the last move was certified straight onto it, else within the goal tolerance), and those
+    echo the request's start and goal."""
     assert body["status"] == "reached", body
-    assert body["reason"] is None
+    assert body["reason"] is None and body["moveit_error_code"] == 1
     waypoints = np.array(body["waypoints"])
     assert waypoints.ndim == 2 and waypoints.shape[1] == 6 and len(waypoints) >= 2
     np.testing.assert_allclose(waypoints[0], body["start"], atol=1e-12)
-    if body["metrics"]["exact_finish"]:
-        np.testing.assert_allclose(waypoints[-1], body["goal"], atol=1e-9)
-    else:
-        assert np.linalg.norm(waypoints[-1] - body["goal"]) <= np.radians(tolerance_deg) + 1e-9
-    assert body["metrics"]["total_error_deg"] <= tolerance_deg + 1e-9
+    error = body["metrics"]["goal_error_deg"]
+    assert error <= tolerance_deg + 1e-9
+    np.testing.assert_allclose(np.degrees(np.linalg.norm(waypoints[-1] - body["goal"])), error,
+                               atol=1e-9)
+    if body["trajectory"] is not None:
+        assert_trajectory(body["trajectory"], start=body["start"], end=waypoints[-1])
+        assert body["metrics"]["duration_s"] == \
+            body["trajectory"]["points"][-1]["time_from_start"]
     if start is not None:
         np.testing.assert_allclose(body["start"], start, atol=1e-6)
     if goal is not None:

@@ -10,6 +10,7 @@ import pytest
 from app.api.settings import ServiceSettings
 from app.core.model.robot import load_robot
 from app.models.examples import CYCLE_EXAMPLE
+from tests.api.conftest import assert_trajectory
 
 
 @pytest.fixture
@@ -18,30 +19,39 @@ def cycle() -> dict:
 
 
 def test_the_example_tree_cycle_picks_every_fruit(client, cycle):
-    response = client.post("/plan/cycle", json=cycle)
+    response = client.post("/v1/plan/cycle", json=cycle)
     assert response.status_code == 200, response.text
     body = response.json()
     assert body["picked"] == [0, 1, 2] and body["skipped"] == []
     robot = load_robot()
     previous = np.array(cycle["start"])
     for fruit in body["fruits"]:
-        assert fruit["status"] == "picked"
-        kinds = [m["kind"] for m in fruit["motions"]]
-        assert kinds == ["picking", "releasing", "initialization"]
+        assert fruit["status"] == "picked" and fruit["moveit_error_code"] == 1
+        steps = [s.get("kind", s.get("action")) for s in fruit["steps"]]
+        # execution order, the gripper's actions between the motions
+        assert steps == ["picking", "close", "retreat", "releasing", "open", "initialization"]
         approach = fruit["approach"]
         target = np.array(cycle["fruits"][fruit["index"]]["position"])
-        at = robot.tool_pose(np.array(approach["q_grasp"])).translation
-        np.testing.assert_allclose(at, target, atol=1e-6)
-        for m in fruit["motions"]:
-            assert m["status"] == "reached"
-            wp = np.array(m["waypoints"])
-            np.testing.assert_allclose(wp[0], previous, atol=1e-9)  # continuous, motion to motion
-            assert len(m["times"]) == len(wp) and m["metrics"]["motion_duration_s"] > 0
-            previous = wp[-1]
-        np.testing.assert_allclose(fruit["motions"][0]["goal"], approach["q_pregrasp"])
-        np.testing.assert_allclose(fruit["motions"][1]["start"], approach["q_pregrasp"])
+        motions = [s for s in fruit["steps"] if s["type"] == "motion"]
+        picking = motions[0]
+        # the picking trajectory runs on into the fruit: the tool ends on it
+        last = picking["trajectory"]["points"][-1]["positions"]
+        np.testing.assert_allclose(robot.tool_pose(np.array(last)).translation, target, atol=1e-3)
+        for m in motions:
+            assert m["status"] == "reached" and m["moveit_error_code"] == 1
+            points = m["trajectory"]["points"]
+            assert_trajectory(m["trajectory"], end=m["waypoints"][-1])
+            # continuous, motion to motion
+            np.testing.assert_allclose(points[0]["positions"], previous, atol=1e-9)
+            assert m["metrics"]["duration_s"] == points[-1]["time_from_start"] > 0
+            previous = np.array(points[-1]["positions"])
+        np.testing.assert_allclose(motions[1]["start"], picking["goal"])  # retreat from the grasp
+        np.testing.assert_allclose(motions[2]["start"], approach["q_pregrasp"])
     np.testing.assert_allclose(body["end"], body["presets"]["initial"])
     assert body["motion_time_s"] == pytest.approx(sum(f["motion_time_s"] for f in body["fruits"]))
+    executed = sum(s["metrics"]["duration_s"] for f in body["fruits"] for s in f["steps"]
+                   if s["type"] == "motion")
+    assert body["motion_time_s"] == pytest.approx(executed)
     assert body["motion_time_s"] > 1.0  # seconds of arm motion against milliseconds of planning
 
 
@@ -50,7 +60,8 @@ def test_an_unreachable_fruit_is_skipped_and_the_others_are_picked(client, cycle
     body = client.post("/plan/cycle", json=cycle).json()
     assert body["skipped"] == [1] and body["picked"] == [0, 2, 3]
     skipped = next(f for f in body["fruits"] if f["index"] == 1)
-    assert skipped["reason"] == "fruit_unreachable" and skipped["motions"] == []
+    assert skipped["reason"] == "fruit_unreachable" and skipped["steps"] == []
+    assert skipped["moveit_error_code"] == -31  # NO_IK_SOLUTION
 
 
 def test_the_shortest_order_and_preset_overrides(client, cycle):
@@ -61,7 +72,8 @@ def test_the_shortest_order_and_preset_overrides(client, cycle):
     assert body["order_mode"] == "shortest" and sorted(body["order"]) == [0, 1, 2]
     assert body["presets"]["release"] == release
     for fruit in body["fruits"]:
-        np.testing.assert_allclose(fruit["motions"][1]["goal"], release)
+        releasing = next(s for s in fruit["steps"] if s.get("kind") == "releasing")
+        np.testing.assert_allclose(releasing["goal"], release)
 
 
 @pytest.mark.parametrize("change, reason", [

@@ -57,6 +57,10 @@ def test_schema_bounds_agree_with_the_core():
     assert common.NQ == load_robot().nq
     reasons = set(typing.get_args(typing.get_args(PlanResponse.model_fields["reason"].annotation)[0]))
     assert reasons == {r.value for r in result.Reason}
+    # the response's metrics are the executed motion's (SERVICE_METRICS); the core's own
+    # figures of the planner are the diagnostics', none of them lost on the way
+    assert set(PlanMetrics.model_fields) == set(plan.SERVICE_METRICS)
     core_metrics = {f.name for f in dataclasses.fields(result.PlanMetrics)}
-    assert set(PlanMetrics.model_fields) == core_metrics | set(plan.SERVICE_METRICS)
-    assert not core_metrics & set(plan.SERVICE_METRICS)
+    said = set(plan.PlanDiagnostics.model_fields) | set(PlanMetrics.model_fields)
+    derived = {"joint_error_deg", "total_error_deg", "field_total_error_deg"}  # goal_error_deg
+    assert core_metrics - said == derived

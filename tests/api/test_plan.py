@@ -9,10 +9,11 @@ import pytest
 
 from app.core.model.robot import load_robot
 from app.models import PlanResponse
-from tests.api.conftest import assert_path
+from tests.api.conftest import assert_path, assert_trajectory
 
-ISSUE_METRICS = {"iterations", "planning_time_ms", "joint_error_deg", "total_error_deg",
-                 "min_clearance_m", "path_length_rad", "lmt_escapes"}
+EXECUTED_METRICS = {"duration_s", "path_length_rad", "min_clearance_m", "clearance_m",
+                    "peak_velocity_ratio", "peak_acceleration_ratio", "goal_error_deg",
+                    "planning_time_ms", "worker_time_ms"}
 
 
 def test_paper_scene_reaches_with_iapf(client, paper):
@@ -21,19 +22,34 @@ def test_paper_scene_reaches_with_iapf(client, paper):
     body = response.json()
     PlanResponse.model_validate(body)
     assert_path(body, start=paper["start"], goal=paper["goal"])
-    assert body["method"] == "iapf" and body["seed"] == 0 and body["picking"] is None
+    assert body["planner"].startswith("iapf") and body["seed"] == 0
+    assert "method" not in body and body["diagnostics"] is None and body["retreat"] is None
     metrics = body["metrics"]
-    assert ISSUE_METRICS <= set(metrics)
-    assert len(metrics["joint_error_deg"]) == 6
+    assert set(metrics) == EXECUTED_METRICS
     assert metrics["min_clearance_m"] > 0.0
+    assert metrics["peak_velocity_ratio"] <= 1.0 + 1e-9
+    assert metrics["peak_acceleration_ratio"] <= 1.0 + 1e-9
     assert 0 < metrics["planning_time_ms"] <= metrics["worker_time_ms"]
+    # the executed length: at least the straight line from start to goal
+    assert metrics["path_length_rad"] >= np.linalg.norm(
+        np.subtract(paper["goal"], paper["start"])) - 1e-9
+
+
+def test_diagnostics_only_on_request(client, paper):
+    paper["diagnostics"] = True
+    body = client.post("/v1/plan", json=paper).json()
+    diag = body["diagnostics"]
+    assert list(diag["stages"])[0] == "iapf" and diag["iterations"] > 0
+    assert diag["timing"]["points"] == len(body["trajectory"]["points"])
+    assert len(diag["field_joint_error_deg"]) == 6
 
 
 def test_paper_scene_with_classic_apf(client, paper):
     paper["planner"] = {"method": "apf"}
+    paper["diagnostics"] = True
     body = client.post("/plan", json=paper).json()
-    assert body["method"] == "apf"
-    assert body["metrics"]["lmt_escapes"] == 0
+    assert body["planner"] == "apf"
+    assert body["diagnostics"]["lmt_escapes"] == 0
     if body["status"] == "reached":
         assert_path(body, start=paper["start"], goal=paper["goal"])
 
@@ -43,36 +59,46 @@ def test_fruit_on_the_small_tree(client, tree):
     assert response.status_code == 200, response.text
     body = response.json()
     assert_path(body, start=tree["start"])
-    picking = body["picking"]
+    robot = load_robot()
+    fruit = np.array(tree["fruit"]["position"])
+    # one trajectory from the start through the pre-grasp pose straight to the grasp: the tool
+    # ends on the fruit
+    approach = body["approach"]
+    last = body["trajectory"]["points"][-1]["positions"]
+    np.testing.assert_allclose(last, body["goal"], atol=1e-9)
+    np.testing.assert_allclose(robot.tool_pose(np.array(last)).translation, fruit, atol=1e-3)
+    np.testing.assert_allclose(robot.tool_pose(np.array(body["goal"])).translation, fruit,
+                               atol=1e-6)
+    # at rest at the pre-grasp pose, at the time the response names
+    times = [p["time_from_start"] for p in body["trajectory"]["points"]]
+    at = times.index(approach["pregrasp_time_s"])
+    point = body["trajectory"]["points"][at]
+    np.testing.assert_allclose(point["positions"], approach["q_pregrasp"], atol=1e-9)
+    assert point["velocities"] == [0.0] * 6
+    pre = robot.tool_pose(np.array(approach["q_pregrasp"])).translation
+    np.testing.assert_allclose(pre, fruit - 0.08 * np.array(approach["direction"]), atol=1e-6)
+    assert approach["line_deviation_m"] <= 0.002
+    # the retreat: from the grasp back out to the pre-grasp pose, its own clock
+    retreat = body["retreat"]
+    assert_trajectory(retreat, start=last, end=approach["q_pregrasp"])
+    assert body["metrics"]["peak_acceleration_ratio"] <= 1.0 + 1e-9
+
+
+def test_fruit_diagnostics_name_the_ik_solutions(client, tree):
+    tree["diagnostics"] = True
+    body = client.post("/v1/plan", json=tree).json()
+    picking = body["diagnostics"]["picking"]
     assert picking["solutions"] == len(picking["configurations"]) == 8
     assert 0 < picking["collision_free"] <= picking["solutions"]
     assert picking["fruit_radius"] == tree["fruit"]["radius"]
-    # the waypoints end at the pre-grasp pose; the straight approach goes on into the fruit
-    approach = body["approach"]
-    np.testing.assert_allclose(body["goal"], approach["q_pregrasp"])
-    np.testing.assert_allclose(approach["q_grasp"], picking["configurations"][picking["chosen"]])
-    np.testing.assert_allclose(approach["approach"]["waypoints"][0], body["goal"])
-    robot = load_robot()
-    fruit = np.array(tree["fruit"]["position"])
-    at_fruit = robot.tool_pose(np.array(approach["q_grasp"])).translation
-    np.testing.assert_allclose(at_fruit, fruit, atol=1e-6)
-    back = robot.tool_pose(np.array(body["goal"])).translation
-    np.testing.assert_allclose(back, fruit - 0.08 * np.array(approach["direction"]), atol=1e-6)
-    assert approach["line_deviation_m"] <= 0.002
-    assert approach["retreat"]["waypoints"][-1] == approach["approach"]["waypoints"][0]
-    # and the motion is timed, at rest, one time per waypoint
-    assert len(body["times"]) == len(body["waypoints"]) and body["times"][0] == 0.0
-    assert body["metrics"]["motion_duration_s"] == pytest.approx(body["times"][-1])
-    assert body["trajectory"]["peak_acceleration_ratio"] <= 1.0 + 1e-9
+    np.testing.assert_allclose(body["goal"], picking["configurations"][picking["chosen"]])
 
 
 def test_fruit_without_an_approach_line_plans_to_the_grasp(client, tree):
     tree["fruit"]["approach_distance"] = 0.0
     body = client.post("/plan", json=tree).json()
     assert_path(body, start=tree["start"])
-    assert body["approach"] is None
-    picking = body["picking"]
-    np.testing.assert_allclose(body["goal"], picking["configurations"][picking["chosen"]])
+    assert body["approach"] is None and body["retreat"] is None
     tool = load_robot().tool_pose(np.array(body["goal"])).translation
     np.testing.assert_allclose(tool, tree["fruit"]["position"], atol=1e-6)
 
@@ -81,7 +107,7 @@ def test_fruit_with_an_approach_direction(client, tree):
     tree["fruit"]["approach"] = [1.0, 0.0, 0.0]
     body = client.post("/plan", json=tree).json()
     assert_path(body, start=tree["start"])
-    assert body["picking"]["solutions"] >= 1
+    assert body["approach"]["requested_direction"] == [1.0, 0.0, 0.0]
 
 
 def test_empty_scene_has_no_scene_clearance_figure(client, paper):
@@ -93,25 +119,32 @@ def test_empty_scene_has_no_scene_clearance_figure(client, paper):
     kinds = body["metrics"]["clearance_m"]
     assert kinds["scene"] is None
     assert kinds["environment"] > 0.0 and kinds["self"] > 0.0
-    assert body["metrics"]["min_clearance_m"] == pytest.approx(
-        min(kinds["environment"], kinds["self"]), abs=2e-3)
+    assert body["metrics"]["min_clearance_m"] == min(kinds["environment"], kinds["self"])
 
 
 def test_iteration_limit_is_a_normal_outcome(client, paper):
     paper["planner"] = {"max_iterations": 10, "fallback": False}
+    paper["diagnostics"] = True
     body = client.post("/plan", json=paper).json()
     assert (body["status"], body["reason"]) == ("not_reached", "iteration_limit")
-    assert body["waypoints"] == [] and body["metrics"]["iterations"] == 10
-    assert body["planner"] == "iapf" and list(body["stages"]) == ["iapf"]
+    assert body["moveit_error_code"] == -1  # PLANNING_FAILED
+    assert body["waypoints"] == [] and body["trajectory"] is None
+    assert body["diagnostics"]["iterations"] == 10
+    assert body["planner"] == "iapf" and list(body["diagnostics"]["stages"]) == ["iapf"]
+    # nothing is executed: no motion figure, not a cap standing in for one
+    metrics = body["metrics"]
+    assert all(metrics[k] is None for k in ("duration_s", "path_length_rad", "min_clearance_m",
+                                            "clearance_m", "goal_error_deg"))
 
 
 def test_the_fallback_takes_over_where_the_field_stops(client, paper):
     paper["planner"] = {"max_iterations": 10}  # the field gives up after 10 iterations
+    paper["diagnostics"] = True
     body = client.post("/plan", json=paper).json()
     assert body["status"] == "reached", body
     assert body["planner"] == "iapf+rrt_connect"
-    assert body["stages"]["iapf"]["reason"] == "iteration_limit"
-    assert body["stages"]["rrt_connect"]["status"] == "reached"
+    assert body["diagnostics"]["stages"]["iapf"]["reason"] == "iteration_limit"
+    assert body["diagnostics"]["stages"]["rrt_connect"]["status"] == "reached"
     assert body["waypoints"][0] == paper["start"]
     assert body["waypoints"][-1] == pytest.approx(paper["goal"], abs=1e-12)
 
@@ -122,6 +155,7 @@ def test_time_budget_is_passed_to_the_core(client, paper):
                         "fallback": False}
     body = client.post("/plan", json=paper).json()
     assert (body["status"], body["reason"]) == ("not_reached", "time_budget")
+    assert body["moveit_error_code"] == -6  # TIMED_OUT
     assert body["metrics"]["worker_time_ms"] < 500
 
 

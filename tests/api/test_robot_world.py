@@ -29,10 +29,11 @@ def test_the_plane_goes_only_when_asked_and_then_the_field_takes_its_old_route(c
     with_plane = client.post("/plan", json=paper).json()
     paper["environment"] = [{"name": "mounting_plane", "enabled": False},
                             {"name": "vehicle_deck", "enabled": False}]
+    paper["diagnostics"] = True
     without = client.post("/plan", json=paper).json()
     assert with_plane["status"] == without["status"] == "reached"
     assert with_plane["planner"] == "iapf+rrt_connect"  # the field's route under the plane is gone
-    assert without["planner"] == "iapf" and without["metrics"]["iterations"] == 245
+    assert without["planner"] == "iapf" and without["diagnostics"]["iterations"] == 245
 
 
 @pytest.mark.parametrize(

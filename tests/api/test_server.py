@@ -95,7 +95,7 @@ def test_real_server_plans_over_http(server, capsys):
 
     fruit_plan, paper_plan = asyncio.run(plan_async())
     assert_path(fruit_plan.model_dump(), start=tree["start"])
-    assert fruit_plan.picking is not None and fruit_plan.picking.solutions == 8
+    assert fruit_plan.retreat is not None and fruit_plan.approach.distance_m == 0.08
     assert_path(paper_plan.model_dump(), goal=paper["goal"])
 
     capsys.readouterr()
@@ -107,7 +107,7 @@ def test_real_server_plans_over_http(server, capsys):
     with PlannerClient(url, timeout=60.0) as client:
         cycle = client.plan_cycle(tree_cycle)
     assert cycle.picked == [0, 1, 2] and cycle.skipped == []
-    assert all(m.status == "reached" for f in cycle.fruits for m in f.motions)
+    assert all(s.status == "reached" for f in cycle.fruits for s in f.steps if s.type == "motion")
     assert main(["plan", str(EXAMPLES / "citrus_tree_cycle.json"), "--url", url, "--compact"]) == 0
     assert json.loads(capsys.readouterr().out)["picked"] == [0, 1, 2]
 

@@ -62,13 +62,14 @@ def test_requests_are_counted_by_route_status_and_reason(live):
 
 def test_stage_histograms_come_from_the_answers(live):
     before = scrape(live.url)
-    answer = httpx.post(f"{live.url}/plan", json=SMALL_TREE_EXAMPLE, timeout=30).json()
+    answer = httpx.post(f"{live.url}/plan", json={**SMALL_TREE_EXAMPLE, "diagnostics": True},
+                        timeout=30).json()
     after = scrape(live.url)
+    diag = answer["diagnostics"]
     stages = {"planning": answer["metrics"]["planning_time_ms"],
               "worker": answer["metrics"]["worker_time_ms"],
-              "loop": answer["metrics"]["loop_time_ms"],
-              "validation": answer["metrics"]["validation_time_ms"],
-              "ik": answer["picking"]["ik_time_ms"]}
+              "loop": diag["loop_time_ms"], "validation": diag["validation_time_ms"],
+              "ik": diag["ik_time_ms"], "timing": diag["timing_time_ms"]}
     for stage, ms in stages.items():
         labels = dict(route="/plan", stage=stage)
         count = (value(after, "plan_stage_seconds_count", **labels)

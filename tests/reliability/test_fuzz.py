@@ -148,13 +148,23 @@ def test_unparsable_bodies_are_malformed_json(server, content):
 
 def test_dense_samples_are_bounded(server):
     # acceleration_scale 5e-324 made the motion last 1e161 s: sampling it was a 500, and
-    # 1e-6 would have asked for 1.7 million samples (hundreds of MB of JSON)
+    # 1e-6 would have asked for 1.7 million samples (hundreds of MB of JSON); both now take
+    # longer than a motion may (motion_too_slow), and a slow but allowed motion sampled too
+    # finely is refused on sample_dt
     for scale in (5e-324, 1e-6):
         body = _paper(motion={"acceleration_scale": scale, "sample_dt": 0.001})
-        response = httpx.post(f"{server.url}/plan", json=body, headers=AUTH, timeout=30)
+        response = httpx.post(f"{server.url}/v1/plan", json=body, headers=AUTH, timeout=30)
         assert response.status_code == 422, response.text
         item = response.json()["detail"][0]
-        assert (item["loc"], item["reason"]) == (["body", "motion", "sample_dt"], "invalid_settings")
+        assert (item["loc"], item["reason"]) == (["body", "motion", "acceleration_scale"],
+                                                 "motion_too_slow")
+        assert response.json()["moveit_error_code"] == -2
+    body = _paper(motion={"acceleration_scale": 0.01, "velocity_scale": 0.05,
+                          "sample_dt": 0.001})
+    response = httpx.post(f"{server.url}/v1/plan", json=body, headers=AUTH, timeout=30)
+    assert response.status_code == 422, response.text
+    item = response.json()["detail"][0]
+    assert (item["loc"], item["reason"]) == (["body", "motion", "sample_dt"], "invalid_settings")
 
 
 def test_a_tiny_motion_is_timed(server):
@@ -163,7 +173,7 @@ def test_a_tiny_motion_is_timed(server):
     body = {"start": [0.0] * 6, "goal": [0.0, 0.0, 0.0, 0.01, 0.0, 0.0]}
     response = httpx.post(f"{server.url}/plan", json=body, headers=AUTH, timeout=30)
     assert response.status_code == 200, response.text
-    assert response.json()["trajectory"]["duration_s"] < 1.0
+    assert response.json()["metrics"]["duration_s"] < 1.0
 
 
 def test_a_tiny_approach_is_timed(server):

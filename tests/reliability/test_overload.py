@@ -90,7 +90,7 @@ def check_and_summarise(name: str, replies: list[Reply], wall_s: float) -> dict:
         if status == 200:
             assert_path(answer, start=body["start"], goal=body.get("goal"))
             if "fruit" in body:
-                assert answer["picking"]["solutions"] == 8
+                assert answer["retreat"] is not None  # the fruit's way back out
             served.append(latency)
         else:
             assert status == 503 and answer["reason"] == "queue_full" and retry == 1, answer

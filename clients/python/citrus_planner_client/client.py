@@ -1,13 +1,16 @@
 """A small typed client for the planning service, for the control computer (httpx).
 
     from citrus_planner_client import PlannerClient
-    with PlannerClient("http://127.0.0.1:8000") as planner:
+    with PlannerClient("http://127.0.0.1:8000", api_key=None) as planner:
         plan = planner.plan({"start": [0.0] * 6, "fruit": {"position": [0.5, 0.02, 0.4]}})
     if plan.status == "reached":
-        send_to_arm(plan.waypoints)
+        send_to_arm(plan.trajectory)   # a JointTrajectory: joint_names, points
+        close_gripper()
+        send_to_arm(plan.retreat)
 
-``plan`` returns a ``PlanResponse``; a refused request raises ``PlannerError`` carrying the
-HTTP ``status_code``, the ``reason`` code and the ``detail`` items.
+``plan`` returns a ``PlanResponse`` (``/v1/plan``); a refused request raises ``PlannerError``
+carrying the HTTP ``status_code``, the ``reason`` code, its ``moveit_error_code`` and the
+``detail`` items. ``api_key``: sent as ``Authorization: Bearer <key>`` when the service has one.
 
 Retries, at most ``max_retries`` of them and none that would end past ``deadline_s`` seconds
 after the call began: a 503 (queue full, worker warming up) after its ``Retry-After`` seconds
@@ -34,6 +37,9 @@ from citrus_planner_client.models.cycle import CycleRequest, CycleResponse
 
 DEFAULT_TIMEOUT = httpx.Timeout(30.0, connect=5.0)
 """Seconds: a plan's own budget is 1 s by default; the rest is room for queueing."""
+
+API_PREFIX = "/v1"
+"""The versioned planning routes the client calls."""
 
 DEFAULT_DEADLINE_S = 60.0
 """Seconds from a call's start after which no retry is begun."""
@@ -65,12 +71,15 @@ class PlannerError(Exception):
         reason: str,
         detail: list[dict] | None = None,
         retry_after_s: float | None = None,
+        moveit_error_code: int | None = None,
     ) -> None:
         super().__init__(message)
         self.status_code = status_code
         self.reason = reason
         self.detail = detail or []
         self.retry_after_s = retry_after_s
+        self.moveit_error_code = moveit_error_code
+        """``moveit_msgs/MoveItErrorCodes`` of the refusal (None when no answer came)."""
 
     def __repr__(self) -> str:
         return f"PlannerError(status_code={self.status_code}, reason={self.reason!r}, {str(self)!r})"
@@ -96,9 +105,11 @@ def _error(response: httpx.Response) -> PlannerError:
         body = response.json()
     except ValueError:
         body = None
-    reason, detail, message = "http_error", [], response.text[:200]
+    reason, detail, message, code = "http_error", [], response.text[:200], None
     if isinstance(body, dict):
         reason = str(body.get("reason", reason))
+        code = body.get("moveit_error_code") if isinstance(body.get("moveit_error_code"), int) \
+            else None
         raw = body.get("detail")
         if isinstance(raw, list):
             detail = [d for d in raw if isinstance(d, dict)]
@@ -114,6 +125,7 @@ def _error(response: httpx.Response) -> PlannerError:
         reason=reason,
         detail=detail,
         retry_after_s=_retry_after(response),
+        moveit_error_code=code,
     )
 
 
@@ -139,8 +151,10 @@ class _Base:
         max_retry_wait_s: float = 5.0,
         backoff_s: float = 0.05,
         deadline_s: float = DEFAULT_DEADLINE_S,
+        api_key: str | None = None,
     ) -> None:
         self.base_url = base_url.rstrip("/")
+        self.headers = {} if not api_key else {"Authorization": f"Bearer {api_key}"}
         self.timeout = timeout
         self.max_retries = max_retries
         self.max_retry_wait_s = max_retry_wait_s
@@ -172,16 +186,17 @@ class PlannerClient(_Base):
     def __init__(self, base_url: str = "http://127.0.0.1:8000", *, transport: httpx.BaseTransport | None = None,
                  **options: Any) -> None:
         super().__init__(base_url, **options)
-        self._http = httpx.Client(base_url=self.base_url, timeout=self.timeout, transport=transport)
+        self._http = httpx.Client(base_url=self.base_url, timeout=self.timeout,
+                                  transport=transport, headers=self.headers)
 
     def plan(self, request: PlanRequest | dict) -> PlanResponse:
         """Plan; returns the typed response or raises ``PlannerError``."""
-        response = self._send("POST", "/plan", json=_payload(request))
+        response = self._send("POST", API_PREFIX + "/plan", json=_payload(request))
         return PlanResponse.model_validate_json(response.content)
 
     def plan_cycle(self, request: CycleRequest | dict) -> CycleResponse:
-        """``POST /plan/cycle``: the picking cycle of one fruit or several."""
-        response = self._send("POST", "/plan/cycle", json=_payload(request))
+        """``POST /v1/plan/cycle``: the picking cycle of one fruit or several."""
+        response = self._send("POST", API_PREFIX + "/plan/cycle", json=_payload(request))
         return CycleResponse.model_validate_json(response.content)
 
     def health(self) -> HealthResponse:
@@ -228,16 +243,17 @@ class AsyncPlannerClient(_Base):
     def __init__(self, base_url: str = "http://127.0.0.1:8000", *,
                  transport: httpx.AsyncBaseTransport | None = None, **options: Any) -> None:
         super().__init__(base_url, **options)
-        self._http = httpx.AsyncClient(base_url=self.base_url, timeout=self.timeout, transport=transport)
+        self._http = httpx.AsyncClient(base_url=self.base_url, timeout=self.timeout,
+                                       transport=transport, headers=self.headers)
 
     async def plan(self, request: PlanRequest | dict) -> PlanResponse:
         """Plan; returns the typed response or raises ``PlannerError``."""
-        response = await self._send("POST", "/plan", json=_payload(request))
+        response = await self._send("POST", API_PREFIX + "/plan", json=_payload(request))
         return PlanResponse.model_validate_json(response.content)
 
     async def plan_cycle(self, request: CycleRequest | dict) -> CycleResponse:
-        """``POST /plan/cycle``: the picking cycle of one fruit or several."""
-        response = await self._send("POST", "/plan/cycle", json=_payload(request))
+        """``POST /v1/plan/cycle``: the picking cycle of one fruit or several."""
+        response = await self._send("POST", API_PREFIX + "/plan/cycle", json=_payload(request))
         return CycleResponse.model_validate_json(response.content)
 
     async def health(self) -> HealthResponse:

@@ -115,3 +115,7 @@ __all__ = [
     "TIMING",
     "VELOCITY_SCALE",
 ]
+
+MAX_MOTION_DURATION_S = 600.0
+"""Longest motion (s) a plan may answer; beyond it the scales are refused (``motion_too_slow``):
+at velocity and acceleration scales of 1e-6 a Table 6 motion would take nine days."""

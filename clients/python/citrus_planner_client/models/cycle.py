@@ -11,7 +11,7 @@ reported with its reason and skipped; the others are still planned.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -22,14 +22,13 @@ from citrus_planner_client.models.plan import (
     REQUEST_CONFIG,
     ApproachInfo,
     Fruit,
+    JointTrajectory,
     MotionSpec,
-    PickingInfo,
+    PlanDiagnostics,
     PlanMetrics,
     PlannerOptions,
     Reason,
     SceneSpec,
-    StageMetrics,
-    TrajectoryInfo,
 )
 
 class CyclePresetsSpec(BaseModel):
@@ -68,27 +67,48 @@ class CycleRequest(BaseModel):
                                     description="Overrides, applied to every motion; the time "
                                     "budget is per motion.")
     motion: MotionSpec = Field(default_factory=MotionSpec, description="Timing of every motion.")
+    diagnostics: bool = Field(default=False, description="Also return each motion's planner "
+                              "figures (diagnostics).")
 
 
 class _Response(BaseModel):
     model_config = ConfigDict(extra="ignore")
 
 
-class CycleMotionResponse(_Response):
-    """One motion of a fruit's cycle, with the metrics of ``/plan``."""
+MotionKind = Literal["picking", "retreat", "releasing", "initialization"]
 
-    kind: Literal["picking", "releasing", "initialization"] = Field(description="Which motion.")
+
+class CycleMotionStep(_Response):
+    """A motion of the cycle, in execution order, with the metrics of ``/plan``."""
+
+    type: Literal["motion"] = "motion"
+    kind: MotionKind = Field(description="picking (to the pre-grasp pose and straight into "
+                             "the fruit, one clock), retreat (back out with the fruit held), "
+                             "releasing (to the release preset over the box), initialization "
+                             "(back to the initial preset).")
     status: Literal["reached", "not_reached"]
     reason: Reason | None
-    planner: str = Field(description="What produced the path (iapf, iapf+rrt_connect, apf).")
+    moveit_error_code: int = Field(description="moveit_msgs/MoveItErrorCodes of the outcome.")
+    planner: str = Field(description="What produced the path (iapf, iapf+rrt_connect, apf, "
+                         "or line for the straight retreat).")
     start: list[float] = Field(description="Radians.")
     goal: list[float] = Field(description="Radians.")
-    waypoints: list[list[float]] = Field(description="Radians; empty unless reached.")
-    times: list[float] | None = Field(description="Seconds from this motion's start, one per "
-                                      "waypoint; null unless reached and timed.")
-    trajectory: TrajectoryInfo | None
-    stages: dict[str, StageMetrics]
+    waypoints: list[list[float]] = Field(description="The certified joint path, radians; empty "
+                                         "unless reached.")
+    trajectory: JointTrajectory | None = Field(description="The motion to execute; null unless "
+                                               "reached and timed.")
     metrics: PlanMetrics
+    diagnostics: PlanDiagnostics | None = None
+
+
+class GripperStep(_Response):
+    """A gripper action between two motions: ``close`` at the grasp, ``open`` over the box."""
+
+    type: Literal["gripper"] = "gripper"
+    action: Literal["close", "open"]
+
+
+CycleStep = Annotated[CycleMotionStep | GripperStep, Field(discriminator="type")]
 
 
 class CycleFruitResponse(_Response):
@@ -98,13 +118,17 @@ class CycleFruitResponse(_Response):
     status: Literal["picked", "skipped"]
     reason: str | None = Field(description="Why it was skipped (fruit_unreachable, "
                                "goal_in_collision, a motion's reason); null when picked.")
+    moveit_error_code: int = Field(description="moveit_msgs/MoveItErrorCodes of the fruit's "
+                                   "outcome (1 when picked).")
     message: str | None
-    failed_motion: Literal["picking", "releasing", "initialization"] | None
+    failed_motion: MotionKind | None
     start: list[float] = Field(description="The arm's configuration when this fruit's cycle began.")
-    picking: PickingInfo | None
-    approach: ApproachInfo | None = Field(description="The straight approach after the picking "
-                                          "motion and the retreat before the releasing motion.")
-    motions: list[CycleMotionResponse]
+    approach: ApproachInfo | None = Field(description="The straight approach that ends the "
+                                          "picking motion (and that the retreat reverses).")
+    steps: list[CycleStep] = Field(description="In execution order: picking, gripper close, "
+                                   "retreat, releasing, gripper open, initialization (a "
+                                   "skipped fruit: the motions planned until one failed, "
+                                   "none of them executed).")
     planning_time_ms: float = Field(description="Sum of the motions' planning times, ms.")
     ik_time_ms: float = Field(description="IK and approach line, ms.")
     motion_time_s: float = Field(description="Seconds of executed motion for this fruit.")
