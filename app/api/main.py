@@ -23,6 +23,7 @@ from app.api.lifecycle import fields, lifecycle_of, start_pool
 from app.api.middleware import AdmissionGate, BodySizeLimit
 from app.api.logs import RequestLog, document_request_id, install_access_log
 from app.api.metrics import METRICS_PATH, install_metrics
+from app.api.openapi_examples import restore_nulls
 from app.api.pool import WorkerPool
 from app.api.probes import PROBE_PATHS
 from app.api.probes import router as probes_router
@@ -141,6 +142,7 @@ def _document(app: FastAPI, *, secured: bool, open_paths: frozenset[str]) -> Non
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             schema = build()
+            restore_nulls(schema)
             document_request_id(schema)
             if secured:
                 document_security(schema, open_paths)

@@ -13,6 +13,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Request, Response
 
 from app import __version__
+from app.api import openapi_examples
 from app.api.deps import CycleJobFn, PlanJobFn, Pool, Runner, Settings
 from app.api.jobs import cycle_job_from_request, job_from_request
 from app.api.logs import note
@@ -31,9 +32,18 @@ health_router = APIRouter()
 API_PREFIX = "/v1"
 
 
+_ANSWERS = openapi_examples.load()
+"""Real answers of the service (``app.api.openapi_examples``), shown as the examples."""
+
+
+def _examples(kind: str) -> dict[str, Any]:
+    return {"content": {"application/json": {"examples": _ANSWERS[kind]}}}
+
+
 _ERRORS: dict[int | str, dict[str, Any]] = {
     413: {"model": ErrorResponse, "description": "Request body over the size limit (body_too_large)."},
-    422: {"model": ErrorResponse, "description": "Invalid request; `reason` says why."},
+    422: {"model": ErrorResponse, "description": "Invalid request; `reason` says why.",
+          **_examples("errors")},
     500: {"model": ErrorResponse, "description": "worker_died or internal_error."},
     503: {"model": ErrorResponse, "description": "queue_full, queue_timeout or unavailable; "
           "retry after the `Retry-After` header's seconds."},
@@ -55,7 +65,7 @@ _EXAMPLES = {
 @router.post(
     "/plan",
     response_model=PlanResponse,
-    responses=_ERRORS,
+    responses={200: _examples("plan"), **_ERRORS},
     summary="Plan a collision-free path to a fruit or a goal configuration",
 )
 async def post_plan(
@@ -82,7 +92,7 @@ async def post_plan(
 @router.post(
     "/plan/cycle",
     response_model=CycleResponse,
-    responses=_ERRORS,
+    responses={200: _examples("cycle"), **_ERRORS},
     summary="Plan the picking cycle of one fruit or several: pick, release, return",
 )
 async def post_plan_cycle(
