@@ -127,3 +127,33 @@ def test_reproduce_without_app_repro_exits_2(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "app.repro", None)  # makes the import fail
     assert cli.main(["reproduce", "--out", str(tmp_path)]) == 2
     assert "app.repro is not available" in capsys.readouterr().err
+
+
+def test_plan_with_url_sends_the_api_key_from_the_flag_or_the_environment(monkeypatch, capsys):
+    """``--api-key`` (else ``$CITRUS_API_KEY``) reaches the service as a bearer token; none is
+    sent without either."""
+    import httpx
+
+    import app.client as client_module
+
+    seen = []
+
+    def answer(request: httpx.Request) -> httpx.Response:
+        seen.append(request.headers.get("authorization"))
+        return httpx.Response(401, json={"detail": [], "reason": "unauthorized",
+                                         "moveit_error_code": 99999})
+
+    real = client_module.PlannerClient
+
+    def with_mock(*args, **kwargs):
+        return real(*args, transport=httpx.MockTransport(answer), **kwargs)
+
+    monkeypatch.setattr(client_module, "PlannerClient", with_mock)
+    request = str(EXAMPLES / "paper_table6.json")
+    monkeypatch.delenv("CITRUS_API_KEY", raising=False)
+    assert cli.main(["plan", request, "--url", "http://planner"]) == 1
+    monkeypatch.setenv("CITRUS_API_KEY", "from-env")
+    assert cli.main(["plan", request, "--url", "http://planner"]) == 1
+    assert cli.main(["plan", request, "--url", "http://planner", "--api-key", "from-flag"]) == 1
+    assert seen == [None, "Bearer from-env", "Bearer from-flag"]
+    assert '"reason": "unauthorized"' in capsys.readouterr().out
