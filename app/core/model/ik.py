@@ -572,3 +572,31 @@ def picking_configuration(
     free.setflags(write=False)
     return PickingSolution(target=target, configurations=configs, collision_free=free,
                            chosen=int(np.flatnonzero(free)[0]))
+
+
+def branches_outside_limits(robot: RobotModel, target: pin.SE3, *, start=None) -> np.ndarray:
+    """The closed form's solutions for ``target`` that ``solve_pose`` drops for the joint limits.
+
+    Returns an (m, nq) array, radians, each joint wrapped into [-pi, pi), each row reproducing
+    ``target`` within ``POSITION_TOL`` and ``ROTATION_TOL`` (m may be 0); no turn of any joint
+    brings one within the limits. Together with ``solve_pose``'s they are every branch of the
+    pose (inspection: ``app.core.inspect.ik_branches``). A robot without the closed form has
+    none to report (its numerical solver only finds solutions within the limits).
+    """
+    cf = _closed_form(robot)
+    if cf is None:
+        return np.zeros((0, robot.nq))
+    start = np.zeros(robot.nq) if start is None else robot.check_configuration(start, "start")
+    raw, _ = _closed_form_branches(cf, target, float(start[5]))
+    data = robot.model.createData()
+    out: list[np.ndarray] = []
+    for q in raw:
+        if _into_limits(robot, q, start) is not None:
+            continue  # within the limits: solve_pose's
+        wrapped = np.remainder(q + math.pi, _TWO_PI) - math.pi
+        if any(_same_modulo_turns(wrapped, k) for k in out):
+            continue
+        pos, rot = _pose_error(robot, data, target, wrapped)
+        if pos <= POSITION_TOL and rot <= ROTATION_TOL:
+            out.append(wrapped)
+    return np.array(out).reshape(-1, robot.nq)
