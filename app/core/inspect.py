@@ -65,7 +65,7 @@ _MAX_SAMPLES = 20_000
 
 @dataclass(frozen=True)
 class Pose:
-    """A frame in the base frame: ``position`` (3,) metres, ``quaternion`` (4,) ``[x, y, z, w]``."""
+    """A frame in the base frame: ``position`` (3,) m, ``quaternion`` (4,) ``[x, y, z, w]``."""
 
     position: np.ndarray
     quaternion: np.ndarray
@@ -81,7 +81,7 @@ class LinkPose:
 
 @dataclass(frozen=True)
 class CapsulePose:
-    """A collision capsule in the base frame: the segment ``a``-``b`` (m) swept by ``radius`` (m)."""
+    """A collision capsule in the base frame: segment ``a``-``b`` (m) swept by ``radius`` (m)."""
 
     name: str
     """The URDF's ``<collision name>`` (``gripper``)."""
@@ -116,7 +116,8 @@ def configurations(robot: RobotModel, qs, field: str, *, clamp_tol: float | None
     try:
         arr = np.asarray(qs, dtype=float)
     except (TypeError, ValueError):
-        raise ShapeError(f"must be joint configurations of {robot.nq} numbers", field=field) from None
+        raise ShapeError(f"must be joint configurations of {robot.nq} numbers",
+                         field=field) from None
     single = arr.ndim == 1
     rows = arr.reshape(1, -1) if single else arr
     if rows.ndim != 2 or rows.shape[1] != robot.nq or len(rows) == 0:
@@ -178,9 +179,10 @@ class Pair:
     kind: str
     """``scene``, ``environment`` or ``self``."""
     distance: float
-    point_on_link: np.ndarray
-    """(3,) coal's witness point on ``link``, base frame, metres."""
-    point_on_body: np.ndarray
+    point_on_link: np.ndarray | None
+    """(3,) coal's witness point on ``link``, base frame, metres (None where coal gives none:
+    degenerate shapes)."""
+    point_on_body: np.ndarray | None
     """(3,) ... and on ``body``."""
 
 
@@ -202,6 +204,16 @@ class State:
     @property
     def min_clearance(self) -> float:
         return min(self.clearance.values())
+
+
+def describe(pair: Pair) -> str:
+    """``"gripper touches scene.spheres[0] (clearance -3.0 mm)"`` (``is closest to`` when the
+    pair is apart)."""
+    verb = "touches" if pair.distance <= 0.0 else "is closest to"
+    if pair.distance < -1e3:  # coal's -DBL_MAX: a penetration it could not measure
+        return f"{pair.link} {verb} {pair.body} (penetration not measurable)"
+    mm = round(pair.distance * 1000.0, 1) + 0.0  # + 0.0: no "-0.0 mm" where a contact begins
+    return f"{pair.link} {verb} {pair.body} (clearance {mm:.1f} mm)"
 
 
 def _near(value: float) -> float:
@@ -243,16 +255,21 @@ class _Coal:
         self.capsules = list(model.capsule_names)
 
     def _pair(self, k: int, d: np.ndarray) -> Pair:
-        results = (list(self.checker.gdata.distanceResults)
-                   + list(self.checker.gdata_self.distanceResults))
-        r = results[k]
+        c = self.checker
+        # index the result vectors (a list of all of them costs more than the distances)
+        r = (c.gdata.distanceResults[k] if k < c.n_obstacle_pairs
+             else c.gdata_self.distanceResults[k - c.n_obstacle_pairs])
+        on_link, on_body = np.array(r.getNearestPoint1()), np.array(r.getNearestPoint2())
+        if not (np.isfinite(on_link).all() and np.isfinite(on_body).all()):
+            on_link = on_body = None  # coal gives none on degenerate shapes (a box of 1e-300 m)
         return Pair(self.names[self.first[k]], self.names[self.second[k]],
-                    K.KIND_NAMES[self.kinds[k]], float(d[k]),
-                    np.array(r.getNearestPoint1()), np.array(r.getNearestPoint2()))
+                    K.KIND_NAMES[self.kinds[k]], float(d[k]), on_link, on_body)
 
     def state(self, q: np.ndarray, margin: float) -> State:
         """Clearances of ``q``; valid with ``margin`` (m) for the scene and the surroundings."""
-        d = self.checker.distances(q)
+        # coal answers -DBL_MAX where it cannot measure a penetration (degenerate shapes) and
+        # never NaN, but a NaN would make every comparison below false: count it as that too
+        d = np.nan_to_num(self.checker.distances(q), nan=-np.finfo(float).max, posinf=math.inf)
         kinds = {name: _near(float(d[self.kinds == i].min(initial=math.inf)))
                  for i, name in enumerate(K.KIND_NAMES)}
         per = np.full(len(self.capsules), math.inf)
@@ -271,7 +288,7 @@ class _Coal:
                      bool(np.all(slack > 0.0)), worst)
 
 
-# -- checking configurations and paths -------------------------------------------------------------
+# -- checking configurations and paths ---------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -361,6 +378,9 @@ def check(robot: RobotModel, scene: Scene, environment: Environment | None, qs, 
     if path and len(rows) < 2:
         raise ShapeError("a path needs at least 2 configurations", field=field)
     margin = _check_margin(margin)
+    if held_radius is not None and not (math.isfinite(held_radius) and held_radius > 0.0):
+        raise InvalidGeometryError(f"must be a finite radius > 0 m, got {held_radius!r}",
+                                   field="held_fruit_radius")
     model = collision_model(robot, scene, environment, influence=math.inf,
                             held_radius=held_radius, self_margin=0.0)
     coal = _Coal(robot, model, rows, travel=path)
@@ -491,14 +511,13 @@ def ik_branches(robot: RobotModel, scene: Scene, environment: Environment | None
     elif not any(b.collision_free for b in branches[: len(inside)]):
         reason = "goal_in_collision"
         worst = branches[0].state.worst
-        what = "" if worst is None else (f": the nearest, {worst.link} touches {worst.body} "
-                                         f"(clearance {worst.distance * 1000:.1f} mm)")
+        what = "" if worst is None else f"; at the one nearest start, {describe(worst)}"
         message = f"all {len(inside)} configurations within the joint limits touch something{what}"
     return IKReport(_pose(target), branches, reason, message)
 
 
 __all__ = [
     "CONTACT_STEP_M", "Branch", "CapsulePose", "CheckReport", "Contact", "IKReport",
-    "Kinematics", "LinkPose", "Pair", "Pose", "State", "check", "configurations", "forward",
-    "ik_branches", "tool_target",
+    "Kinematics", "LinkPose", "Pair", "Pose", "State", "check", "configurations", "describe",
+    "forward", "ik_branches", "tool_target",
 ]

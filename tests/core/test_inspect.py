@@ -16,7 +16,13 @@ from app.core import inspect as I
 from app.core.collision.environment import Environment
 from app.core.collision.scene import Scene
 from app.core.defaults import NEAR_DISTANCE, ROBOTS_DIR
-from app.core.errors import JointLimitError, NonFiniteError, SettingsError, ShapeError
+from app.core.errors import (
+    InvalidGeometryError,
+    JointLimitError,
+    NonFiniteError,
+    SettingsError,
+    ShapeError,
+)
 from app.core.model.ik import fruit_target, picking_configuration, solve_pose
 from app.core.model.robot import RobotModel
 from tests.core.model.test_ik import dh_tool
@@ -103,17 +109,15 @@ def test_capsules_ride_with_their_links_and_the_gripper_with_the_tool(robot):
                                        local(first, c0, frames(first)[c0.link]), atol=1e-9)
         gripper = next(c for c in k.capsules if c.name == "gripper")
         g0 = next(c for c in first.capsules if c.name == "gripper")
-        np.testing.assert_allclose(local(k, gripper, k.tool), local(first, g0, first.tool), atol=1e-9)
+        np.testing.assert_allclose(local(k, gripper, k.tool), local(first, g0, first.tool),
+                                   atol=1e-9)
     # the gripper's axis lies on the tool's z axis, behind the tool point
     ends = local(first, next(c for c in first.capsules if c.name == "gripper"), first.tool)
     np.testing.assert_allclose(ends[:, :2], 0.0, atol=1e-9)
     assert (ends[:, 2] < 0.0).all()
 
 
-def test_fk_names_the_bad_value():
-    from app.core.model.robot import load_robot
-
-    robot = load_robot()
+def test_fk_names_the_bad_value(robot):
     with pytest.raises(ShapeError) as exc:
         I.forward(robot, [0.0] * 5, field="configuration")
     assert exc.value.field == "configuration"
@@ -167,7 +171,8 @@ def test_ik_reports_the_branches_outside_the_joint_limits(robot, urdf):
     model = pin.buildModelFromUrdf(str(URDF))
     model.lowerPositionLimit = np.full(6, -TWO_PI)
     model.upperPositionLimit = np.full(6, TWO_PI)
-    wide = RobotModel(model, pin.buildGeomFromUrdf(model, str(URDF), pin.COLLISION), "tool", "wide")
+    geom = pin.buildGeomFromUrdf(model, str(URDF), pin.COLLISION)
+    wide = RobotModel(model, geom, "tool", "wide")
     free = solve_pose(wide, target)
     assert len(free) == 8
     for b in report.branches:
@@ -226,8 +231,6 @@ def test_an_unreachable_fruit_or_one_inside_foliage_is_a_report_not_an_error(rob
 
 
 def test_a_tool_pose_quaternion_must_be_unit():
-    from app.core.errors import InvalidGeometryError
-
     with pytest.raises(InvalidGeometryError) as exc:
         I.tool_target([0.5, 0.0, 0.4], [0.0, 0.8, 0.0, 0.7])
     assert exc.value.field == "tool_pose.quaternion"
