@@ -91,6 +91,15 @@ FALLBACK = True
 SEED = 0
 """Seed of the escape directions and of the IK's random seeds."""
 
+# -- inspection (``app.core.inspect``: /v1/fk, /v1/ik, /v1/check) ------------------------------
+
+NEAR_DISTANCE = 0.2
+"""Metres: an inspection evaluates the bodies within this of the arm; a clearance beyond it is
+reported as null ("nothing near"), never as a cap."""
+
+MAX_INSPECT_CONFIGURATIONS = 2000
+"""Most configurations one inspection (forward kinematics, a check, a path) may carry."""
+
 
 __all__ = [
     "ACCELERATION_SCALE",
@@ -105,9 +114,11 @@ __all__ = [
     "MAX_APPROACH_DISTANCE",
     "MAX_COORDINATE",
     "MAX_FRUIT_RADIUS",
+    "MAX_INSPECT_CONFIGURATIONS",
     "MAX_ITERATIONS",
     "MAX_PRIMITIVES",
     "MAX_STEP",
+    "NEAR_DISTANCE",
     "ROBOTS_DIR",
     "SAFETY_MARGIN",
     "SEED",
