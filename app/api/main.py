@@ -19,6 +19,7 @@ from fastapi import FastAPI
 from app import __version__
 from app.api.access import OPEN_PATHS, BearerAuth, document_security, install_cors
 from app.api.errors import install_handlers
+from app.api.inspect_routes import router as inspect_router
 from app.api.lifecycle import fields, lifecycle_of, start_pool
 from app.api.middleware import AdmissionGate, BodySizeLimit
 from app.api.logs import RequestLog, document_request_id, install_access_log
@@ -113,6 +114,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     settings = _settings_of(app)
     install_handlers(app)
     app.include_router(router)
+    app.include_router(inspect_router, prefix="/v1")
     app.include_router(probes_router)
     install_offline_docs(app, "citrus-planner")
     # add_middleware puts each one outside the ones before it
