@@ -153,7 +153,7 @@ class ToolPose(_Request):
 
 
 class IKRequest(_Request):
-    """Every inverse-kinematics branch of a fruit or a tool pose, each with its collision status."""
+    """Every inverse-kinematics branch of a fruit or a tool pose, with its collision status."""
 
     model_config = ConfigDict(**REQUEST_CONFIG, json_schema_extra={"examples": [IK_EXAMPLE]})
 
