@@ -19,6 +19,7 @@ from fastapi import FastAPI
 from app import __version__
 from app.api.access import OPEN_PATHS, BearerAuth, document_security, install_cors
 from app.api.errors import install_handlers
+from app.api.inspect_routes import router as inspect_router
 from app.api.lifecycle import fields, lifecycle_of, start_pool
 from app.api.middleware import AdmissionGate, BodySizeLimit
 from app.api.logs import RequestLog, document_request_id, install_access_log
@@ -117,6 +118,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     install_handlers(app)
     app.include_router(router, prefix=API_PREFIX)
     app.include_router(router, deprecated=True)  # the unversioned paths of before /v1
+    app.include_router(inspect_router, prefix=API_PREFIX)
     app.include_router(health_router)
     app.include_router(probes_router)
     install_offline_docs(app, "citrus-planner")
