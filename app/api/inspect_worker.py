@@ -9,16 +9,9 @@ from app.api import convert
 from app.api.inspect_jobs import CheckJob, FKJob, IKJob
 from app.core import inspect
 from app.core.model.robot import load_robot
+from app.models import moveit
 
-MOVEIT_CODES = {
-    None: 1,  # SUCCESS
-    "in_collision": -2,  # INVALID_MOTION_PLAN
-    "start_state_in_collision": -10,  # START_STATE_IN_COLLISION
-    "not_certified": 99999,  # FAILURE
-    "no_ik_solution": -31,  # NO_IK_SOLUTION
-    "goal_in_collision": -12,  # GOAL_IN_COLLISION
-}
-"""``moveit_msgs/MoveItErrorCodes`` of each inspection reason."""
+
 
 
 def _pose(p: inspect.Pose) -> dict:
@@ -77,7 +70,7 @@ def ik_job(job: IKJob) -> dict:
     return convert.json_safe({
         "reachable": report.reachable,
         "reason": report.reason,
-        "moveit_error_code": MOVEIT_CODES[report.reason],
+        "moveit_error_code": moveit.code_for(report.reason),
         "message": report.message,
         "target": _pose(report.target),
         "solutions": [{**_state(b.state), "configuration": b.configuration.tolist(),
@@ -124,7 +117,7 @@ def check_job(job: CheckJob) -> dict:
     return convert.json_safe({
         "valid": report.valid,
         "reason": report.reason,
-        "moveit_error_code": MOVEIT_CODES[report.reason],
+        "moveit_error_code": moveit.code_for(report.reason),
         "message": _message(report),
         "clearance_m": report.clearance,
         "min_clearance_m": report.min_clearance,

@@ -67,6 +67,10 @@ BY_REASON: dict[str | None, int] = {
     "internal_error": FAILURE,
     "in_collision": INVALID_MOTION_PLAN,
     "duplicate_fruit": FAILURE,
+    # /v1/check and /v1/ik answers
+    "start_state_in_collision": START_STATE_IN_COLLISION,
+    "not_certified": FAILURE,
+    "no_ik_solution": NO_IK_SOLUTION,
 }
 """The code of each reason the service gives. A state's own errors are more specific by where
 they are: see ``code_for``."""

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 
 from app.cli import main
@@ -106,6 +107,15 @@ def test_real_server_plans_over_http(server, capsys):
     tree_cycle = json.loads((EXAMPLES / "citrus_tree_cycle.json").read_text())
     with PlannerClient(url, timeout=60.0) as client:
         cycle = client.plan_cycle(tree_cycle)
+        # the inspection routes through the same client: the fruit plan's end is the grasp,
+        # its tool on the fruit, its configuration free, and one of the IK branches
+        grasp = fruit_plan.trajectory.points[-1].positions
+        pose = client.fk({"configuration": grasp}).poses[0]
+        np.testing.assert_allclose(pose.tool.position, tree["fruit"]["position"], atol=1e-3)
+        checked = client.check({"configuration": grasp, "scene": tree["scene"]})
+        assert checked.valid and checked.moveit_error_code == 1
+        branches = client.ik({"fruit": tree["fruit"], "scene": tree["scene"]}).solutions
+        assert any(np.allclose(b.configuration, fruit_plan.goal, atol=1e-6) for b in branches)
     assert cycle.picked == [0, 1, 2] and cycle.skipped == []
     assert all(s.status == "reached" for f in cycle.fruits for s in f.steps if s.type == "motion")
     assert main(["plan", str(EXAMPLES / "citrus_tree_cycle.json"), "--url", url, "--compact"]) == 0

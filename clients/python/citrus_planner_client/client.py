@@ -34,6 +34,7 @@ from pydantic import BaseModel
 
 from citrus_planner_client.models import HealthResponse, PlanRequest, PlanResponse
 from citrus_planner_client.models.cycle import CycleRequest, CycleResponse
+from citrus_planner_client.models.inspect import CheckResponse, FKResponse, IKResponse
 
 DEFAULT_TIMEOUT = httpx.Timeout(30.0, connect=5.0)
 """Seconds: a plan's own budget is 1 s by default; the rest is room for queueing."""
@@ -199,6 +200,21 @@ class PlannerClient(_Base):
         response = self._send("POST", API_PREFIX + "/plan/cycle", json=_payload(request))
         return CycleResponse.model_validate_json(response.content)
 
+    def fk(self, request: BaseModel | dict) -> FKResponse:
+        """``POST /v1/fk``: configurations to the tool pose, link frames and capsules."""
+        return FKResponse.model_validate_json(
+            self._send("POST", API_PREFIX + "/fk", json=_payload(request)).content)
+
+    def ik(self, request: BaseModel | dict) -> IKResponse:
+        """``POST /v1/ik``: a fruit or a tool pose to every IK branch and its collision status."""
+        return IKResponse.model_validate_json(
+            self._send("POST", API_PREFIX + "/ik", json=_payload(request)).content)
+
+    def check(self, request: BaseModel | dict) -> CheckResponse:
+        """``POST /v1/check``: a configuration or a path to valid or not, clearances, contact."""
+        return CheckResponse.model_validate_json(
+            self._send("POST", API_PREFIX + "/check", json=_payload(request)).content)
+
     def health(self) -> HealthResponse:
         """``GET /health`` (a 503 "unavailable" is returned, not raised)."""
         try:
@@ -255,6 +271,21 @@ class AsyncPlannerClient(_Base):
         """``POST /v1/plan/cycle``: the picking cycle of one fruit or several."""
         response = await self._send("POST", API_PREFIX + "/plan/cycle", json=_payload(request))
         return CycleResponse.model_validate_json(response.content)
+
+    async def fk(self, request: BaseModel | dict) -> FKResponse:
+        """``POST /v1/fk``."""
+        return FKResponse.model_validate_json(
+            (await self._send("POST", API_PREFIX + "/fk", json=_payload(request))).content)
+
+    async def ik(self, request: BaseModel | dict) -> IKResponse:
+        """``POST /v1/ik``."""
+        return IKResponse.model_validate_json(
+            (await self._send("POST", API_PREFIX + "/ik", json=_payload(request))).content)
+
+    async def check(self, request: BaseModel | dict) -> CheckResponse:
+        """``POST /v1/check``."""
+        return CheckResponse.model_validate_json(
+            (await self._send("POST", API_PREFIX + "/check", json=_payload(request))).content)
 
     async def health(self) -> HealthResponse:
         try:
