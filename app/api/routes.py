@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
+import anyio
 from fastapi import APIRouter, Body, Request, Response
 
 from app import __version__
@@ -74,19 +75,19 @@ async def post_plan(
     settings: Settings,
     run: Runner,
     job_fn: PlanJobFn,
-) -> PlanResponse:
+) -> Response:
     """Metres, radians, the robot's base frame. `status` is `reached` (with the certified
     `waypoints` and, timed, the `trajectory` to execute from `start` to `goal`, and for a fruit
     the `retreat`) or `not_reached` (with `reason`); bad input is a 422 whose `reason` names
     the problem. Every outcome carries its `moveit_error_code`."""
-    response = PlanResponse.model_validate(await run(job_fn, job_from_request(body, settings)))
+    result = await run(job_fn, job_from_request(body, settings))
+    response, content = await _typed(PlanResponse, result,
+                                     keep_diagnostics=body.wants_diagnostics)
     note(request, plan_status=response.status, plan_reason=response.reason,
          planning_time_ms=round(response.metrics.planning_time_ms, 3),
          worker_time_ms=round(response.metrics.worker_time_ms, 3))
     observe(request, response)
-    if not body.wants_diagnostics:
-        response.diagnostics = None  # the worker always sends them: the metrics read them
-    return response
+    return Response(content, media_type="application/json")
 
 
 @router.post(
@@ -102,20 +103,34 @@ async def post_plan_cycle(
     settings: Settings,
     run: Runner,
     job_fn: CycleJobFn,
-) -> CycleResponse:
+) -> Response:
     """For each fruit, in the given or the shortest order, its `steps` in execution order:
     the picking motion (to the pre-grasp pose and straight into the fruit, one trajectory),
     the gripper closing, the retreat, the releasing motion to the release preset, the gripper
     opening and the initialization motion back to the initial preset, each motion with the
     metrics of `/plan`. Fruits that cannot be reached are reported and skipped. The time
     budget (`planner.time_budget_ms`) applies to each motion."""
-    response = CycleResponse.model_validate(
-        await run(job_fn, cycle_job_from_request(body, settings)))
+    result = await run(job_fn, cycle_job_from_request(body, settings))
+    response, content = await _typed(CycleResponse, result)
     note(request, cycle_picked=len(response.picked), cycle_skipped=len(response.skipped),
          planning_time_ms=round(response.planning_time_ms, 3),
          worker_time_ms=round(response.worker_time_ms, 3))
     observe(request, response)
-    return response
+    return Response(content, media_type="application/json")
+
+
+async def _typed(model, result: dict, *, keep_diagnostics: bool = True):
+    """``(response, JSON bytes)``: the worker's answer validated as ``model`` and serialised in
+    a thread, never on the event loop (an answer may be tens of MB: the probes and every other
+    request would wait). The diagnostics the worker always sends for the metrics are dropped
+    from the bytes unless the request asked for them."""
+
+    def build():
+        response = model.model_validate(result)
+        sent = response if keep_diagnostics else response.model_copy(update={"diagnostics": None})
+        return response, sent.model_dump_json().encode()
+
+    return await anyio.to_thread.run_sync(build)
 
 
 @health_router.get(
