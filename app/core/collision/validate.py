@@ -42,6 +42,9 @@ from app.core.collision.world import CollisionModel, collision_model
 from app.core.model.robot import RobotModel
 
 
+_CHUNK = 128
+"""Most obstacles (and boxes, plane) in one of the checker's pinocchio GeometryModels."""
+
 _FILTER_SKIN = 0.05
 """Extra distance (m) beyond what the path needs at which the pre-filter still keeps an obstacle."""
 
@@ -175,64 +178,81 @@ class CollisionChecker:
         self.robot = robot
         self.model = model
         self.reach = w.reach
-        self.geom = robot.geom.copy()
         n_arm = robot.geom.ngeoms
-        arm = list(range(n_arm))
+        arm_objects = list(robot.geom.geometryObjects)
         if len(w.cap_radius) > n_arm:  # the held fruit, a sphere at the tool point
             tool = robot.model.frames[robot.tool_frame_id]
-            self.geom.addGeometryObject(pin.GeometryObject(
+            arm_objects.append(pin.GeometryObject(
                 "held_fruit", tool.parentJoint, tool.placement, coal.Sphere(float(w.cap_radius[-1]))))
-            arm.append(n_arm)
+        arm = list(range(len(arm_objects)))
         rows = (np.arange(len(w.obstacles)) if obstacle_mask is None
                 else np.flatnonzero(obstacle_mask))
-        pairs, kinds = [], []
-
-        def against_arm(g: int, skip: int, kind: int) -> None:
-            """Pair geometry ``g`` with every arm capsule its exemption mask does not name."""
-            for k in arm:
-                if not (int(skip) >> k) & 1:
-                    pairs.append((k, g))
-                    kinds.append(int(kind))
-
+        # what the arm is checked against: (object, exempt arm capsules as bits, kind)
+        others: list[tuple[pin.GeometryObject, int, int]] = []
         for i in rows:
-            g = self.geom.addGeometryObject(_obstacle_object(model.obstacle_names[i], w.obstacles[i]))
-            against_arm(g, w.obstacle_skip[i], w.obstacle_kind[i])
+            others.append((_obstacle_object(model.obstacle_names[i], w.obstacles[i]),
+                           int(w.obstacle_skip[i]), int(w.obstacle_kind[i])))
         for i in range(len(w.boxes)):
             if box_mask is None or box_mask[i]:
-                g = self.geom.addGeometryObject(_box_object(model.box_names[i], w.boxes[i]))
-                against_arm(g, w.box_skip[i], w.box_kind[i])
+                others.append((_box_object(model.box_names[i], w.boxes[i]), int(w.box_skip[i]),
+                               int(w.box_kind[i])))
         # boxes the kernel leaves to the plane (wholly below it): coal checks them still
         for c, (name, row, skip) in enumerate(model.covered):
             if covered_mask is None or covered_mask[c]:
-                against_arm(self.geom.addGeometryObject(_box_object(name, row)), skip, K.ENVIRONMENT)
+                others.append((_box_object(name, row), int(skip), K.ENVIRONMENT))
         if np.isfinite(w.plane[0]):
             plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), float(w.plane[0]))
-            g = self.geom.addGeometryObject(
-                pin.GeometryObject(model.plane_name or "plane", 0, pin.SE3.Identity(), plane))
-            against_arm(g, w.plane_skip[0], K.ENVIRONMENT)
+            others.append((pin.GeometryObject(model.plane_name or "plane", 0, pin.SE3.Identity(),
+                                              plane), int(w.plane_skip[0]), K.ENVIRONMENT))
+        # The obstacles go into several GeometryModels of at most _CHUNK objects each, every
+        # one with its own copy of the arm: pinocchio's addGeometryObject resizes an N x N pair
+        # mapping on every call, so one model of N obstacles costs O(N^3) to build (2000
+        # spheres: 2.2-4.2 s, issue 15; in chunks of 128: 0.03 s). One computeDistances per
+        # chunk reports its least pair (its index); the obstacle slot is the least of them.
+        self._chunks: list[tuple[pin.GeometryModel, pin.GeometryData, list]] = []
+        pairs, kinds = [], []
+        for lo in range(0, len(others), _CHUNK):
+            geom = pin.GeometryModel()
+            for obj in arm_objects:
+                geom.addGeometryObject(obj)
+            kind_of = {}
+            for g, (obj, skip, kind) in enumerate(others[lo:lo + _CHUNK], start=len(arm)):
+                geom.addGeometryObject(obj)
+                for k in arm:
+                    if not (skip >> k) & 1:
+                        kind_of[(k, g)] = kind
+            if not kind_of:
+                continue
+            # one call for all pairs (a Python call per pair costs more than small scenes'
+            # distances)
+            active = np.zeros((geom.ngeoms, geom.ngeoms), dtype=bool)
+            for a, b in kind_of:
+                active[a, b] = True
+            geom.setCollisionPairs(active)
+            chunk_pairs = [(cp.first, cp.second) for cp in geom.collisionPairs]  # its order
+            pairs += [(a, b + lo) for a, b in chunk_pairs]  # numbered as in one model
+            kinds += [kind_of[p] for p in chunk_pairs]
+            gdata = geom.createData()
+            # the results vector is updated in place: proxies taken once read it without
+            # building a Python list of wrappers per evaluation
+            self._chunks.append((geom, gdata, list(gdata.distanceResults)))
         ncap = len(w.cap_radius)
-        # one call for all pairs (a Python call per pair costs more than small scenes' distances)
-        active = np.zeros((self.geom.ngeoms, self.geom.ngeoms), dtype=bool)
-        kind_of = {}
-        for (a, b), kind in zip(pairs, kinds):
-            active[a, b] = True
-            kind_of[(a, b)] = kind
-        self.geom.setCollisionPairs(active)
-        pairs = [(cp.first, cp.second) for cp in self.geom.collisionPairs]  # its order
-        kinds = [kind_of[p] for p in pairs]
         # the arm against itself in a model of its own: its dozen distances are read one by
         # one (each pair has its own motion bound), while of the hundreds of obstacle pairs only
         # the least is read (computeDistances returns its index; reading them all back into
         # Python would cost three times the distances themselves)
         self.geom_self = robot.geom.copy()
         if len(arm) > n_arm:
-            self.geom_self.addGeometryObject(self.geom.geometryObjects[n_arm].copy())
+            self.geom_self.addGeometryObject(arm_objects[n_arm].copy())
         for k1, k2 in w.self_pairs:
             self.geom_self.addCollisionPair(pin.CollisionPair(int(k1), int(k2)))
         self.kinds = np.array(kinds + [K.SELF] * len(w.self_pairs), dtype=np.int64)
         self.n_obstacle_pairs = len(pairs)
         self.n_self_pairs = len(w.self_pairs)
         self.pairs = pairs + [(int(k1), int(k2)) for k1, k2 in w.self_pairs]
+        """Every checked pair, ``(arm geometry, other)``: the others numbered after the arm's
+        geometries in the order they were added (obstacles, boxes, covered boxes, plane), then
+        the self pairs; the order of ``distances``."""
         self.n_obstacles = len(rows)
         self.n_pairs = len(self.pairs)
         self.n_slots = 1 + self.n_self_pairs
@@ -240,25 +260,34 @@ class CollisionChecker:
         pair in its own (its relative bound, the kernel's)."""
         self.weight = np.vstack([w.reach[None, :], w.slot_weight[ncap:]])
         self.data = robot.model.createData()
-        self.gdata = self.geom.createData()
         self.data_self = robot.model.createData()
         self.gdata_self = self.geom_self.createData()
-        # the results vector is updated in place: proxies taken once read it without building a
-        # Python list of wrappers per evaluation
-        self._results = list(self.gdata.distanceResults)
         self._results_self = list(self.gdata_self.distanceResults)
         self.evaluations = 0
         self.last_clearance = np.inf
         """The least clearance (m) of the last ``slacks`` evaluation, all kinds."""
 
+    def _obstacle_distance(self, q: np.ndarray) -> float:
+        """The least distance (m) of the arm to anything but itself at ``q`` (inf: none)."""
+        chunks = self._chunks
+        if not chunks:
+            return np.inf
+        model, data = self.robot.model, self.data
+        if len(chunks) == 1:
+            geom, gdata, results = chunks[0]
+            return results[pin.computeDistances(model, data, geom, gdata, q)].min_distance
+        pin.forwardKinematics(model, data, q)  # once for every chunk
+        least = np.inf
+        for geom, gdata, results in chunks:
+            pin.updateGeometryPlacements(model, data, geom, gdata)
+            least = min(least, results[pin.computeDistances(geom, gdata)].min_distance)
+        return least
+
     def _evaluate(self, q: np.ndarray) -> tuple[float, np.ndarray]:
         """(least obstacle distance, each self pair's distance) at ``q``, metres."""
         self.evaluations += 1
         q = np.asarray(q, dtype=float)
-        obstacle = np.inf
-        if self.n_obstacle_pairs:
-            k = pin.computeDistances(self.robot.model, self.data, self.geom, self.gdata, q)
-            obstacle = self._results[k].min_distance
+        obstacle = self._obstacle_distance(q)
         own = np.empty(self.n_self_pairs)
         if self.n_self_pairs:
             pin.computeDistances(self.robot.model, self.data_self, self.geom_self,
@@ -270,9 +299,8 @@ class CollisionChecker:
     def distances(self, q: np.ndarray) -> np.ndarray:
         """Signed distance (m) of every checked pair at ``q`` (order of ``pairs``)."""
         self._evaluate(q)
-        obstacles = np.fromiter((r.min_distance for r in self._results), dtype=float,
-                                count=len(self._results))
-        return np.concatenate([obstacles, [r.min_distance for r in self._results_self]])
+        obstacles = [r.min_distance for _g, _d, results in self._chunks for r in results]
+        return np.array(obstacles + [r.min_distance for r in self._results_self], dtype=float)
 
     def clearance(self, q: np.ndarray) -> float:
         """Smallest signed distance (m) over the checked pairs at ``q`` (inf when there are
@@ -293,10 +321,7 @@ class CollisionChecker:
         touch) for self pairs. Sets ``last_clearance``."""
         # the validator's inner loop: plain floats and one array, no numpy call per value
         self.evaluations += 1
-        obstacle = np.inf
-        if self.n_obstacle_pairs:
-            k = pin.computeDistances(self.robot.model, self.data, self.geom, self.gdata, q)
-            obstacle = self._results[k].min_distance
+        obstacle = self._obstacle_distance(q)
         own = []
         if self.n_self_pairs:
             pin.computeDistances(self.robot.model, self.data_self, self.geom_self,

@@ -270,3 +270,40 @@ def test_checker_clearance_matches_coal(robot):
     assert checker.evaluations == 40
     nothing = CollisionChecker(robot, Scene.empty(), environment=Environment(), self_collision=False)
     assert nothing.clearance(np.zeros(6)) == np.inf
+
+
+def test_checker_in_chunks_matches_coal_and_builds_in_linear_time(robot):
+    """More obstacles than one of the checker's GeometryModels holds (issue 15: one model of
+    2000 spheres took 2-4 s to build, pinocchio's addGeometryObject being quadratic in the
+    model's size): the least distance, every pair's distance and its kind still agree with coal
+    pair by pair, and 2000 spheres build in well under a second."""
+    from app.core.collision import certify as K
+    from app.core.collision.validate import _CHUNK
+
+    rng = np.random.default_rng(43)
+    n = 3 * _CHUNK + 7
+    centre = np.array([0.3, 0.0, 0.3])
+    sph = np.column_stack([centre + rng.uniform(-0.6, 0.6, (n, 3)), rng.uniform(0.005, 0.02, n)])
+    scene = Scene.from_primitives(sph)
+    checker = CollisionChecker(robot, scene)
+    assert len(checker._chunks) == 4
+    ref = Reference(robot, scene)
+    for q in rng.uniform(robot.lower, robot.upper, size=(10, 6)):
+        assert checker.clearance(q) == pytest.approx(ref.clearance(q), abs=1e-6)
+        d = checker.distances(q)
+        assert len(d) == checker.n_pairs == len(checker.kinds)
+        scene_pairs = d[checker.kinds == K.SCENE]
+        assert len(scene_pairs) == n * robot.geom.ngeoms
+        # ``pairs`` numbers the others as one model would: the last obstacle is n_arm + n - 1
+        last = Reference(robot, Scene.from_primitives(sph[-1:]), world=False)
+        of_last = [i for i, (_a, b) in enumerate(checker.pairs) if b == robot.geom.ngeoms + n - 1]
+        assert len(of_last) == robot.geom.ngeoms
+        assert d[of_last].min() == pytest.approx(last.clearance(q), abs=1e-6)
+
+    import time
+    big = Scene.from_primitives(np.column_stack([rng.uniform(-0.8, 0.8, (2000, 3)),
+                                                 rng.uniform(0.02, 0.05, 2000)]))
+    model = collision_model(robot, big, influence=np.inf)
+    t0 = time.perf_counter()
+    CollisionChecker(robot, model)
+    assert time.perf_counter() - t0 < 1.0, "2000 obstacles took seconds: quadratic build again"
