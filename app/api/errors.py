@@ -111,6 +111,8 @@ _SETTINGS_NAMES = {
     "goal_tolerance": "goal_tolerance_deg",
     "time_budget_s": "time_budget_ms",
 }
+_REQUEST_SETTINGS = {"motion", "total_time_budget_ms"}
+"""Settings a request holds outside its ``planner`` group."""
 _TOKEN = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
 
 
@@ -123,8 +125,8 @@ def core_loc(exc: PlannerInputError) -> list:
     parts: list[str | int] = [
         name if name else int(index) for name, index in _TOKEN.findall(exc.field)
     ]
-    if isinstance(exc, SettingsError) and parts and parts[0] == "motion":
-        return ["body", *parts]  # the request's own motion group, not a planner setting
+    if isinstance(exc, SettingsError) and parts and parts[0] in _REQUEST_SETTINGS:
+        return ["body", *parts]  # the request's own motion group or field, not a planner one
     if isinstance(exc, SettingsError):
         name = str(parts[-1])
         return ["body", "planner", _SETTINGS_NAMES.get(name, name)]

@@ -56,21 +56,28 @@ class CycleJob(_Job):
     """One ``/plan/cycle`` request as the worker receives it (``time_budget_s`` per motion)."""
 
     request: CycleRequest
+    cycle_budget_s: float
+    """Budget of the whole cycle, seconds (``total_time_budget_ms`` or the service's default,
+    at most its cap): the worker's clock for the job (``app.core.clock``)."""
 
     @property
     def seed(self) -> int | None:
         return self.request.planner.seed
 
 
-def _time_budget_s(budget_ms: float | None, settings: ServiceSettings) -> float:
+def _time_budget_s(budget_ms: float | None, settings: ServiceSettings, *,
+                   default_ms: float | None = None, cap_ms: float | None = None,
+                   field: str = "time_budget_ms") -> float:
     """The request's budget (ms, None: the service's default) in seconds, or ``SettingsError``
-    past the service's cap."""
-    budget_ms = settings.time_budget_ms if budget_ms is None else budget_ms
-    if budget_ms > settings.max_time_budget_ms:
+    past the service's cap (in ms, the field's unit). Defaults: ``planner.time_budget_ms``'s
+    default and cap."""
+    default_ms = settings.time_budget_ms if default_ms is None else default_ms
+    cap_ms = settings.max_time_budget_ms if cap_ms is None else cap_ms
+    budget_ms = default_ms if budget_ms is None else budget_ms
+    if budget_ms > cap_ms:
         raise SettingsError(
-            f"must be at most {settings.max_time_budget_ms:g} ms on this service,"
-            f" got {budget_ms:g}",
-            field="time_budget_ms",
+            f"must be at most {cap_ms:g} ms on this service, got {budget_ms:g} ms",
+            field=field,
         )
     return budget_ms / 1000.0
 
@@ -94,23 +101,29 @@ def job_from_request(request: PlanRequest, settings: ServiceSettings) -> PlanJob
 
 def cycle_job_from_request(request: CycleRequest, settings: ServiceSettings) -> CycleJob:
     """The job of a ``/plan/cycle`` request. Raises ``SettingsError`` past the service's budget
-    cap and ``ShapeError`` (field ``fruits``) past its ``max_fruits``.
+    caps (a motion's, the whole cycle's) and ``ShapeError`` (field ``fruits``) past its
+    ``max_fruits``.
 
-    Its hard timeout: three motions' budgets per fruit, ``cycle_fruit_extra_ms`` per fruit
-    (IK, approach line, timing) and ``timeout_margin_ms`` once.
+    Its hard timeout follows from the cycle's total budget (issue 15; it was 3 x fruits x the
+    motion budget, up to 10 minutes): the total, ``cycle_fruit_extra_ms`` for the fruit in
+    progress when it runs out, and ``timeout_margin_ms``.
     """
     if len(request.fruits) > settings.max_fruits:
         raise ShapeError(f"{len(request.fruits)} fruits; at most {settings.max_fruits} per "
                          "request on this service", field="fruits")
     budget_s = _time_budget_s(request.planner.time_budget_ms, settings)
-    n = len(request.fruits)
+    total_s = _time_budget_s(request.total_time_budget_ms, settings,
+                             default_ms=settings.cycle_time_budget_ms,
+                             cap_ms=settings.max_cycle_time_budget_ms,
+                             field="total_time_budget_ms")
     return CycleJob(
         robot=settings.robot,
         request=request,
         time_budget_s=budget_s,
+        cycle_budget_s=total_s,
         clamp_tol=settings.clamp_tol_rad,
         max_samples=settings.max_samples,
-        timeout_s=3 * n * budget_s + n * settings.cycle_fruit_extra_ms / 1000.0
+        timeout_s=total_s + settings.cycle_fruit_extra_ms / 1000.0
         + settings.timeout_margin_ms / 1000.0,
         queue_timeout_s=settings.queue_timeout_ms / 1000.0,
     )

@@ -74,11 +74,23 @@ class ServiceSettings(BaseSettings):
         description="Most fruits one /plan/cycle request may carry; beyond it 422 wrong_shape "
         "on fruits.",
     )
+    cycle_time_budget_ms: float = Field(
+        default=10_000.0, gt=0.0, le=600_000.0,
+        description="Default budget of a whole /plan/cycle request (total_time_budget_ms), ms: "
+        "its IK, plans and timing all spend it; the fruits left when it is spent are skipped "
+        "with time_budget.",
+    )
+    max_cycle_time_budget_ms: float = Field(
+        default=30_000.0, gt=0.0, le=600_000.0,
+        description="Largest total_time_budget_ms a cycle may ask for, ms; beyond it 422 "
+        "invalid_settings at once.",
+    )
     cycle_fruit_extra_ms: float = Field(
         default=1000.0, gt=0.0, le=600_000.0,
-        description="Hard timeout of a cycle on top of its motions' budgets, per fruit (IK, "
-        "approach line, timing), ms: the cycle's timeout is 3 x fruits x budget + fruits x "
-        "this + timeout_margin_ms.",
+        description="Hard timeout of a cycle on top of its total budget, ms: what the fruit in "
+        "progress when the budget runs out may still take (its IK, approach line, timing "
+        "cannot stop half-way). The cycle's timeout is total budget + this + "
+        "timeout_margin_ms.",
     )
     max_samples: int = Field(
         default=20_000, ge=1, le=1_000_000,

@@ -15,6 +15,7 @@ import time
 
 from app.api import convert
 from app.api.jobs import CycleJob, PlanJob
+from app.core import clock
 from app.core.collision.scene import Scene
 from app.core.fruit import Fruit
 from app.core.model.ik import picking_configuration
@@ -59,23 +60,33 @@ def plan_job(job: PlanJob) -> dict:
     """Plan one ``/plan`` job; returns the ``PlanResponse`` as plain JSON types.
 
     Raises the core's ``PlannerInputError`` subclasses for bad input (the service maps them
-    to 422). The time budget covers IK and the planning loop together.
+    to 422). The time budget is the job's from here (``app.core.clock``): the scene's
+    conversion, IK and the planning loop all spend it, and planning stops where it ends.
     """
     t0 = time.perf_counter()
-    robot = load_robot(job.robot)
-    motion = convert.plan_request(robot, job.request, time_budget_s=job.time_budget_s,
-                                  clamp_tol=job.clamp_tol)
+    with clock.job(job.time_budget_s):
+        robot = load_robot(job.robot)
+        motion = convert.plan_request(robot, job.request, time_budget_s=job.time_budget_s,
+                                      clamp_tol=job.clamp_tol)
+    clock.check()  # a job cancelled meanwhile is not serialised for nobody
     out = convert.plan_response(motion, job.request, max_samples=job.max_samples)
     out["metrics"]["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
     return out
 
 
 def cycle_job(job: CycleJob) -> dict:
-    """Plan one ``/plan/cycle`` job; returns the ``CycleResponse`` as plain JSON types."""
+    """Plan one ``/plan/cycle`` job; returns the ``CycleResponse`` as plain JSON types.
+
+    Each motion has ``job.time_budget_s``; the whole cycle has ``job.cycle_budget_s`` from
+    here (``app.core.clock``): once it is spent, the motions left answer ``time_budget`` and
+    the fruits left are skipped.
+    """
     t0 = time.perf_counter()
-    robot = load_robot(job.robot)
-    res = convert.plan_cycle_request(robot, job.request, time_budget_s=job.time_budget_s,
-                                     clamp_tol=job.clamp_tol)
+    with clock.job(job.cycle_budget_s):
+        robot = load_robot(job.robot)
+        res = convert.plan_cycle_request(robot, job.request, time_budget_s=job.time_budget_s,
+                                         clamp_tol=job.clamp_tol)
+    clock.check()
     out = convert.cycle_response(res, job.request, max_samples=job.max_samples)
     out["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
     return out

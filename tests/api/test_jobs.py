@@ -41,13 +41,29 @@ def test_a_plans_hard_timeout_is_its_budget_plus_the_margin():
     assert job.queue_timeout_s == pytest.approx(3.0)
 
 
-def test_a_cycles_hard_timeout_covers_every_motion_and_grows_per_fruit():
+def test_a_cycles_hard_timeout_follows_from_its_total_budget():
+    """Issue 15: it was 3 x fruits x the motion budget (up to 10 minutes); now the cycle's
+    total budget (the request's, else the service's default), the extra of the fruit in
+    progress when it runs out, and the margin, whatever the number of fruits."""
     one, three = (cycle_job_from_request(_cycle(n, 300.0), SETTINGS) for n in (1, 3))
-    for job, n in ((one, 1), (three, 3)):
+    for job in (one, three):
         assert job.time_budget_s == pytest.approx(0.3)  # per motion
-        # three motions' budgets a fruit, never less
-        assert job.timeout_s >= 3 * n * job.time_budget_s + 1.5
-    assert three.timeout_s - one.timeout_s == pytest.approx(2 * (3 * 0.3 + 0.7))
+        assert job.cycle_budget_s == pytest.approx(SETTINGS.cycle_time_budget_ms / 1000.0)
+        assert job.timeout_s == pytest.approx(job.cycle_budget_s + 0.7 + 1.5)
+    body = _cycle(3, 300.0).model_dump(exclude_none=True)
+    asked = cycle_job_from_request(
+        CycleRequest.model_validate({**body, "total_time_budget_ms": 2500.0}), SETTINGS)
+    assert asked.cycle_budget_s == pytest.approx(2.5)
+    assert asked.timeout_s == pytest.approx(2.5 + 0.7 + 1.5)
+
+
+def test_a_cycle_budget_past_the_services_cap_is_refused_in_ms():
+    body = {**_cycle(1).model_dump(exclude_none=True),
+            "total_time_budget_ms": SETTINGS.max_cycle_time_budget_ms + 1}
+    with pytest.raises(SettingsError) as exc:
+        cycle_job_from_request(CycleRequest.model_validate(body), SETTINGS)
+    assert exc.value.field == "total_time_budget_ms"
+    assert f"at most {SETTINGS.max_cycle_time_budget_ms:g} ms" in exc.value.message
 
 
 def test_a_budget_past_the_services_cap_is_refused_before_the_pool():

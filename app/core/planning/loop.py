@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, objmode
 
+from app.core import clock
 from app.core.collision import certify as K
 from app.core.model.kinematics import add_jacobian_transpose, forward, to_world
 from app.core.planning.fields import (
@@ -275,7 +276,7 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
         if it % 32 == 31:
             now = 0.0
             with objmode(now="float64"):
-                now = time.perf_counter()
+                now = clock.now()  # +inf once the job is cancelled (app.core.clock)
             if now - t_start > prm.budget_s:
                 reason = R_TIME_BUDGET
                 break

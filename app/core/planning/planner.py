@@ -17,6 +17,7 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
+from app.core import clock
 from app.core.collision.environment import Environment
 from app.core.collision.scene import Scene
 from app.core.collision.validate import validate_path
@@ -49,6 +50,10 @@ def _probes(seed: int, count: int, n: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return rng.standard_normal((max(count, 1), n))
 
+
+_LEAST_BUDGET_S = 1e-6
+"""The budget of a plan whose job's deadline has passed: the loop stops at its first clock
+check (32 iterations) and answers ``time_budget``."""
 
 _compiled = False
 
@@ -107,6 +112,10 @@ def plan(
     warm_up()
     t0 = time.perf_counter()
     settings = settings or PlannerSettings()
+    clock.check()
+    job_left = clock.left()  # a service job's deadline (app.core.clock): its scene, IK, earlier plans
+    if job_left < settings.time_budget_s:
+        settings = replace(settings, time_budget_s=max(job_left, _LEAST_BUDGET_S))
     q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
     q_goal = robot.check_configuration(goal, "goal", clamp_tol=clamp_tol)
     reach_margin = max(settings.influence, settings.rrt.margin, settings.rrt.shortcut_margin)
@@ -120,11 +129,13 @@ def plan(
     share = settings.field_budget_share if falls_back else 1.0
     field = _field_stage(robot, model, q_start, q_goal, settings, t0,
                          settings.time_budget_s * share, trace, simplify_tolerance, validate)
+    clock.check()  # a cancelled job's loop stopped as if out of time: nobody wants the rest
     left = settings.time_budget_s - (time.perf_counter() - t0)
     if field.reached or not falls_back or left <= 0.0:
         return field
     rrt = plan_fallback(robot, model, q_start, q_goal, settings.rrt, left,
                         simplify_tolerance=simplify_tolerance, validate=validate)
+    clock.check()
     return _combine(field, rrt, t0)
 
 

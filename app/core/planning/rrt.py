@@ -33,6 +33,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, objmode
 
+from app.core import clock
 from app.core.collision import certify as K
 from app.core.collision.scene import Scene
 from app.core.collision.validate import validate_path
@@ -223,7 +224,7 @@ def _grow(world, ws, trees, prm, lo, span, samples):
         if it % prm.check_every == 0 and it > 0:
             now = 0.0
             with objmode(now="float64"):
-                now = time.perf_counter()
+                now = clock.now()  # +inf once the job is cancelled (app.core.clock)
             if now > prm.deadline:
                 return _TIME_BUDGET
         trees.iterations[0] = it + 1
@@ -291,7 +292,7 @@ def _shortcut_kernel(world, ws, path, path_clear, draws, margin, max_depth, dead
         if it % check_every == 0 and it > 0:
             now = 0.0
             with objmode(now="float64"):
-                now = time.perf_counter()
+                now = clock.now()  # +inf once the job is cancelled (app.core.clock)
             if now > deadline:
                 break
         cum[0] = 0.0

@@ -32,6 +32,10 @@ from citrus_planner_client.models.plan import (
     TrajectoryInfo,
 )
 
+MAX_CYCLE_TIME_BUDGET_MS = 600_000.0
+"""Schema bound of ``total_time_budget_ms``; the service caps it lower (settings)."""
+
+
 class CyclePresetsSpec(BaseModel):
     """Overrides of the robot's presets (robots/ec63m.toml), radians."""
 
@@ -68,6 +72,14 @@ class CycleRequest(BaseModel):
                                     description="Overrides, applied to every motion; the time "
                                     "budget is per motion.")
     motion: MotionSpec = Field(default_factory=MotionSpec, description="Timing of every motion.")
+    # issue 15: the whole cycle's budget, beside the per-motion planner.time_budget_ms
+    total_time_budget_ms: float | None = Field(
+        default=None, gt=0.0, le=MAX_CYCLE_TIME_BUDGET_MS, allow_inf_nan=False,
+        description="Wall-clock budget of the whole cycle, milliseconds: its IK, plans and "
+        "timing all spend it; fruits whose turn comes after it are skipped with reason "
+        "time_budget. Default and cap: service settings (CITRUS_CYCLE_TIME_BUDGET_MS, "
+        "CITRUS_MAX_CYCLE_TIME_BUDGET_MS).",
+    )
 
 
 class _Response(BaseModel):
