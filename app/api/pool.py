@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
+from app.core import clock  # pure Python, like app.core.errors: the web process stays light
 from app.core.errors import PlannerInputError
 
 log = logging.getLogger("citrus_planner.pool")
@@ -83,6 +84,10 @@ class WorkerTimeout(PoolError):
         self.timeout_s = timeout_s
 
 
+class JobCancelled(PoolError):
+    """The job was cancelled in its worker (nobody waited for it any more)."""
+
+
 class WorkerError(PoolError):
     """The job raised an unexpected exception in the worker (a bug, not bad input)."""
 
@@ -95,8 +100,13 @@ class WorkerError(PoolError):
 # -- the worker process -------------------------------------------------------------------------
 
 
-def _worker_main(conn: Connection, robot: str, warmup: bool) -> None:
-    """Entry point of a worker process: initialise, then run jobs until told to stop."""
+def _worker_main(conn: Connection, robot: str, warmup: bool, cancel=None) -> None:
+    """Entry point of a worker process: initialise, then run jobs until told to stop.
+
+    ``cancel``: a shared integer the parent sets to a job's number when nobody waits for that
+    job any more; the job's clock (``app.core.clock``) reads it, so the compiled loops stop at
+    their next clock check and the job ends with ``Cancelled`` (answered ``cancelled``).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the server, which stops us
     for name in _THREAD_ENV:  # one thread per worker, so workers = cores (before numpy loads)
         os.environ.setdefault(name, "1")
@@ -115,9 +125,13 @@ def _worker_main(conn: Connection, robot: str, warmup: bool) -> None:
             return  # the parent is gone
         if message is None:
             return
-        fn, args = message
+        fn, args, number = message
         try:
-            reply = ("ok", fn(*args))
+            with clock.job(cancelled=None if cancel is None
+                           else (lambda number=number: cancel.value == number)):
+                reply = ("ok", fn(*args))
+        except clock.Cancelled:
+            reply = ("cancelled",)
         except PlannerInputError as exc:
             reply = ("input_error", type(exc), exc.message, exc.field)
         except Exception as exc:
@@ -140,6 +154,10 @@ class _Worker:
     info: dict | None = None
     job: asyncio.Future | None = None
     ready: asyncio.Future | None = None
+    cancel: Any = None
+    """Shared with the process: the number of a job nobody waits for (``_worker_main``)."""
+    number: int = 0
+    """The number of the job it runs (or ran last)."""
 
     @property
     def pid(self) -> int | None:
@@ -191,6 +209,7 @@ class WorkerPool:
         self._in_flight = 0
         self._waiting = 0
         self._restarts = 0
+        self._numbers = 0
         self._running = False
         self._started = False
         self._closing = False
@@ -260,15 +279,16 @@ class WorkerPool:
 
     async def _spawn(self, index: int) -> _Worker:
         parent, child = self._ctx.Pipe(duplex=True)
+        cancel = self._ctx.RawValue("q", 0)
         process = self._ctx.Process(
             target=_worker_main,
-            args=(child, self.robot, self.warmup),
+            args=(child, self.robot, self.warmup, cancel),
             name=f"citrus-planner-worker-{index}",
             daemon=True,
         )
         await asyncio.get_running_loop().run_in_executor(None, process.start)
         child.close()  # the parent keeps one end only, so a dead worker reads as EOF
-        worker = _Worker(index, process, parent)
+        worker = _Worker(index, process, parent, cancel=cancel)
         worker.ready = self._loop.create_future()
         worker.ready.add_done_callback(_silence)
         self._workers[index] = worker
@@ -321,6 +341,8 @@ class WorkerPool:
         if job is not None and not job.done():
             if kind == "ok":
                 job.set_result(message[1])
+            elif kind == "cancelled":
+                job.set_exception(JobCancelled("the job was cancelled"))
             elif kind == "input_error":
                 _, cls, text, field = message
                 job.set_exception(cls(text, field=field))
@@ -424,9 +446,11 @@ class WorkerPool:
             job.add_done_callback(_silence)
             worker.job = job
             worker.state = "busy"
+            self._numbers += 1
+            worker.number = self._numbers
             deadline = self._loop.time() + timeout_s
             try:
-                worker.conn.send((fn, args))
+                worker.conn.send((fn, args, worker.number))
             except OSError:
                 self._on_death(worker)
             try:
@@ -437,15 +461,23 @@ class WorkerPool:
                 self._kill_if_still_on(worker, job, timeout_s)
                 raise WorkerTimeout(timeout_s) from None
             except asyncio.CancelledError:
-                # the caller left (its client disconnected): the job keeps its worker, and its
-                # admission slot, until it ends, and the hard timeout still guards it
+                # the caller left (its client disconnected): the job is cancelled in its worker
+                # (the compiled loops stop at their next clock check: a few ms), keeping its
+                # worker and its admission slot until it ends; the hard timeout still guards it
                 if not job.done():
                     handed_over = True
+                    self._cancel(worker, job)
                     self._watch(worker, job, deadline, timeout_s, admission)
                 raise
         finally:
             if not handed_over:
                 admission.release()
+
+    def _cancel(self, worker: _Worker, job: asyncio.Future) -> None:
+        """Ask ``worker`` to stop ``job`` (its number in the shared value, read by the job's
+        clock; a job that has already ended is left alone: the next one has a new number)."""
+        if worker.job is job and worker.cancel is not None:
+            worker.cancel.value = worker.number
 
     def _kill_if_still_on(self, worker: _Worker, job: asyncio.Future, timeout_s: float) -> None:
         if worker.job is job:
