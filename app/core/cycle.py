@@ -66,6 +66,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from app.core import clock
 from app.core.defaults import CLAMP_TOL
 from app.core.errors import (
     FruitUnreachableError,
@@ -436,6 +437,17 @@ def _skipped(index, fruit, start, scene, picking, motions, ik_ms, reason, messag
                       picking=picking, motions=tuple(motions), ik_time_ms=ik_ms)
 
 
+def _out_of_time(index, fruit, start, scene) -> FruitCycle | None:
+    """A fruit's outcome when the job's budget (``app.core.clock``: a service cycle's total
+    budget) is spent before its turn: skipped, ``time_budget``, nothing planned (None while
+    there is time left). Issue 15: without it every fruit left still paid its IK, approach
+    line and three plans after the deadline."""
+    if clock.left() > 0.0:
+        return None
+    return _skipped(index, fruit, start, scene, None, (), 0.0, Reason.TIME_BUDGET.value,
+                    "the cycle's time budget was spent before this fruit's turn", None)
+
+
 def plan_cycle(
     robot: RobotModel,
     scene: Scene,
@@ -513,6 +525,10 @@ def plan_cycle(
     for i in sequence:
         f = fruit_list[i]
         sc = scenes.scene([k for k in on_tree if k != i], gone + [i])
+        late = _out_of_time(i, f, current, sc)
+        if late is not None:
+            outcomes.append(late)
+            continue
         t_ik = time.perf_counter()
         picking = approach = None
         try:
