@@ -39,6 +39,7 @@ def initialize(robot_name: str, *, warmup: bool = True) -> dict:
     t0 = time.perf_counter()
     robot = load_robot(robot_name)
     if warmup:
+        _warm.add(robot_name)
         case = paper_table6()
         result = plan(robot, case.scene, case.start, case.goal, iapf_defaults())
         if not result.reached:
@@ -56,6 +57,18 @@ def initialize(robot_name: str, *, warmup: bool = True) -> dict:
     }
 
 
+_warm: set[str] = set()
+"""Robots this process has warmed up (``initialize``)."""
+
+
+def _ready(robot_name: str) -> None:
+    """Warm up once per process before a job's clock starts, so a budget never pays for
+    loading kernels (a worker did it at start; ``citrus-planner plan`` in-process does it
+    here, on its first job)."""
+    if robot_name not in _warm:
+        initialize(robot_name)
+
+
 def plan_job(job: PlanJob) -> dict:
     """Plan one ``/plan`` job; returns the ``PlanResponse`` as plain JSON types.
 
@@ -63,6 +76,7 @@ def plan_job(job: PlanJob) -> dict:
     to 422). The time budget is the job's from here (``app.core.clock``): the scene's
     conversion, IK and the planning loop all spend it, and planning stops where it ends.
     """
+    _ready(job.robot)
     t0 = time.perf_counter()
     with clock.job(job.time_budget_s):
         robot = load_robot(job.robot)
@@ -81,6 +95,7 @@ def cycle_job(job: CycleJob) -> dict:
     here (``app.core.clock``): once it is spent, the motions left answer ``time_budget`` and
     the fruits left are skipped.
     """
+    _ready(job.robot)
     t0 = time.perf_counter()
     with clock.job(job.cycle_budget_s):
         robot = load_robot(job.robot)
