@@ -289,8 +289,10 @@ class CycleResult:
 
 
 def cycle_presets(robot: RobotModel, overrides: Mapping[str, Sequence[float]] | CyclePresets | None = None,
-                  ) -> CyclePresets:
-    """The robot's ``initial`` and ``release`` presets with ``overrides`` applied (radians).
+                  *, clamp_tol: float = 0.0) -> CyclePresets:
+    """The robot's ``initial`` and ``release`` presets with ``overrides`` applied (radians);
+    an override outside a joint limit by at most ``clamp_tol`` is clamped onto it, like a
+    start (issue 15: presets were refused for encoder noise the start was allowed).
 
     Raises ``PlannerInputError`` (field ``presets.<name>``) when a preset is neither on the robot
     nor given, ``ShapeError``/``NonFiniteError``/``JointLimitError`` for a bad override, and
@@ -306,7 +308,8 @@ def cycle_presets(robot: RobotModel, overrides: Mapping[str, Sequence[float]] | 
     out = {}
     for name in ("initial", "release"):
         if name in overrides and overrides[name] is not None:
-            out[name] = robot.check_configuration(overrides[name], f"presets.{name}")
+            out[name] = robot.check_configuration(overrides[name], f"presets.{name}",
+                                                  clamp_tol=clamp_tol)
         elif name in robot.presets:
             out[name] = robot.presets[name].copy()
         else:
@@ -496,7 +499,7 @@ def plan_cycle(
         raise SettingsError(f"must be one of {ORDERS}, got {order!r}", field="order")
     q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
     fruit_list = tuple(as_fruit(f, i) for i, f in enumerate(fruits))
-    pre = cycle_presets(robot, presets)
+    pre = cycle_presets(robot, presets, clamp_tol=clamp_tol)
     n = len(fruit_list)
     stems = [f.stem for f in fruit_list if f.stem is not None]
     if stems:

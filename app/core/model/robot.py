@@ -294,9 +294,11 @@ class RobotModel:
         high = arr > self.upper + clamp_tol
         if low.any() or high.any():
             j = int(np.flatnonzero(low | high)[0])
+            excess = max(self.lower[j] - arr[j], arr[j] - self.upper[j])
             raise JointLimitError(
                 f"{self.joint_names[j]} = {arr[j]:.6g} rad is outside"
-                f" [{self.lower[j]:.6g}, {self.upper[j]:.6g}]",
+                f" [{self.lower[j]:.6g}, {self.upper[j]:.6g}] by {excess:.3g} rad"
+                f" (at most {clamp_tol:g} rad is clamped onto a limit)",
                 field=f"{field}[{j}]",
             )
         return np.clip(arr, self.lower, self.upper)
