@@ -16,6 +16,7 @@ The body builders are plain functions so that ``citrus-planner plan`` and the mi
 from __future__ import annotations
 
 import logging
+import math
 import re
 from typing import Any
 
@@ -48,9 +49,19 @@ class ClientDisconnected(Exception):
     """The client closed the connection before its answer was ready."""
 
 
-def error_body(items: list[dict]) -> dict:
-    """The error JSON: the items and the first one's reason at the top level."""
-    return {"detail": items, "reason": items[0]["reason"] if items else "invalid_request"}
+MAX_ERROR_ITEMS = 20
+"""Default of ``CITRUS_MAX_ERROR_ITEMS``: most items an error body lists."""
+
+
+def error_body(items: list[dict], max_items: int | None = None) -> dict:
+    """The error JSON: the items and the first one's reason at the top level. With
+    ``max_items``, only the first ``max_items`` are listed and ``omitted`` counts the rest
+    (issue 15: a 254 kB body of bad values was refused with 26 000 items, 3.85 MB)."""
+    body = {"detail": items, "reason": items[0]["reason"] if items else "invalid_request"}
+    if max_items is not None and len(items) > max_items:
+        body["detail"] = items[:max_items]
+        body["omitted"] = len(items) - max_items
+    return body
 
 
 def error_item(loc: list, msg: str, reason: str, type_: str | None = None) -> dict:
@@ -80,8 +91,9 @@ def _reason_for(error: dict) -> str:
             return "invalid_geometry"  # more primitives than the documented maximum
         return "wrong_shape"
     if kind in _BOUND_TYPES:
-        if "planner" in loc:
-            return "invalid_settings"
+        if "planner" in loc or "motion" in loc or "total_time_budget_ms" in loc:
+            return "invalid_settings"  # how to plan and time it, not what (issue 15: motion's
+            # bounds were invalid_request)
         if "scene" in loc or "fruit" in loc:
             return "invalid_geometry"
     return "invalid_request"
@@ -98,11 +110,18 @@ def validation_items(errors: list[dict]) -> list[dict]:
     return items
 
 
-def validation_error_body(exc: ValidationError | RequestValidationError, prefix: tuple = ()) -> dict:
+def validation_error_body(exc: ValidationError | RequestValidationError, prefix: tuple = (),
+                          max_items: int | None = MAX_ERROR_ITEMS) -> dict:
+    """The 422 body of pydantic's errors: the first ``max_items`` of them (in our shape) and
+    how many more there were."""
     errors = exc.errors()
+    shown = errors if max_items is None else errors[:max_items]
     if prefix:
-        errors = [{**e, "loc": (*prefix, *e["loc"])} for e in errors]
-    return error_body(validation_items(errors))
+        shown = [{**e, "loc": (*prefix, *e["loc"])} for e in shown]
+    body = error_body(validation_items(shown))
+    if len(errors) > len(shown):
+        body["omitted"] = len(errors) - len(shown)
+    return body
 
 
 # -- the core's errors --------------------------------------------------------------------------
@@ -135,8 +154,32 @@ def core_loc(exc: PlannerInputError) -> list:
     return ["body", *parts]
 
 
+_UNITS = {
+    # the core's setting: (the request's unit, the factor from the core's unit to it)
+    "time_budget_s": ("ms", 1000.0),
+    "goal_tolerance": ("deg", 180.0 / math.pi),
+}
+_RANGE = re.compile(r"^must be in ([\[(])([^,]+), ([^\]]+)\](?: [a-z]+)?, got (.+)$")
+
+
+def _in_request_units(exc: PlannerInputError) -> str:
+    """The core's message of a setting the request states in another unit (``time_budget_ms``
+    against the core's seconds, ``goal_tolerance_deg`` against its radians), in the request's
+    unit (issue 15: a time_budget_ms refusal spoke of seconds)."""
+    name = (exc.field or "").rsplit(".", 1)[-1]
+    match = _RANGE.match(exc.message)
+    if not isinstance(exc, SettingsError) or name not in _UNITS or match is None:
+        return exc.message
+    unit, factor = _UNITS[name]
+    try:
+        lo, hi, got = (float(match.group(i)) * factor for i in (2, 3, 4))
+    except ValueError:
+        return exc.message
+    return f"must be in {match.group(1)}{lo:g}, {hi:g}] {unit}, got {got:g} {unit}"
+
+
 def core_error_body(exc: PlannerInputError) -> dict:
-    return error_body([error_item(core_loc(exc), exc.message, exc.reason)])
+    return error_body([error_item(core_loc(exc), _in_request_units(exc), exc.reason)])
 
 
 # -- handlers -----------------------------------------------------------------------------------
@@ -153,7 +196,8 @@ def _retry(seconds: int) -> dict[str, str]:
 
 
 async def _on_validation(request: Request, exc: RequestValidationError) -> JSONResponse:
-    return _json(request, 422, validation_error_body(exc))
+    limit = getattr(request.app.state, "max_error_items", MAX_ERROR_ITEMS)
+    return _json(request, 422, validation_error_body(exc, max_items=limit))
 
 
 async def _on_input(request: Request, exc: PlannerInputError) -> JSONResponse:

@@ -32,5 +32,11 @@ class ErrorResponse(BaseModel):
         description="Reason code of the first problem: non_finite, wrong_shape, joint_limits, "
         "invalid_geometry, start_in_collision, goal_in_collision, fruit_unreachable, "
         "invalid_settings, invalid_request, body_too_large, queue_full, worker_died, "
-        "worker_timeout, unavailable, internal_error, not_found, method_not_allowed."
+        "worker_timeout, unavailable, internal_error, not_found, method_not_allowed, "
+        "duplicate_key, request_timeout, too_many_connections."
+    )
+    omitted: int | None = Field(
+        default=None, ge=1,
+        description="How many more problems were found than ``detail`` lists (it holds the first "
+        "CITRUS_MAX_ERROR_ITEMS); absent when it lists them all.",
     )
