@@ -42,8 +42,9 @@ def serve(host: str | None, port: int | None, workers: int | None, queue_size: i
     """
     import uvicorn
 
-    from app.api.lifecycle import lifecycle_of, uvicorn_log_config
+    from app.api.lifecycle import begin_shutdown, lifecycle_of, uvicorn_log_config
     from app.api.main import create_app
+    from app.api.server import uvicorn_options
     from app.api.settings import ServiceSettings
 
     overrides = {k: v for k, v in (("host", host), ("port", port), ("workers", workers),
@@ -54,9 +55,9 @@ def serve(host: str | None, port: int | None, workers: int | None, queue_size: i
 
     class Server(uvicorn.Server):
         def handle_exit(self, sig: int, frame: Any) -> None:
-            # not ready from the signal on, while the open connections still drain
-            if state.phase != "failed":
-                state.phase = "stopping"
+            # not ready from the signal on, while the open connections still drain; new and
+            # queued work is refused at once (issue 15, app.api.lifecycle.begin_shutdown)
+            begin_shutdown(app)
             super().handle_exit(sig, frame)
 
     server = Server(uvicorn.Config(
@@ -66,7 +67,9 @@ def serve(host: str | None, port: int | None, workers: int | None, queue_size: i
         log_level=settings.log_level,
         log_config=uvicorn_log_config(settings.log_level),
         access_log=False,  # the service's own JSON line per request replaces uvicorn's
-        timeout_graceful_shutdown=10,
+        # issue 15: the graceful window (CITRUS_SHUTDOWN_GRACE_S, was 10 s here), a cap on
+        # connections, a read timeout per request, JSON 400s (app.api.server)
+        **uvicorn_options(settings),
     ))
 
     def fatal() -> None:

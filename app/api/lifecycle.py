@@ -83,6 +83,21 @@ async def start_pool(app: FastAPI, pool: WorkerPool, timeout_s: float) -> None:
                           ready_after_s=round(state.ready_after_s, 3)))
 
 
+def begin_shutdown(app: FastAPI) -> None:
+    """A stop signal arrived (``citrus-planner serve`` calls this from uvicorn's
+    ``handle_exit``): not ready any more (``/readyz`` 503 ``stopping``), and the pool refuses new
+    work and the requests waiting in its queue at once with 503 ``unavailable`` and
+    ``Retry-After`` (issue 15: they used to wait out the graceful window), while the jobs
+    already planning finish within it. A request still running when the window ends gets the
+    same JSON 503 (``app.api.middleware.ShutdownGuard``). Safe in a signal handler."""
+    state = lifecycle_of(app)
+    if state.phase != "failed":
+        state.phase = "stopping"
+    pool = getattr(app.state, "pool", None)
+    if pool is not None:
+        pool.stop_admitting()
+
+
 def uvicorn_log_config(level: str) -> dict[str, Any]:
     """uvicorn's logging set-up with every line in the access log's JSON (one object a line
     on stderr), the service's own loggers included."""
@@ -90,10 +105,18 @@ def uvicorn_log_config(level: str) -> dict[str, Any]:
 
     config = copy.deepcopy(uvicorn.config.LOGGING_CONFIG)
     config["formatters"]["json"] = {"()": "app.api.logs.JsonFormatter"}
+    # identical lines (a traceback per failed accept, a warning per refused connection) are
+    # written once per 10 s with a count (issue 15)
+    config.setdefault("filters", {})["repeats"] = {"()": "app.api.logs.RepeatFilter"}
     for handler in config["handlers"].values():
         handler["formatter"] = "json"
         handler["stream"] = "ext://sys.stderr"
+        handler.setdefault("filters", []).append("repeats")
     config["loggers"]["citrus_planner"] = {
         "handlers": ["default"], "level": level.upper(), "propagate": False,
     }
+    # the event loop's own errors (a failed accept() with its traceback) through the same
+    # handler, so they are JSON and held back when repeated
+    config["loggers"]["asyncio"] = {"handlers": ["default"], "level": "WARNING",
+                                    "propagate": False}
     return config

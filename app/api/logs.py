@@ -62,6 +62,46 @@ class JsonFormatter(logging.Formatter):
         return json.dumps(line, separators=(",", ":"), default=str)
 
 
+class RepeatFilter(logging.Filter):
+    """Let the first of identical log lines through, then hold back the same line for
+    ``window_s`` seconds and count it; the first one after the window carries the count
+    (``repeated`` in its JSON, and in its message). Identical: same logger, level, message
+    and exception type. Issue 15: with descriptors exhausted, the accept loop wrote the same
+    traceback 190 000 times (77 MB) in minutes."""
+
+    def __init__(self, window_s: float = 10.0, max_lines: int = 1024) -> None:
+        super().__init__()
+        self.window_s = window_s
+        self.max_lines = max_lines
+        self._seen: dict[tuple, list] = {}  # key -> [window start, held back]
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[0].__name__ if record.exc_info and record.exc_info[0] else None
+        try:
+            text = record.getMessage()
+        except Exception:  # a malformed record: let the handler report it
+            return True
+        key = (record.name, record.levelno, text, exc)
+        now = time.monotonic()
+        seen = self._seen.get(key)
+        if seen is not None and now - seen[0] < self.window_s:
+            seen[1] += 1
+            return False
+        held = seen[1] if seen is not None else 0
+        if len(self._seen) >= self.max_lines:
+            self._seen = {k: v for k, v in self._seen.items() if now - v[0] < self.window_s}
+            if len(self._seen) >= self.max_lines:
+                self._seen.clear()
+        self._seen[key] = [now, 0]
+        if held:
+            record.msg, record.args = f"{text} (and {held} identical lines in the last " \
+                f"{self.window_s:g} s, held back)", ()
+            fields = dict(getattr(record, "fields", None) or {})
+            fields["repeated"] = held
+            record.fields = fields
+        return True
+
+
 def install_access_log(enabled: bool) -> None:
     """Give the access logger its own JSON handler on stderr (once per process), or mute it."""
     access_log.propagate = False
@@ -133,6 +173,8 @@ class RequestLog:
         except BaseException:
             if status is None:
                 status = 500  # the server-error handler outside us answered (or nobody could)
+                # and with it the reason its body gives (issue 15: the line had none)
+                fields.setdefault("reason", "internal_error")
             raise
         finally:
             if access_log.isEnabledFor(logging.INFO):

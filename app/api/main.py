@@ -20,7 +20,7 @@ from app import __version__
 from app.api.access import OPEN_PATHS, BearerAuth, document_security, install_cors
 from app.api.errors import install_handlers
 from app.api.lifecycle import fields, lifecycle_of, start_pool
-from app.api.middleware import AdmissionGate, BodySizeLimit
+from app.api.middleware import AdmissionGate, BodySizeLimit, DuplicateKeys, ShutdownGuard
 from app.api.logs import RequestLog, document_request_id, install_access_log
 from app.api.metrics import METRICS_PATH, install_metrics
 from app.api.pool import WorkerPool
@@ -95,10 +95,12 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     ``get_settings`` dependency for this app.
 
     Middleware, outermost first: ``MetricsMiddleware`` (counts and times every request),
-    ``RequestLog`` (request id, one JSON line per request), CORS
+    ``RequestLog`` (request id, one JSON line per request), ``ShutdownGuard`` (the JSON 503 of a
+    request cut off by the end of a graceful shutdown), CORS
     (only with ``cors_origins``), ``BearerAuth`` (only with ``api_key``; before the body is
     read), ``BodySizeLimit`` (413 before parsing), ``AdmissionGate`` (takes the request's pool
-    slot, or 503 at capacity, before parsing), then FastAPI's routing and validation.
+    slot, or 503 at capacity, before parsing), ``DuplicateKeys`` (422 for a JSON key given
+    twice), then FastAPI's routing and validation.
     """
     app = FastAPI(
         title="citrus-planner",
@@ -111,17 +113,20 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     if settings is not None:
         app.dependency_overrides[get_settings] = lambda: settings
     settings = _settings_of(app)
+    app.state.max_error_items = settings.max_error_items  # read by the 422 handler
     install_handlers(app)
     app.include_router(router)
     app.include_router(probes_router)
     install_offline_docs(app, "citrus-planner")
     # add_middleware puts each one outside the ones before it
+    app.add_middleware(DuplicateKeys)  # inside the gate: a shed request is never parsed
     app.add_middleware(AdmissionGate)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     if settings.api_key is not None:
         app.add_middleware(BearerAuth, api_key=settings.api_key.get_secret_value(),
                            open_paths=open_paths(settings))
     install_cors(app, settings.cors_origins)
+    app.add_middleware(ShutdownGuard)  # inside the log: a cut-off request is logged as its 503
     app.add_middleware(RequestLog)
     install_metrics(app, settings.robot)  # outermost: counts what every layer answered
     install_access_log(settings.access_log)

@@ -40,6 +40,10 @@ current_admission: contextvars.ContextVar["Admission | None"] = contextvars.Cont
 """The slot the service took for the request being handled (``AdmissionGate`` sets it);
 ``WorkerPool.run`` uses it when it is given none, so every planning route counts once."""
 
+RESPAWN_FIRST_DELAY_S = 0.1
+RESPAWN_MAX_DELAY_S = 5.0
+"""Back-off between attempts to create a replacement worker's process (``WorkerPool._respawn``)."""
+
 _THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
@@ -277,16 +281,37 @@ class WorkerPool:
             w.conn.close()
         self._workers.clear()
 
+    def stop_admitting(self) -> None:
+        """Refuse new work from now on (``PoolUnavailable``: 503 ``unavailable``) and wake every
+        request waiting for a worker with the same; jobs already planning go on. For the stop
+        signal (``app.api.lifecycle.begin_shutdown``): safe from a signal handler or another
+        thread. ``close`` follows once the open connections have drained."""
+        self._running = False
+        if self._loop is not None and not self._loop.is_closed():
+            self._loop.call_soon_threadsafe(self._wake_waiting)
+
+    def _wake_waiting(self) -> None:
+        if self._idle is not None:
+            for _ in range(self._waiting):
+                self._idle.put_nowait(None)
+
     async def _spawn(self, index: int) -> _Worker:
+        """Start worker ``index``; raises (``OSError``...) when the process cannot be created,
+        leaving nothing open behind."""
         parent, child = self._ctx.Pipe(duplex=True)
-        cancel = self._ctx.RawValue("q", 0)
-        process = self._ctx.Process(
-            target=_worker_main,
-            args=(child, self.robot, self.warmup, cancel),
-            name=f"citrus-planner-worker-{index}",
-            daemon=True,
-        )
-        await asyncio.get_running_loop().run_in_executor(None, process.start)
+        try:
+            cancel = self._ctx.RawValue("q", 0)
+            process = self._ctx.Process(
+                target=_worker_main,
+                args=(child, self.robot, self.warmup, cancel),
+                name=f"citrus-planner-worker-{index}",
+                daemon=True,
+            )
+            await asyncio.get_running_loop().run_in_executor(None, process.start)
+        except BaseException:
+            parent.close()
+            child.close()
+            raise
         child.close()  # the parent keeps one end only, so a dead worker reads as EOF
         worker = _Worker(index, process, parent, cancel=cancel)
         worker.ready = self._loop.create_future()
@@ -388,9 +413,9 @@ class WorkerPool:
         failures = self._start_failures.get(worker.index, 0) + 1 if was == "starting" else 0
         self._start_failures[worker.index] = failures
         await asyncio.sleep(0.0 if failures == 0 else min(2.0 ** (failures - 1), 30.0))
-        if self._closing:
+        replacement = await self._respawn(worker.index)
+        if replacement is None:
             return
-        replacement = await self._spawn(worker.index)
         try:
             await asyncio.wait_for(asyncio.shield(replacement.ready), self._startup_timeout_s)
         except asyncio.TimeoutError:
@@ -399,6 +424,26 @@ class WorkerPool:
             replacement.process.kill()  # its EOF buries it and tries again
         except PoolError:
             pass  # it died while starting: its own burial retries
+
+    async def _respawn(self, index: int) -> _Worker | None:
+        """Start worker ``index`` again, retrying with a back-off (0.1 s doubling to
+        ``RESPAWN_MAX_DELAY_S``) while the process cannot even be created, e.g. ``Pipe()``
+        raising EMFILE while the descriptors are exhausted (issue 15: the first failure ended
+        this task and the pool stayed ``degraded`` for good). None once the pool closes."""
+        delay = RESPAWN_FIRST_DELAY_S
+        attempts = 0
+        while not self._closing:
+            try:
+                return await self._spawn(index)
+            except Exception as exc:
+                attempts += 1
+                log.error("could not start a replacement for worker %d (%s: %s); retrying "
+                          "in %.1f s", index, type(exc).__name__, exc, delay,
+                          extra={"fields": {"event": "respawn_failed", "worker": index,
+                                            "attempt": attempts}})
+                await asyncio.sleep(delay)
+                delay = min(2.0 * delay, RESPAWN_MAX_DELAY_S)
+        return None
 
     # -- running jobs ---------------------------------------------------------------------------
 
@@ -510,8 +555,10 @@ class WorkerPool:
             async with asyncio.timeout(queue_timeout_s):
                 while True:
                     worker = await self._idle.get()
-                    if worker is None or self._closing:
-                        raise PoolUnavailable("the service is shutting down")
+                    if worker is None or self._closing or not self._running:
+                        if worker is not None:
+                            self._idle.put_nowait(worker)  # still idle, for the jobs left
+                        raise PoolUnavailable("the service is shutting down", self.retry_after_s)
                     if worker.state == "idle":
                         return worker
         except TimeoutError:

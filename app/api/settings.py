@@ -65,6 +65,33 @@ class ServiceSettings(BaseSettings):
         default=1_048_576, ge=1024, le=64 * 1_048_576,
         description="Largest request body, bytes; beyond it 413 body_too_large.",
     )
+    max_error_items: int = Field(
+        default=20, ge=1, le=10_000,
+        description="Most problems one error body lists (the first ones); ``omitted`` counts "
+        "the rest.",
+    )
+    max_connections: int = Field(
+        default=256, ge=1, le=65_536,
+        description="Most HTTP connections open at once; one more is answered 503 "
+        "too_many_connections and closed (app.api.server): idle clients cannot exhaust the "
+        "descriptors the pool needs.",
+    )
+    request_read_timeout_s: float = Field(
+        default=10.0, gt=0.0, le=3600.0,
+        description="Seconds a request's headers and body have to arrive, from the "
+        "connection's opening or its previous answer; then 408 request_timeout and the "
+        "connection is closed (slow clients, slowloris). A request received in full is never cut.",
+    )
+    shutdown_grace_s: float = Field(
+        default=10.0, gt=0.0, le=3600.0,
+        description="After a stop signal, how long the requests already planning may take to "
+        "finish; new and queued ones get 503 unavailable at once, and those still running at "
+        "the end too.",
+    )
+    max_header_bytes: int = Field(
+        default=16_384, ge=1024, le=1_048_576,
+        description="Largest request line plus headers, bytes (h11); beyond it 400.",
+    )
     clamp_tol_rad: float = Field(
         default=CLAMP_TOL, ge=0.0, le=1e-3,
         description="A start or goal outside a joint limit by at most this is clamped, radians.",
