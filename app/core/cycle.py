@@ -390,14 +390,18 @@ def run_joint_distance(
     return total
 
 
-def _order_picks(robot, scenes: _CycleScenes, fruits, start, presets, seed):
+def _order_picks(robot, scenes: _CycleScenes, fruits, start, presets, seed, duplicates=()):
     """Each fruit's picking configuration from ``start`` and from ``initial``, solved against
-    the tree and every other fruit (None where the IK fails)."""
+    the tree and every other fruit (None where the IK fails, and for ``duplicates``)."""
     n = len(fruits)
     from_start: list[np.ndarray | None] = []
     from_initial: list[np.ndarray | None] = []
     for i, f in enumerate(fruits):
-        sc = scenes.scene([k for k in range(n) if k != i], [i])
+        if i in duplicates:
+            from_start.append(None)
+            from_initial.append(None)
+            continue
+        sc = scenes.scene([k for k in range(n) if k != i and k not in duplicates], [i])
         for origin, out in ((start, from_start), (presets.initial, from_initial)):
             try:
                 sol = picking_configuration(robot, sc, f.position, f.approach, start=origin,
@@ -438,6 +442,38 @@ def _skipped(index, fruit, start, scene, picking, motions, ik_ms, reason, messag
     return FruitCycle(index=index, fruit=fruit, status=FruitStatus.SKIPPED, reason=reason,
                       message=message, failed_motion=failed, start=start, scene=scene,
                       picking=picking, motions=tuple(motions), ik_time_ms=ik_ms)
+
+
+DUPLICATE_FRUIT = "duplicate_fruit"
+"""A skipped fruit's reason when it is an earlier fruit of the call given again."""
+
+
+def duplicate_fruits(fruits: Sequence[Fruit]) -> dict[int, int]:
+    """Each fruit that is an earlier one given again -> that earlier one's index.
+
+    Two fruits are one when either centre lies inside the other's sphere (their distance is
+    less than the smaller radius): two real fruits cannot overlap that much, a detection
+    reported twice does. Issue 15: 20 copies of one fruit were all "picked", twenty cycles
+    for one orange. The duplicates are skipped (``DUPLICATE_FRUIT``) and are no obstacle;
+    the first of them is planned as usual.
+    """
+    out: dict[int, int] = {}
+    for i, f in enumerate(fruits):
+        for k in range(i):
+            g = fruits[k]
+            if k not in out and np.linalg.norm(np.asarray(f.position) - np.asarray(g.position)) \
+                    < min(f.radius, g.radius):
+                out[i] = k
+                break
+    return out
+
+
+def _duplicate(index, fruit, start, scene, first: int, fruits) -> FruitCycle:
+    """The skipped outcome of a fruit that repeats ``fruits[first]``."""
+    mm = 1e3 * float(np.linalg.norm(np.asarray(fruit.position) - np.asarray(fruits[first].position)))
+    return _skipped(index, fruit, start, scene, None, (), 0.0, DUPLICATE_FRUIT,
+                    f"the same fruit as fruits[{first}] (centres {mm:.1f} mm apart); "
+                    f"it is planned once, as fruits[{first}]", None)
 
 
 def _out_of_time(index, fruit, start, scene) -> FruitCycle | None:
@@ -506,7 +542,9 @@ def plan_cycle(
         for stem in stems:
             scene = scene.with_segment(stem)
     scenes = _CycleScenes(scene, fruit_list, fruit_obstacles)
-    everything = collision_model(robot, scenes.scene(range(n), []), environment,
+    duplicates = duplicate_fruits(fruit_list)  # skipped below, and never obstacles
+    unique = [k for k in range(n) if k not in duplicates]
+    everything = collision_model(robot, scenes.scene(unique, []), environment,
                                  influence=np.inf)
     everything.refuse_if_touching(q_start, StartInCollisionError, "start",
                                   "the start configuration")
@@ -516,18 +554,21 @@ def plan_cycle(
 
     if order == "shortest" and n > 1:
         from_start, from_initial = _order_picks(robot, scenes, fruit_list, q_start, pre,
-                                                settings.loop.seed)
+                                                settings.loop.seed, duplicates)
         sequence = shortest_order(q_start, pre, from_start, from_initial)
     else:
         sequence = tuple(range(n))
 
-    on_tree = list(range(n))
+    on_tree = list(unique)
     gone: list[int] = []
     current = q_start
     outcomes: list[FruitCycle] = []
     for i in sequence:
         f = fruit_list[i]
         sc = scenes.scene([k for k in on_tree if k != i], gone + [i])
+        if i in duplicates:
+            outcomes.append(_duplicate(i, f, current, sc, duplicates[i], fruit_list))
+            continue
         late = _out_of_time(i, f, current, sc)
         if late is not None:
             outcomes.append(late)
@@ -611,7 +652,8 @@ def plan_cycle(
 
 
 __all__ = [
-    "ORDERS", "CycleMotion", "CyclePresets", "CycleResult", "Fruit", "FruitCycle",
-    "FruitStatus", "MotionKind", "as_fruit", "cycle_presets", "plan_cycle", "run_joint_distance",
+    "DUPLICATE_FRUIT", "ORDERS", "CycleMotion", "CyclePresets", "CycleResult", "Fruit", "FruitCycle",
+    "FruitStatus", "MotionKind", "as_fruit", "cycle_presets", "duplicate_fruits", "plan_cycle",
+    "run_joint_distance",
     "shortest_order",
 ]

@@ -225,6 +225,33 @@ def test_an_unreachable_fruit_is_skipped_and_the_others_are_planned(robot, reque
     assert len(res.motions) == 6 and all(m.reached for m in res.motions)
 
 
+def test_a_fruit_given_again_is_skipped_once_planned_and_never_an_obstacle(robot, request_):
+    """Issue 15: the same fruit twenty times was "picked" twenty times. A fruit whose centre
+    lies within the smaller radius of an earlier one's is that fruit again: skipped as
+    ``duplicate_fruit`` naming the first, which is planned as usual; neither copy is an
+    obstacle of the other fruits' motions."""
+    from dataclasses import replace as dc_replace
+
+    from app.core.cycle import DUPLICATE_FRUIT, duplicate_fruits
+
+    first, other = request_.fruits[0], request_.fruits[1]
+    nudged = dc_replace(first, position=np.asarray(first.position) + [0.01, 0.0, 0.0])
+    fruits = [first, first, other, nudged]
+    assert duplicate_fruits(fruits) == {1: 0, 3: 0}
+    assert duplicate_fruits([first, other]) == {}
+    res = plan_cycle(robot, request_.scene, request_.start, fruits)
+    assert res.picked == (0, 2) and res.skipped == (1, 3)
+    for i in (1, 3):
+        dup = res.fruit(i)
+        assert dup.reason == DUPLICATE_FRUIT and "fruits[0]" in dup.message
+        assert dup.motions == () and dup.failed_motion is None
+    assert "10.0 mm apart" in res.fruit(3).message
+    spheres = res.fruit(2).scene.spheres()
+    assert not any(np.allclose(row[:3], nudged.position) for row in spheres)
+    shortest = plan_cycle(robot, request_.scene, request_.start, fruits, order="shortest")
+    assert set(shortest.picked) == {0, 2} and set(shortest.skipped) == {1, 3}
+
+
 def test_a_motion_that_does_not_reach_skips_its_fruit_and_nothing_moves(robot, request_):
     # releasing needs ~540 iterations of 0.01 rad (a 5.5 rad move), picking ~110: cap at 300
     settings = with_overrides(iapf_defaults(), fallback=False, loop={"max_iterations": 300})
