@@ -108,7 +108,9 @@ class CycleFruitResponse(_Response):
     index: int = Field(description="The fruit's index in the request's fruits.")
     status: Literal["picked", "skipped"]
     reason: str | None = Field(description="Why it was skipped (fruit_unreachable, "
-                               "goal_in_collision, a motion's reason); null when picked.")
+                               "goal_in_collision, a motion's reason; duplicate_fruit: an "
+                               "earlier fruit given again; time_budget also when the cycle's "
+                               "total budget ran out before its turn); null when picked.")
     message: str | None
     failed_motion: Literal["picking", "releasing", "initialization"] | None
     start: list[float] = Field(description="The arm's configuration when this fruit's cycle began.")
