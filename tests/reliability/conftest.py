@@ -33,6 +33,10 @@ SERVER_ENV = {
     "CITRUS_RETRY_AFTER_S": "1",
     "CITRUS_MAX_BODY_BYTES": "262144",
     "CITRUS_ACCESS_LOG": "true",
+    # issue 15's bounds, tightened so that their tests take seconds: a request has 2 s to
+    # arrive; 160 connections at most (the overload flood holds 48)
+    "CITRUS_REQUEST_READ_TIMEOUT_S": "2",
+    "CITRUS_MAX_CONNECTIONS": "160",
 }
 
 

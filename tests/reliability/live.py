@@ -148,15 +148,21 @@ def serve_process(log_path: Path, *, workers: int, queue_size: int,
 
 
 @contextmanager
-def serve_in_thread(app) -> Iterator[str]:
+def serve_in_thread(app, settings=None) -> Iterator[str]:
     """``app`` under uvicorn in a thread of this process (its lifespan starts the pool); yields
-    the base URL. The socket is bound here, so there is no port race."""
+    the base URL. The socket is bound here, so there is no port race. ``settings``: serve with
+    the connection handling ``citrus-planner serve`` uses (``app.api.server``)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
+    options = {"timeout_graceful_shutdown": 5}
+    if settings is not None:
+        from app.api.server import uvicorn_options
+
+        options.update(uvicorn_options(settings))
     config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="on",
-                            timeout_graceful_shutdown=5)
+                            **options)
     server = uvicorn.Server(config)
     errors: list[BaseException] = []
 
