@@ -62,6 +62,7 @@ class GuardedH11Protocol(H11Protocol):
 
     _read_timer: asyncio.TimerHandle | None = None
     _got_bytes: bool = False
+    _answered: bool = False
 
     def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
         super().connection_made(transport)
@@ -82,6 +83,7 @@ class GuardedH11Protocol(H11Protocol):
 
     def on_response_complete(self) -> None:
         super().on_response_complete()
+        self._answered = True
         self._arm()  # the next request on this connection has its own read timeout
 
     def connection_lost(self, exc: Exception | None) -> None:
@@ -116,8 +118,9 @@ class GuardedH11Protocol(H11Protocol):
             return
         state = self.conn.their_state
         if state is h11.IDLE and not self._got_bytes:
-            self.transport.close()  # idle since it opened or since its last answer
-            return
+            if not self._answered:
+                self.transport.close()  # opened, and nothing sent since
+            return  # idle after an answer: uvicorn's keep-alive timeout closes it
         if state not in (h11.IDLE, h11.SEND_BODY):
             return
         if self.cycle is not None and self.cycle.response_started:
