@@ -37,6 +37,7 @@ from app.api.pool import (
 )
 from app.api.logs import REQUEST_ID_HEADER, note, request_id
 from app.core.errors import PlannerInputError, SettingsError
+from app.models import moveit
 
 log = logging.getLogger("citrus_planner.api")
 
@@ -54,13 +55,20 @@ MAX_ERROR_ITEMS = 20
 
 
 def error_body(items: list[dict], max_items: int | None = None) -> dict:
-    """The error JSON: the items and the first one's reason at the top level. With
-    ``max_items``, only the first ``max_items`` are listed and ``omitted`` counts the rest
-    (issue 15: a 254 kB body of bad values was refused with 26 000 items, 3.85 MB)."""
-    body = {"detail": items, "reason": items[0]["reason"] if items else "invalid_request"}
+    """The error JSON: the items, each with its ``moveit_error_code`` beside its reason, and
+    the first one's reason and code at the top level. With ``max_items``, only the first
+    ``max_items`` are listed and ``omitted`` counts the rest (issue 15: a 254 kB body of bad
+    values was refused with 26 000 items, 3.85 MB)."""
+    omitted = 0
     if max_items is not None and len(items) > max_items:
-        body["detail"] = items[:max_items]
-        body["omitted"] = len(items) - max_items
+        items, omitted = items[:max_items], len(items) - max_items
+    for item in items:
+        item.setdefault("moveit_error_code", moveit.code_for(item["reason"], item.get("loc", ())))
+    reason = items[0]["reason"] if items else "invalid_request"
+    code = items[0]["moveit_error_code"] if items else moveit.code_for(reason)
+    body = {"detail": items, "reason": reason, "moveit_error_code": code}
+    if omitted:
+        body["omitted"] = omitted
     return body
 
 

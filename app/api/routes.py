@@ -13,6 +13,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, Request, Response
 
 from app import __version__
+from app.api import openapi_examples
 from app.api.deps import CycleJobFn, PlanJobFn, Pool, Runner, Settings
 from app.api.jobs import cycle_job_from_request, job_from_request
 from app.api.logs import note
@@ -22,11 +23,27 @@ from app.models.cycle import CycleRequest, CycleResponse
 from app.models.examples import CYCLE_EXAMPLE, PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 
 router = APIRouter()
+"""The planning routes; ``create_app`` mounts them under ``API_PREFIX`` and, deprecated, at
+the root (the same handlers: the unversioned paths answer exactly as ``/v1`` does)."""
+
+health_router = APIRouter()
+"""``/health``: at the root, with the probes, ``/metrics`` and the docs."""
+
+API_PREFIX = "/v1"
+
+
+_ANSWERS = openapi_examples.load()
+"""Real answers of the service (``app.api.openapi_examples``), shown as the examples."""
+
+
+def _examples(kind: str) -> dict[str, Any]:
+    return {"content": {"application/json": {"examples": _ANSWERS[kind]}}}
 
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     413: {"model": ErrorResponse, "description": "Request body over the size limit (body_too_large)."},
-    422: {"model": ErrorResponse, "description": "Invalid request; `reason` says why."},
+    422: {"model": ErrorResponse, "description": "Invalid request; `reason` says why.",
+          **_examples("errors")},
     500: {"model": ErrorResponse, "description": "worker_died or internal_error."},
     503: {"model": ErrorResponse, "description": "queue_full, queue_timeout or unavailable; "
           "retry after the `Retry-After` header's seconds."},
@@ -48,7 +65,7 @@ _EXAMPLES = {
 @router.post(
     "/plan",
     response_model=PlanResponse,
-    responses=_ERRORS,
+    responses={200: _examples("plan"), **_ERRORS},
     summary="Plan a collision-free path to a fruit or a goal configuration",
 )
 async def post_plan(
@@ -58,21 +75,24 @@ async def post_plan(
     run: Runner,
     job_fn: PlanJobFn,
 ) -> PlanResponse:
-    """Metres, radians, the robot's base frame. `status` is `reached` (with validated
-    `waypoints` from `start` to `goal`) or `not_reached` (with `reason`); bad input is a 422
-    whose `reason` names the problem."""
+    """Metres, radians, the robot's base frame. `status` is `reached` (with the certified
+    `waypoints` and, timed, the `trajectory` to execute from `start` to `goal`, and for a fruit
+    the `retreat`) or `not_reached` (with `reason`); bad input is a 422 whose `reason` names
+    the problem. Every outcome carries its `moveit_error_code`."""
     response = PlanResponse.model_validate(await run(job_fn, job_from_request(body, settings)))
     note(request, plan_status=response.status, plan_reason=response.reason,
          planning_time_ms=round(response.metrics.planning_time_ms, 3),
          worker_time_ms=round(response.metrics.worker_time_ms, 3))
     observe(request, response)
+    if not body.wants_diagnostics:
+        response.diagnostics = None  # the worker always sends them: the metrics read them
     return response
 
 
 @router.post(
     "/plan/cycle",
     response_model=CycleResponse,
-    responses=_ERRORS,
+    responses={200: _examples("cycle"), **_ERRORS},
     summary="Plan the picking cycle of one fruit or several: pick, release, return",
 )
 async def post_plan_cycle(
@@ -83,11 +103,12 @@ async def post_plan_cycle(
     run: Runner,
     job_fn: CycleJobFn,
 ) -> CycleResponse:
-    """For each fruit, in the given or the shortest order: the picking motion to the pre-grasp
-    pose, the straight approach and retreat, the releasing motion to the release preset and
-    the initialization motion back to the initial preset, each with the metrics of `/plan`
-    and its timing. Fruits that cannot be reached are reported and skipped. The time budget
-    (`planner.time_budget_ms`) applies to each motion."""
+    """For each fruit, in the given or the shortest order, its `steps` in execution order:
+    the picking motion (to the pre-grasp pose and straight into the fruit, one trajectory),
+    the gripper closing, the retreat, the releasing motion to the release preset, the gripper
+    opening and the initialization motion back to the initial preset, each motion with the
+    metrics of `/plan`. Fruits that cannot be reached are reported and skipped. The time
+    budget (`planner.time_budget_ms`) applies to each motion."""
     response = CycleResponse.model_validate(
         await run(job_fn, cycle_job_from_request(body, settings)))
     note(request, cycle_picked=len(response.picked), cycle_skipped=len(response.skipped),
@@ -97,7 +118,7 @@ async def post_plan_cycle(
     return response
 
 
-@router.get(
+@health_router.get(
     "/health",
     response_model=HealthResponse,
     responses={503: {"model": HealthResponse, "description": "No worker can plan."}},

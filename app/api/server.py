@@ -34,6 +34,7 @@ from typing import Any
 import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
+from app.api.errors import error_body, error_item
 from app.api.settings import ServiceSettings
 
 log = logging.getLogger("citrus_planner.server")
@@ -42,8 +43,7 @@ log = logging.getLogger("citrus_planner.server")
 def _raw_response(status: int, phrase: str, reason: str, msg: str,
                   headers: dict[str, str] | None = None) -> bytes:
     """A complete HTTP/1.1 response with the service's error JSON, closing the connection."""
-    body = json.dumps({"detail": [{"loc": [], "msg": msg, "type": reason, "reason": reason}],
-                       "reason": reason}, separators=(",", ":")).encode()
+    body = json.dumps(error_body([error_item([], msg, reason)]), separators=(",", ":")).encode()
     lines = [f"HTTP/1.1 {status} {phrase}", "content-type: application/json",
              f"content-length: {len(body)}", "connection: close"]
     lines += [f"{k}: {v}" for k, v in (headers or {}).items()]

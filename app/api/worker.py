@@ -81,9 +81,10 @@ def plan_job(job: PlanJob) -> dict:
     with clock.job(job.time_budget_s):
         robot = load_robot(job.robot)
         motion = convert.plan_request(robot, job.request, time_budget_s=job.time_budget_s,
-                                      clamp_tol=job.clamp_tol)
+                                      clamp_tol=job.clamp_tol, max_motion_s=job.max_motion_s)
     clock.check()  # a job cancelled meanwhile is not serialised for nobody
-    out = convert.plan_response(motion, job.request, max_samples=job.max_samples)
+    out = convert.plan_response(robot, motion, job.request, max_samples=job.max_samples,
+                                max_bytes=job.max_response_bytes)
     out["metrics"]["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
     return out
 
@@ -100,8 +101,9 @@ def cycle_job(job: CycleJob) -> dict:
     with clock.job(job.cycle_budget_s):
         robot = load_robot(job.robot)
         res = convert.plan_cycle_request(robot, job.request, time_budget_s=job.time_budget_s,
-                                         clamp_tol=job.clamp_tol)
+                                         clamp_tol=job.clamp_tol, max_motion_s=job.max_motion_s)
     clock.check()
-    out = convert.cycle_response(res, job.request, max_samples=job.max_samples)
+    out = convert.cycle_response(robot, res, job.request, max_samples=job.max_samples,
+                                 max_bytes=job.max_response_bytes)
     out["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
     return out

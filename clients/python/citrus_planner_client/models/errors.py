@@ -20,6 +20,8 @@ class ErrorItem(BaseModel):
     msg: str = Field(description="Human-readable message.")
     type: str = Field(description="Pydantic's error type, or the reason code for core errors.")
     reason: str = Field(description="Machine-readable reason code (see docs/service.md).")
+    moveit_error_code: int = Field(description="The reason as moveit_msgs/MoveItErrorCodes "
+                                   "(docs/integration.md has the table).")
 
 
 class ErrorResponse(BaseModel):
@@ -40,3 +42,5 @@ class ErrorResponse(BaseModel):
         description="How many more problems were found than ``detail`` lists (it holds the first "
         "CITRUS_MAX_ERROR_ITEMS); absent when it lists them all.",
     )
+    moveit_error_code: int = Field(description="The first problem's moveit_msgs/"
+                                   "MoveItErrorCodes value (docs/integration.md).")
