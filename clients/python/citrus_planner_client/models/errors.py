@@ -35,7 +35,7 @@ class ErrorResponse(BaseModel):
         "invalid_geometry, start_in_collision, goal_in_collision, fruit_unreachable, "
         "invalid_settings, invalid_request, body_too_large, queue_full, worker_died, "
         "worker_timeout, unavailable, internal_error, not_found, method_not_allowed, "
-        "duplicate_key, request_timeout, too_many_connections."
+        "request_timeout, too_many_connections."
     )
     omitted: int | None = Field(
         default=None, ge=1,

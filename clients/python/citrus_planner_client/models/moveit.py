@@ -68,6 +68,9 @@ BY_REASON: dict[str | None, int] = {
     "internal_error": FAILURE,
     "in_collision": INVALID_MOTION_PLAN,
     "duplicate_fruit": FAILURE,
+    # issue 15: refused before a request reaches the app (app.api.server)
+    "request_timeout": COMMUNICATION_FAILURE,
+    "too_many_connections": ABORT,
 }
 """The code of each reason the service gives. A state's own errors are more specific by where
 they are: see ``code_for``."""
