@@ -66,6 +66,33 @@ class ServiceSettings(BaseSettings):
         default=1_048_576, ge=1024, le=64 * 1_048_576,
         description="Largest request body, bytes; beyond it 413 body_too_large.",
     )
+    max_error_items: int = Field(
+        default=20, ge=1, le=10_000,
+        description="Most problems one error body lists (the first ones); ``omitted`` counts "
+        "the rest.",
+    )
+    max_connections: int = Field(
+        default=256, ge=1, le=65_536,
+        description="Most HTTP connections open at once; one more is answered 503 "
+        "too_many_connections and closed (app.api.server): idle clients cannot exhaust the "
+        "descriptors the pool needs.",
+    )
+    request_read_timeout_s: float = Field(
+        default=10.0, gt=0.0, le=3600.0,
+        description="Seconds a request's headers and body have to arrive, from the "
+        "connection's opening or its previous answer; then 408 request_timeout and the "
+        "connection is closed (slow clients, slowloris). A request received in full is never cut.",
+    )
+    shutdown_grace_s: float = Field(
+        default=10.0, gt=0.0, le=3600.0,
+        description="After a stop signal, how long the requests already planning may take to "
+        "finish; new and queued ones get 503 unavailable at once, and those still running at "
+        "the end too.",
+    )
+    max_header_bytes: int = Field(
+        default=16_384, ge=1024, le=1_048_576,
+        description="Largest request line plus headers, bytes (h11); beyond it 400.",
+    )
     clamp_tol_rad: float = Field(
         default=CLAMP_TOL, ge=0.0, le=1e-3,
         description="A start or goal outside a joint limit by at most this is clamped, radians.",
@@ -75,11 +102,23 @@ class ServiceSettings(BaseSettings):
         description="Most fruits one /plan/cycle request may carry; beyond it 422 wrong_shape "
         "on fruits.",
     )
+    cycle_time_budget_ms: float = Field(
+        default=10_000.0, gt=0.0, le=600_000.0,
+        description="Default budget of a whole /plan/cycle request (total_time_budget_ms), ms: "
+        "its IK, plans and timing all spend it; the fruits left when it is spent are skipped "
+        "with time_budget.",
+    )
+    max_cycle_time_budget_ms: float = Field(
+        default=30_000.0, gt=0.0, le=600_000.0,
+        description="Largest total_time_budget_ms a cycle may ask for, ms; beyond it 422 "
+        "invalid_settings at once.",
+    )
     cycle_fruit_extra_ms: float = Field(
         default=1000.0, gt=0.0, le=600_000.0,
-        description="Hard timeout of a cycle on top of its motions' budgets, per fruit (IK, "
-        "approach line, timing), ms: the cycle's timeout is 3 x fruits x budget + fruits x "
-        "this + timeout_margin_ms.",
+        description="Hard timeout of a cycle on top of its total budget, ms: what the fruit in "
+        "progress when the budget runs out may still take (its IK, approach line, timing "
+        "cannot stop half-way). The cycle's timeout is total budget + this + "
+        "timeout_margin_ms.",
     )
     max_samples: int = Field(
         default=20_000, ge=1, le=1_000_000,

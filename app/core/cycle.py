@@ -66,6 +66,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from app.core import clock
 from app.core.defaults import CLAMP_TOL
 from app.core.errors import (
     FruitUnreachableError,
@@ -288,8 +289,10 @@ class CycleResult:
 
 
 def cycle_presets(robot: RobotModel, overrides: Mapping[str, Sequence[float]] | CyclePresets | None = None,
-                  ) -> CyclePresets:
-    """The robot's ``initial`` and ``release`` presets with ``overrides`` applied (radians).
+                  *, clamp_tol: float = 0.0) -> CyclePresets:
+    """The robot's ``initial`` and ``release`` presets with ``overrides`` applied (radians);
+    an override outside a joint limit by at most ``clamp_tol`` is clamped onto it, like a
+    start (issue 15: presets were refused for encoder noise the start was allowed).
 
     Raises ``PlannerInputError`` (field ``presets.<name>``) when a preset is neither on the robot
     nor given, ``ShapeError``/``NonFiniteError``/``JointLimitError`` for a bad override, and
@@ -305,7 +308,8 @@ def cycle_presets(robot: RobotModel, overrides: Mapping[str, Sequence[float]] | 
     out = {}
     for name in ("initial", "release"):
         if name in overrides and overrides[name] is not None:
-            out[name] = robot.check_configuration(overrides[name], f"presets.{name}")
+            out[name] = robot.check_configuration(overrides[name], f"presets.{name}",
+                                                  clamp_tol=clamp_tol)
         elif name in robot.presets:
             out[name] = robot.presets[name].copy()
         else:
@@ -386,14 +390,18 @@ def run_joint_distance(
     return total
 
 
-def _order_picks(robot, scenes: _CycleScenes, fruits, start, presets, seed):
+def _order_picks(robot, scenes: _CycleScenes, fruits, start, presets, seed, duplicates=()):
     """Each fruit's picking configuration from ``start`` and from ``initial``, solved against
-    the tree and every other fruit (None where the IK fails)."""
+    the tree and every other fruit (None where the IK fails, and for ``duplicates``)."""
     n = len(fruits)
     from_start: list[np.ndarray | None] = []
     from_initial: list[np.ndarray | None] = []
     for i, f in enumerate(fruits):
-        sc = scenes.scene([k for k in range(n) if k != i], [i])
+        if i in duplicates:
+            from_start.append(None)
+            from_initial.append(None)
+            continue
+        sc = scenes.scene([k for k in range(n) if k != i and k not in duplicates], [i])
         for origin, out in ((start, from_start), (presets.initial, from_initial)):
             try:
                 sol = picking_configuration(robot, sc, f.position, f.approach, start=origin,
@@ -434,6 +442,49 @@ def _skipped(index, fruit, start, scene, picking, motions, ik_ms, reason, messag
     return FruitCycle(index=index, fruit=fruit, status=FruitStatus.SKIPPED, reason=reason,
                       message=message, failed_motion=failed, start=start, scene=scene,
                       picking=picking, motions=tuple(motions), ik_time_ms=ik_ms)
+
+
+DUPLICATE_FRUIT = "duplicate_fruit"
+"""A skipped fruit's reason when it is an earlier fruit of the call given again."""
+
+
+def duplicate_fruits(fruits: Sequence[Fruit]) -> dict[int, int]:
+    """Each fruit that is an earlier one given again -> that earlier one's index.
+
+    Two fruits are one when either centre lies inside the other's sphere (their distance is
+    less than the smaller radius): two real fruits cannot overlap that much, a detection
+    reported twice does. Issue 15: 20 copies of one fruit were all "picked", twenty cycles
+    for one orange. The duplicates are skipped (``DUPLICATE_FRUIT``) and are no obstacle;
+    the first of them is planned as usual.
+    """
+    out: dict[int, int] = {}
+    for i, f in enumerate(fruits):
+        for k in range(i):
+            g = fruits[k]
+            if k not in out and np.linalg.norm(np.asarray(f.position) - np.asarray(g.position)) \
+                    < min(f.radius, g.radius):
+                out[i] = k
+                break
+    return out
+
+
+def _duplicate(index, fruit, start, scene, first: int, fruits) -> FruitCycle:
+    """The skipped outcome of a fruit that repeats ``fruits[first]``."""
+    mm = 1e3 * float(np.linalg.norm(np.asarray(fruit.position) - np.asarray(fruits[first].position)))
+    return _skipped(index, fruit, start, scene, None, (), 0.0, DUPLICATE_FRUIT,
+                    f"the same fruit as fruits[{first}] (centres {mm:.1f} mm apart); "
+                    f"it is planned once, as fruits[{first}]", None)
+
+
+def _out_of_time(index, fruit, start, scene) -> FruitCycle | None:
+    """A fruit's outcome when the job's budget (``app.core.clock``: a service cycle's total
+    budget) is spent before its turn: skipped, ``time_budget``, nothing planned (None while
+    there is time left). Issue 15: without it every fruit left still paid its IK, approach
+    line and three plans after the deadline."""
+    if clock.left() > 0.0:
+        return None
+    return _skipped(index, fruit, start, scene, None, (), 0.0, Reason.TIME_BUDGET.value,
+                    "the cycle's time budget was spent before this fruit's turn", None)
 
 
 def plan_cycle(
@@ -484,14 +535,16 @@ def plan_cycle(
         raise SettingsError(f"must be one of {ORDERS}, got {order!r}", field="order")
     q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
     fruit_list = tuple(as_fruit(f, i) for i, f in enumerate(fruits))
-    pre = cycle_presets(robot, presets)
+    pre = cycle_presets(robot, presets, clamp_tol=clamp_tol)
     n = len(fruit_list)
     stems = [f.stem for f in fruit_list if f.stem is not None]
     if stems:
         for stem in stems:
             scene = scene.with_segment(stem)
     scenes = _CycleScenes(scene, fruit_list, fruit_obstacles)
-    everything = collision_model(robot, scenes.scene(range(n), []), environment,
+    duplicates = duplicate_fruits(fruit_list)  # skipped below, and never obstacles
+    unique = [k for k in range(n) if k not in duplicates]
+    everything = collision_model(robot, scenes.scene(unique, []), environment,
                                  influence=np.inf)
     everything.refuse_if_touching(q_start, StartInCollisionError, "start",
                                   "the start configuration")
@@ -501,18 +554,25 @@ def plan_cycle(
 
     if order == "shortest" and n > 1:
         from_start, from_initial = _order_picks(robot, scenes, fruit_list, q_start, pre,
-                                                settings.loop.seed)
+                                                settings.loop.seed, duplicates)
         sequence = shortest_order(q_start, pre, from_start, from_initial)
     else:
         sequence = tuple(range(n))
 
-    on_tree = list(range(n))
+    on_tree = list(unique)
     gone: list[int] = []
     current = q_start
     outcomes: list[FruitCycle] = []
     for i in sequence:
         f = fruit_list[i]
         sc = scenes.scene([k for k in on_tree if k != i], gone + [i])
+        if i in duplicates:
+            outcomes.append(_duplicate(i, f, current, sc, duplicates[i], fruit_list))
+            continue
+        late = _out_of_time(i, f, current, sc)
+        if late is not None:
+            outcomes.append(late)
+            continue
         t_ik = time.perf_counter()
         picking = approach = None
         try:
@@ -593,7 +653,8 @@ def plan_cycle(
 
 
 __all__ = [
-    "ORDERS", "CycleMotion", "CyclePresets", "CycleResult", "Fruit", "FruitCycle",
-    "FruitStatus", "MotionKind", "as_fruit", "cycle_presets", "plan_cycle", "run_joint_distance",
+    "DUPLICATE_FRUIT", "ORDERS", "CycleMotion", "CyclePresets", "CycleResult", "Fruit", "FruitCycle",
+    "FruitStatus", "MotionKind", "as_fruit", "cycle_presets", "duplicate_fruits", "plan_cycle",
+    "run_joint_distance",
     "shortest_order",
 ]

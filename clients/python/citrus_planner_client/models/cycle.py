@@ -31,6 +31,10 @@ from citrus_planner_client.models.plan import (
     SceneSpec,
 )
 
+MAX_CYCLE_TIME_BUDGET_MS = 600_000.0
+"""Schema bound of ``total_time_budget_ms``; the service caps it lower (settings)."""
+
+
 class CyclePresetsSpec(BaseModel):
     """Overrides of the robot's presets (robots/ec63m.toml), radians."""
 
@@ -69,6 +73,14 @@ class CycleRequest(BaseModel):
     motion: MotionSpec = Field(default_factory=MotionSpec, description="Timing of every motion.")
     diagnostics: bool = Field(default=False, description="Also return each motion's planner "
                               "figures (diagnostics).")
+    # issue 15: the whole cycle's budget, beside the per-motion planner.time_budget_ms
+    total_time_budget_ms: float | None = Field(
+        default=None, gt=0.0, le=MAX_CYCLE_TIME_BUDGET_MS, allow_inf_nan=False,
+        description="Wall-clock budget of the whole cycle, milliseconds: its IK, plans and "
+        "timing all spend it; fruits whose turn comes after it are skipped with reason "
+        "time_budget. Default and cap: service settings (CITRUS_CYCLE_TIME_BUDGET_MS, "
+        "CITRUS_MAX_CYCLE_TIME_BUDGET_MS).",
+    )
 
 
 class _Response(BaseModel):
@@ -117,7 +129,9 @@ class CycleFruitResponse(_Response):
     index: int = Field(description="The fruit's index in the request's fruits.")
     status: Literal["picked", "skipped"]
     reason: str | None = Field(description="Why it was skipped (fruit_unreachable, "
-                               "goal_in_collision, a motion's reason); null when picked.")
+                               "goal_in_collision, a motion's reason; duplicate_fruit: an "
+                               "earlier fruit given again; time_budget also when the cycle's "
+                               "total budget ran out before its turn); null when picked.")
     moveit_error_code: int = Field(description="moveit_msgs/MoveItErrorCodes of the fruit's "
                                    "outcome (1 when picked).")
     message: str | None
