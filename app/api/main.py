@@ -29,6 +29,8 @@ from app.api.probes import router as probes_router
 from app.api.routes import router
 from app.api.settings import ServiceSettings, get_settings
 from app.api.static_docs import asset_paths, install_offline_docs
+from app.api.viewer import open_paths as viewer_paths
+from app.api.viewer import router as viewer_router
 
 log = logging.getLogger("citrus_planner.service")
 
@@ -45,9 +47,9 @@ def _settings_of(app: FastAPI) -> ServiceSettings:
 
 
 def open_paths(settings: ServiceSettings) -> frozenset[str]:
-    """Routes that never need the API key: the docs and their assets, the probes, and
-    ``/metrics`` unless ``metrics_require_key``."""
-    paths = OPEN_PATHS | PROBE_PATHS | asset_paths()
+    """Routes that never need the API key: the docs and their assets, the viewer's page and
+    assets, the probes, and ``/metrics`` unless ``metrics_require_key``."""
+    paths = OPEN_PATHS | PROBE_PATHS | asset_paths() | viewer_paths()
     return paths if settings.metrics_require_key else paths | {METRICS_PATH}
 
 
@@ -114,6 +116,7 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
     install_handlers(app)
     app.include_router(router)
     app.include_router(probes_router)
+    app.include_router(viewer_router)
     install_offline_docs(app, "citrus-planner")
     # add_middleware puts each one outside the ones before it
     app.add_middleware(AdmissionGate)
