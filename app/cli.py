@@ -2,6 +2,7 @@
 
     citrus-planner serve [--host H] [--port P] [--workers N] [--queue-size Q]
     citrus-planner plan request.json [--url URL]     # prints the response JSON
+    citrus-planner plan request.json --view plan.html  # and writes the 3-D viewer
     citrus-planner reproduce --out DIR
 
 Exit codes of ``plan``: 0 a plan was made (``status`` says whether it reached), 1 the request
@@ -214,6 +215,21 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             print(f"citrus-planner plan: cannot write {args.plot}: {exc}", file=sys.stderr)
             return EXIT_USAGE
         print(f"citrus-planner plan: wrote {written}", file=sys.stderr)
+    if args.view:
+        return _write_view(request, response, args)
+    return EXIT_OK
+
+
+def _write_view(request: dict, response: dict, args: argparse.Namespace) -> int:
+    """``--view``: the viewer of this plan as one self-contained HTML file (``app.view``)."""
+    from app.view import write_view
+
+    try:
+        written = write_view(request, response, Path(args.view), source=str(args.request))
+    except OSError as exc:
+        print(f"citrus-planner plan: cannot write {args.view}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"citrus-planner plan: wrote {written}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -270,6 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", default=None, metavar="PNG",
                    help="also draw the scene, the arm at start and goal, the tool's path and "
                    "the joint curves into this PNG")
+    p.add_argument("--view", default=None, metavar="HTML",
+                   help="also write the 3-D viewer of this plan as one self-contained HTML file "
+                   "(opens offline; the arm's kinematics and clearances are computed here)")
 
     p = sub.add_parser("reproduce", help="reproduce the paper's figures and tables")
     p.add_argument("--out", required=True, help="output directory")
