@@ -32,11 +32,52 @@ export const KIND_COLORS = {
 
 const NEAR_M = 0.05;  // links closer than this (and beyond the margin) shade towards yellow
 
+// The lights: a hemisphere (sky above, ground below) and a sun.
+const SKY = 0xffffff;
+const GROUND = 0x8090a0;
+const HEMI_INTENSITY = 1.6;
+const SUN_INTENSITY = 1.8;
+const SUN = new THREE.Vector3(1.5, -2, 3);
+
 // low-polygon unit shapes shared by every instanced mesh
-const SPHERE = new THREE.SphereGeometry(1, 12, 8);
+const SPHERE = new THREE.IcosahedronGeometry(1, 1);
 const CYLINDER = new THREE.CylinderGeometry(1, 1, 1, 10, 1, true);
 const BOX = new THREE.BoxGeometry(2, 2, 2);
 const Y = new THREE.Vector3(0, 1, 0);
+
+// A sphere with those lights' diffuse shading baked into its vertex colours. A sphere looks the
+// same turned any way, so every instance (moved and scaled, never turned) is lit correctly by
+// MeshBasicMaterial, whose fragments cost a fraction of a lit material's: what the software
+// renderer spends its time on with hundreds of translucent spheres over each other.
+const SHADED_SPHERE = (() => {
+  const g = SPHERE.clone();
+  const n = g.attributes.normal;
+  const sun = SUN.clone().normalize();
+  const sky = new THREE.Color(SKY);
+  const ground = new THREE.Color(GROUND);
+  const c = new THREE.Color();
+  const colors = new Float32Array(n.count * 3);
+  for (let i = 0; i < n.count; i++) {
+    const nz = n.getZ(i);
+    const dot = Math.max(0, n.getX(i) * sun.x + n.getY(i) * sun.y + nz * sun.z);
+    c.copy(ground).lerp(sky, 0.5 * nz + 0.5).multiplyScalar(HEMI_INTENSITY)
+      .add(new THREE.Color(1, 1, 1).multiplyScalar(SUN_INTENSITY * dot)).multiplyScalar(1 / Math.PI);
+    colors.set([c.r, c.g, c.b], 3 * i);
+  }
+  g.setAttribute("color", new THREE.BufferAttribute(colors, 3));
+  return g;
+})();
+const SHARED = [SPHERE, SHADED_SPHERE, CYLINDER, BOX];
+
+function shaded(color, opacity = 1) {
+  const m = new THREE.MeshBasicMaterial({ color, vertexColors: true });
+  if (opacity < 1) {
+    m.transparent = true;
+    m.opacity = opacity;
+    m.depthWrite = false;
+  }
+  return m;
+}
 
 const _m = new THREE.Matrix4();
 const _p = new THREE.Vector3();
@@ -63,7 +104,7 @@ function dispose(group) {
   for (const child of [...group.children]) {
     group.remove(child);
     child.traverse((o) => {
-      if (o.geometry && ![SPHERE, CYLINDER, BOX].includes(o.geometry)) o.geometry.dispose();
+      if (o.geometry && !SHARED.includes(o.geometry)) o.geometry.dispose();
       if (o.material) o.material.dispose();
     });
   }
@@ -94,9 +135,9 @@ export class View {
     this.controls.target.set(0.25, 0, 0.3);
     this.controls.addEventListener("change", () => { this.dirty = true; });
     this.controls.update();
-    this.scene.add(new THREE.HemisphereLight(0xffffff, 0x8090a0, 1.6));
-    const sun = new THREE.DirectionalLight(0xffffff, 1.8);
-    sun.position.set(1.5, -2, 3);
+    this.scene.add(new THREE.HemisphereLight(SKY, GROUND, HEMI_INTENSITY));
+    const sun = new THREE.DirectionalLight(0xffffff, SUN_INTENSITY);
+    sun.position.copy(SUN);
     this.scene.add(sun);
     this.groups = {};
     for (const name of ["obstacles", "surroundings", "fruits", "paths", "arm", "markers"]) {
@@ -156,7 +197,7 @@ export class View {
     const g = this.groups.obstacles;
     dispose(g);
     if (spheres.length) {
-      const mesh = new THREE.InstancedMesh(SPHERE, lambert(COLORS.foliage, 0.35), spheres.length);
+      const mesh = new THREE.InstancedMesh(SHADED_SPHERE, shaded(COLORS.foliage, 0.35), spheres.length);
       spheres.forEach((s, i) => {
         _m.compose(v3(s.center), _q.identity(), _s.setScalar(s.radius));
         mesh.setMatrixAt(i, _m);
@@ -165,9 +206,8 @@ export class View {
       g.add(mesh);
     }
     if (segments.length) {
-      const mat = lambert(COLORS.branch);
-      const body = new THREE.InstancedMesh(CYLINDER, mat, segments.length);
-      const caps = new THREE.InstancedMesh(SPHERE, mat, 2 * segments.length);
+      const body = new THREE.InstancedMesh(CYLINDER, lambert(COLORS.branch), segments.length);
+      const caps = new THREE.InstancedMesh(SHADED_SPHERE, shaded(COLORS.branch), 2 * segments.length);
       segments.forEach((s, i) => {
         const { mid, q, len } = along(s.start, s.end);
         _m.compose(mid, q, _s.set(s.radius, Math.max(len, 1e-9), s.radius));
@@ -203,7 +243,9 @@ export class View {
     const plane = entries.find((e) => e.type === "plane");
     if (plane) {
       const z = plane.height ?? 0;
-      const floor = new THREE.Mesh(new THREE.PlaneGeometry(3, 3), lambert(COLORS.plane, 0.55));
+      const floor = new THREE.Mesh(new THREE.PlaneGeometry(3, 3),
+                                   new THREE.MeshBasicMaterial({ color: COLORS.plane, transparent: true,
+                                                                 opacity: 0.55, depthWrite: false }));
       floor.position.set(0, 0, z - 1e-4);
       floor.name = plane.name;
       const grid = new THREE.GridHelper(3, 30, 0xa8b0b8, 0xc4cad0);
@@ -250,7 +292,7 @@ export class View {
     this.fruitMeshes.clear();
     for (const f of fruits) {
       const skipped = f.status === "skipped" || f.status === "not_reached";
-      const mesh = new THREE.Mesh(SPHERE, lambert(skipped ? COLORS.fruitSkipped : COLORS.fruit));
+      const mesh = new THREE.Mesh(SHADED_SPHERE, shaded(skipped ? COLORS.fruitSkipped : COLORS.fruit));
       mesh.scale.setScalar(f.radius);
       mesh.position.copy(v3(f.position));
       mesh.name = `fruit ${f.index}`;
