@@ -205,7 +205,7 @@ def fk_states(robot, qs) -> dict:
                      "quaternion": pin.Quaternion(tool.rotation).coeffs().tolist()},
             "links": links,
         })
-    return {"states": states}
+    return {"joint_names": list(robot.joint_names), "poses": states}
 
 
 def check_states(robot, request: dict, qs, safety_margin: float) -> dict:

@@ -248,7 +248,7 @@ def test_the_file_embeds_the_samples_the_page_would_take(watched, view_file):
         ts.forEach((t, i) => M.configurationAt(s.tl, t).q.forEach((x, j) =>
             { worst = Math.max(worst, Math.abs(x - f.q[i][j])); }));
         return {same_times: JSON.stringify(ts) === JSON.stringify(f.t), worst, n: ts.length,
-                fk: f.fk.states.length, check: f.check.states.length}; }""")
+                fk: f.fk.poses.length, check: f.check.states.length}; }""")
     assert result["same_times"] and result["worst"] < 1e-12, result
     assert result["fk"] == result["check"] == result["n"]
     w.assert_clean()

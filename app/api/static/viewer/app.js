@@ -72,7 +72,7 @@ function describeError(status, data) {
 // The per-configuration states of a /v1/fk answer.
 function fkStates(data) {
   if (!data) return null;
-  for (const key of ["states", "frames", "results", "configurations"]) {
+  for (const key of ["poses", "states"]) {
     if (Array.isArray(data[key])) return data[key];
   }
   return Array.isArray(data) ? data : null;
