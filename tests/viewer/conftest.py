@@ -141,9 +141,16 @@ def shots(tmp_path_factory) -> Path:
 
 
 def save_shot(shots: Path, png: bytes, name: str) -> Path:
+    """Keep a screenshot; with ``CITRUS_VIEWER_SHOTS``, also a small copy (256 colours) there."""
     path = shots / name
     path.write_bytes(png)
     if SHOTS:
+        import io
+
+        from PIL import Image
+
         Path(SHOTS).mkdir(parents=True, exist_ok=True)
-        shutil.copy(path, Path(SHOTS) / name)
+        small = Image.open(io.BytesIO(png)).convert("RGB").quantize(
+            colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+        small.save(Path(SHOTS) / name, optimize=True)
     return path
