@@ -165,6 +165,10 @@ def test_a_cycle_shows_its_motions_in_order_and_plays_in_real_time(watched, serv
 def test_without_the_key_the_page_asks_for_it_and_sends_nothing(watched, service):
     w = open_viewer(watched, service)
     page = w.page
+    page.fill("#request", (ROOT / "examples" / "paper_table6.json").read_text())  # pasted
+    page.click("#plan")
+    page.wait_for_function("() => window.__viewer.state.error", timeout=10_000)
+    assert "API key" in page.inner_text("#status")
     choose(page, "paper_table6.json")
     assert "API key" in page.inner_text("#status")
     page.click("#plan")
@@ -185,7 +189,11 @@ def test_the_page_keeps_working_when_check_answers_404(watched, service):
         body=json.dumps({"detail": [{"loc": ["path"], "msg": "Not Found", "type": "not_found",
                                      "reason": "not_found"}], "reason": "not_found"})))
     page.fill("#api-key", API_KEY)
-    choose(page, "paper_table6.json")
+    page.set_input_files("#upload", str(ROOT / "examples" / "paper_table6.json"))  # uploaded
+    page.wait_for_function("() => document.getElementById('status').textContent.startsWith('Ready')",
+                           timeout=20_000)
+    assert json.loads(page.input_value("#request")) == \
+        json.loads((ROOT / "examples" / "paper_table6.json").read_text())
     status = plan(page)
     assert "clearance unavailable" in status
     assert "clearance unavailable" in page.inner_text("#clearance")
