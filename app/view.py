@@ -114,12 +114,12 @@ def timeline(request: dict, response: dict) -> dict:
     if not isinstance(request.get("fruits"), list):
         if isinstance((response.get("trajectory") or {}).get("points"), list) or "retreat" in response:
             add("picking", response.get("trajectory"))
-            if response.get("retreat"):
+            if response.get("retreat") and motions:
                 add("retreat", response["retreat"])
         else:
             add("picking", response)
             ap = response.get("approach") or {}
-            if ap.get("approach"):
+            if ap.get("approach") and motions:
                 add("approach", ap["approach"])
                 add("retreat", ap.get("retreat"))
     else:

@@ -145,6 +145,12 @@ function listMotions(tl) {
     ...tl.motions.map((m, k) => ({ t: m.t0, order: 2 * k + 1, m, k })),
     ...tl.events.map((e, k) => ({ t: e.t, order: 0, e, k })),
   ].sort((a, b) => a.t - b.t || a.order - b.order);
+  if (items.length === 0 && tl.message) {
+    const li = document.createElement("li");
+    li.className = "event";
+    li.textContent = `no motion (${tl.message})`;
+    ol.append(li);
+  }
   for (const it of items) {
     const li = document.createElement("li");
     if (it.m) {

@@ -137,15 +137,17 @@ export function timeline(request, response) {
     const fruit = fruitOfRequest(request.fruit, 0);
     const ap = approachOf(response.approach);
     if (fruit) out.fruits.push({ ...fruit, status: response.status, approach: ap });
+    // the approach and the retreat only after a transfer that reached (else the arm never
+    // gets to the pre-grasp pose they start from)
     if (isJointTrajectory(response.trajectory) || response.retreat !== undefined) {
-      add("to the fruit", "picking", response.trajectory, 0);  // issue 13's shape
-      if (response.retreat) {
+      add(fruit ? "to the fruit" : "to the goal", "picking", response.trajectory, 0);  // issue 13
+      if (response.retreat && out.motions.length) {
         event("close", 0);
         add("retreat", "retreat", response.retreat, 0);
       }
     } else {  // the shape before issue 13: waypoints/times, approach.{approach,retreat}
       add(fruit ? "to the pre-grasp pose" : "to the goal", "picking", response, 0);
-      if (response.approach && response.approach.approach) {
+      if (response.approach && response.approach.approach && out.motions.length) {
         add("approach", "approach", response.approach.approach, 0);
         event("close", 0);
         add("retreat", "retreat", response.approach.retreat, 0);
