@@ -31,8 +31,10 @@ def test_plan_of_the_small_tree_reaches_the_fruit(capsys):
     out = capsys.readouterr().out
     assert out.count("\n") == 1
     body = json.loads(out)
-    assert body["status"] == "reached" and body["picking"]["collision_free"] >= 1
+    assert body["status"] == "reached" and body["retreat"] is not None
     np.testing.assert_allclose(body["waypoints"][-1], body["goal"], atol=1e-9)
+    np.testing.assert_allclose(body["trajectory"]["points"][-1]["positions"], body["goal"],
+                               atol=1e-9)
 
 
 def test_plan_with_plot_writes_a_picture_of_the_plan(tmp_path, capsys):
@@ -40,8 +42,9 @@ def test_plan_with_plot_writes_a_picture_of_the_plan(tmp_path, capsys):
     assert cli.main(["plan", str(EXAMPLES / "small_tree.json"), "--compact", "--plot", str(out)]) == 0
     response = json.loads(capsys.readouterr().out)
     assert response["status"] == "reached"
-    samples = response["trajectory"]["samples"]  # asked for, to draw the curves against time
-    assert samples["t"][0] == 0.0 and samples["t"][-1] == pytest.approx(response["times"][-1])
+    samples = response["diagnostics"]["samples"]  # asked for, to draw the curves against time
+    assert samples["t"][0] == 0.0 and samples["t"][-1] == pytest.approx(
+        response["metrics"]["duration_s"])
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
 
@@ -124,3 +127,33 @@ def test_reproduce_without_app_repro_exits_2(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "app.repro", None)  # makes the import fail
     assert cli.main(["reproduce", "--out", str(tmp_path)]) == 2
     assert "app.repro is not available" in capsys.readouterr().err
+
+
+def test_plan_with_url_sends_the_api_key_from_the_flag_or_the_environment(monkeypatch, capsys):
+    """``--api-key`` (else ``$CITRUS_API_KEY``) reaches the service as a bearer token; none is
+    sent without either."""
+    import httpx
+
+    import app.client as client_module
+
+    seen = []
+
+    def answer(request: httpx.Request) -> httpx.Response:
+        seen.append(request.headers.get("authorization"))
+        return httpx.Response(401, json={"detail": [], "reason": "unauthorized",
+                                         "moveit_error_code": 99999})
+
+    real = client_module.PlannerClient
+
+    def with_mock(*args, **kwargs):
+        return real(*args, transport=httpx.MockTransport(answer), **kwargs)
+
+    monkeypatch.setattr(client_module, "PlannerClient", with_mock)
+    request = str(EXAMPLES / "paper_table6.json")
+    monkeypatch.delenv("CITRUS_API_KEY", raising=False)
+    assert cli.main(["plan", request, "--url", "http://planner"]) == 1
+    monkeypatch.setenv("CITRUS_API_KEY", "from-env")
+    assert cli.main(["plan", request, "--url", "http://planner"]) == 1
+    assert cli.main(["plan", request, "--url", "http://planner", "--api-key", "from-flag"]) == 1
+    assert seen == [None, "Bearer from-env", "Bearer from-flag"]
+    assert '"reason": "unauthorized"' in capsys.readouterr().out

@@ -19,14 +19,16 @@ from fastapi import FastAPI
 from app import __version__
 from app.api.access import OPEN_PATHS, BearerAuth, document_security, install_cors
 from app.api.errors import install_handlers
+from app.api.inspect_routes import router as inspect_router
 from app.api.lifecycle import fields, lifecycle_of, start_pool
 from app.api.middleware import AdmissionGate, BodySizeLimit
 from app.api.logs import RequestLog, document_request_id, install_access_log
 from app.api.metrics import METRICS_PATH, install_metrics
+from app.api.openapi_examples import restore_nulls
 from app.api.pool import WorkerPool
 from app.api.probes import PROBE_PATHS
 from app.api.probes import router as probes_router
-from app.api.routes import router
+from app.api.routes import API_PREFIX, health_router, router
 from app.api.settings import ServiceSettings, get_settings
 from app.api.static_docs import asset_paths, install_offline_docs
 from app.api.viewer import open_paths as viewer_paths
@@ -37,8 +39,10 @@ log = logging.getLogger("citrus_planner.service")
 DESCRIPTION = """\
 Collision-free motion planning for the EC63 arm of a citrus-picking robot (IAPF, Tang et al.
 2021). POST a scene of spheres and branch segments, the arm's start and a fruit (or a goal
-configuration); get validated joint waypoints. Metres, radians, the robot's base frame.
-See docs/service.md.
+configuration) to `/v1/plan`; get a certified, timed joint trajectory (trajectory_msgs/
+JointTrajectory semantics) and a MoveIt error code. Metres, radians, seconds, the robot's base
+frame. The unversioned planning paths are deprecated aliases of `/v1`. See docs/service.md and
+docs/integration.md.
 """
 
 
@@ -114,7 +118,10 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         app.dependency_overrides[get_settings] = lambda: settings
     settings = _settings_of(app)
     install_handlers(app)
-    app.include_router(router)
+    app.include_router(router, prefix=API_PREFIX)
+    app.include_router(router, deprecated=True)  # the unversioned paths of before /v1
+    app.include_router(inspect_router, prefix=API_PREFIX)
+    app.include_router(health_router)
     app.include_router(probes_router)
     app.include_router(viewer_router)
     install_offline_docs(app, "citrus-planner")
@@ -140,6 +147,7 @@ def _document(app: FastAPI, *, secured: bool, open_paths: frozenset[str]) -> Non
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             schema = build()
+            restore_nulls(schema)
             document_request_id(schema)
             if secured:
                 document_security(schema, open_paths)
