@@ -5,11 +5,12 @@ and the request, the response, the forward kinematics of the motion's samples an
 clearance states embedded: it opens by double-click, offline, and fetches nothing.
 
 The samples are the page's own (``static/viewer/motion.js``: the timeline of motions, the
-quintic between trajectory points, 30 Hz and at most 2000 samples); ``timeline``,
-``configuration_at`` and ``sample_times`` restate them here so the kinematics can be computed
-before the page exists (``tests/viewer`` check that both agree). The kinematics and the
-clearances are computed in this process by the code the service's workers run for
-``POST /v1/fk`` and ``POST /v1/check``.
+quintic between trajectory points, 30 Hz and at most 2000 samples, the runs of samples with a
+fruit held); ``timeline``, ``configuration_at``, ``sample_times`` and ``held_runs`` restate
+them here so the kinematics can be computed before the page exists (``tests/viewer`` check
+that both agree). The kinematics and the clearances are computed in this process by the code
+the service's workers run for ``POST /v1/fk`` and ``POST /v1/check``
+(``app.api.inspect_worker``).
 """
 
 from __future__ import annotations
@@ -66,77 +67,61 @@ def _trajectory_at(traj: dict, t: float) -> list[float]:
     return _quintic(a, b, b["time_from_start"] - a["time_from_start"], t - a["time_from_start"])
 
 
-def _joint_trajectory(x: Any) -> dict | None:
-    """``motion.js`` ``asJointTrajectory``: issue 13's JointTrajectory as it is, or the older
-    ``{waypoints, times}`` with its velocities estimated the same way."""
-    if x is None:
-        return None
-    if isinstance(x.get("points"), list):
-        return x
-    wps = x.get("waypoints")
-    if not isinstance(wps, list) or not wps:
-        return None
-    times = x.get("times")
-    if not isinstance(times, list) or len(times) != len(wps):
-        times = list(range(len(wps)))
-    info = x.get("trajectory") or {}
-    vel, acc = info.get("velocities"), info.get("accelerations")
-    n, last = len(wps[0]), len(wps) - 1
-    points = []
-    for i, q in enumerate(wps):
-        v = vel[i] if isinstance(vel, list) else None
-        if not v:
-            i0, i1 = max(0, i - 1), min(last, i + 1)
-            dt = times[i1] - times[i0]
-            v = [0.0] * n if i in (0, last) or not dt > 0 else \
-                [(wps[i1][j] - wps[i0][j]) / dt for j in range(n)]
-        points.append({"positions": q, "velocities": v,
-                       "accelerations": acc[i] if isinstance(acc, list) else [0.0] * n,
-                       "time_from_start": times[i]})
-    return {"joint_names": [], "points": points}
+def _fruit_radius(f: dict | None) -> float:
+    from app.core.defaults import DEFAULT_FRUIT_RADIUS
+
+    r = (f or {}).get("radius")
+    return DEFAULT_FRUIT_RADIUS if r is None else float(r)
 
 
 def timeline(request: dict, response: dict) -> dict:
-    """The motions of a response in order, as ``motion.js`` ``timeline`` lays them out:
-    ``{"start", "motions": [{"kind", "traj", "t0", "t1", "offset"}], "duration"}``."""
+    """The motions of an answer in order, as ``motion.js`` ``timeline`` lays them out:
+    ``{"start", "motions": [{"kind", "traj", "t0", "t1", "offset"}], "held": [(from, until,
+    radius)], "duration"}``; ``held``: when the gripper holds a fruit (``until`` None: to the
+    end)."""
     motions: list[dict] = []
+    held: list[list] = []
     clock = [0.0]
 
-    def add(kind: str, x: Any) -> None:
-        jt = _joint_trajectory(x)
-        if not jt or not jt["points"]:
-            return
-        t0, t1 = jt["points"][0]["time_from_start"], jt["points"][-1]["time_from_start"]
-        motions.append({"kind": kind, "traj": jt, "t0": clock[0], "t1": clock[0] + (t1 - t0),
+    def add(kind: str, traj: Any) -> bool:
+        if not traj or not isinstance(traj.get("points"), list) or not traj["points"]:
+            return False
+        t0, t1 = traj["points"][0]["time_from_start"], traj["points"][-1]["time_from_start"]
+        motions.append({"kind": kind, "traj": traj, "t0": clock[0], "t1": clock[0] + (t1 - t0),
                         "offset": t0})
         clock[0] += t1 - t0
+        return True
 
     if not isinstance(request.get("fruits"), list):
-        if isinstance((response.get("trajectory") or {}).get("points"), list) or "retreat" in response:
-            add("picking", response.get("trajectory"))
-            if response.get("retreat") and motions:
-                add("retreat", response["retreat"])
-        else:
-            add("picking", response)
-            ap = response.get("approach") or {}
-            if ap.get("approach") and motions:
-                add("approach", ap["approach"])
-                add("retreat", ap.get("retreat"))
+        if add("picking", response.get("trajectory")) and response.get("retreat"):
+            held.append([clock[0], None, _fruit_radius(request.get("fruit"))])
+            add("retreat", response["retreat"])
     else:
+        radii = [_fruit_radius(f) for f in request["fruits"]]
         for f in response.get("fruits") or []:
-            if isinstance(f.get("steps"), list):
-                for step in f["steps"]:
-                    if step.get("type") != "gripper":
-                        add(step.get("kind"), step.get("trajectory"))
-            else:
-                for m in f.get("motions") or []:
-                    add(m["kind"], m)
-                    ap = f.get("approach") or {}
-                    if m["kind"] == "picking" and ap.get("approach"):
-                        add("approach", ap["approach"])
-                        add("retreat", ap.get("retreat"))
+            for step in f.get("steps") or []:
+                if step.get("type") != "gripper":
+                    add(step.get("kind"), step.get("trajectory"))
+                elif step.get("action") == "close":
+                    held.append([clock[0], None, radii[f["index"]]])
+                elif step.get("action") == "open" and held and held[-1][1] is None:
+                    held[-1][1] = clock[0]
     return {"start": response.get("start") or request.get("start"), "motions": motions,
-            "duration": clock[0]}
+            "held": [tuple(h) for h in held], "duration": clock[0]}
+
+
+def held_runs(tl: dict, times: list[float]) -> list[tuple[int, int, float | None]]:
+    """``motion.js`` ``heldRuns``: ``(from, to, held fruit radius or None)`` of the runs of
+    consecutive samples that hold the same fruit (or none)."""
+    runs: list[list] = []
+    for i, t in enumerate(times):
+        held = next((k for k, (a, b, _r) in enumerate(tl["held"])
+                     if t >= a and (b is None or t < b)), None)
+        if runs and runs[-1][3] == held:
+            runs[-1][1] = i + 1
+        else:
+            runs.append([i, i + 1, None if held is None else tl["held"][held][2], held])
+    return [(a, b, r) for a, b, r, _ in runs]
 
 
 def configuration_at(tl: dict, t: float) -> list[float]:
@@ -165,122 +150,58 @@ def sample_times(duration: float, rate: float = SAMPLE_RATE_HZ, most: int = MAX_
     return ts
 
 
-def samples(request: dict, response: dict) -> tuple[list[float], list[list[float]]]:
-    """The page's sample times and the configurations at them."""
-    tl = timeline(request, response)
-    ts = sample_times(tl["duration"])
-    return ts, [configuration_at(tl, t) for t in ts]
-
-
 # -- the kinematics and the clearances, in this process -----------------------------------------
 
 
-def fk_states(robot, qs) -> dict:
-    """``POST /v1/fk``'s answer for ``qs``.
+def _job(kind: str, body: dict):
+    """The job ``POST /v1/<kind>`` would hand a worker for ``body``."""
+    from app.api import inspect_jobs
+    from app.api.settings import get_settings
+    from app.models.inspect import CheckRequest, FKRequest
 
-    INTERIM, until the worker's ``/v1/fk`` (another branch) is on main: then this calls it.
-    """
-    import numpy as np
-    import pinocchio as pin
-
-    from app.core.collision.geometry import link_segments
-
-    data = robot.model.createData()
-    states = []
-    for q in qs:
-        q = np.asarray(q, dtype=float)
-        ca, cb = link_segments(robot.chain, q)
-        pin.framesForwardKinematics(robot.model, data, q)
-        tool = data.oMf[robot.tool_frame_id]
-        links = []
-        for j in range(1, robot.model.njoints):
-            m = data.oMi[j]
-            links.append({"name": robot.model.names[j], "position": m.translation.tolist(),
-                          "quaternion": pin.Quaternion(m.rotation).coeffs().tolist()})
-        states.append({
-            "capsules": [{"name": name, "link": link, "a": ca[k].tolist(), "b": cb[k].tolist(),
-                          "radius": float(robot.chain.cap_radius[k])}
-                         for k, (name, link) in enumerate(zip(robot.capsule_names, robot.capsule_links))],
-            "tool": {"position": tool.translation.tolist(),
-                     "quaternion": pin.Quaternion(tool.rotation).coeffs().tolist()},
-            "links": links,
-        })
-    return {"joint_names": list(robot.joint_names), "poses": states}
+    model = {"fk": FKRequest, "check": CheckRequest}[kind]
+    request = model.model_validate_json(json.dumps(body))
+    return getattr(inspect_jobs, f"{kind}_job_from_request")(request, get_settings())
 
 
-def check_states(robot, request: dict, qs, safety_margin: float) -> dict:
-    """``POST /v1/check``'s answer for ``qs`` in the request's scene and surroundings.
+def forward_kinematics(qs: list[list[float]]) -> dict:
+    """``POST /v1/fk``'s answer for the configurations ``qs``, computed here by the worker's
+    code (``app.api.inspect_worker.fk_job``), in batches of the route's most."""
+    from app.api.inspect_worker import fk_job
+    from app.models.inspect import MAX_CONFIGURATIONS
 
-    INTERIM, until the worker's ``/v1/check`` (another branch) is on main: then this calls it.
-    Per link: the least clearance to the scene's and the surroundings' bodies and the other
-    links the SRDF checks; the closest pair with its points.
-    """
-    import numpy as np
+    out: dict = {}
+    for i in range(0, len(qs), MAX_CONFIGURATIONS):
+        part = fk_job(_job("fk", {"configurations": qs[i:i + MAX_CONFIGURATIONS]}))
+        out = part if not out else {**out, "poses": out["poses"] + part["poses"]}
+    return out
 
-    from app.api import convert
-    from app.core.collision import certify as K
-    from app.core.collision.geometry import capsule_box, capsule_plane, link_segments, pair_scalar
-    from app.core.collision.world import collision_model
-    from app.models.plan import EnvironmentEntry, SceneSpec
 
-    scene = convert.scene(SceneSpec.model_validate_json(json.dumps(request.get("scene") or {})))
-    entries = request.get("environment")
-    if entries is not None:
-        entries = [EnvironmentEntry.model_validate_json(json.dumps(e)) for e in entries]
-    cm = collision_model(robot, scene, convert.environment(robot, entries))
-    w = cm.world
-    names = list(robot.capsule_names)
-    kinds = {K.SCENE: "scene", K.ENVIRONMENT: "environment", K.SELF: "self"}
-    out, least = [], {"scene": math.inf, "environment": math.inf, "self": math.inf}
-    for q in qs:
-        ca, cb = link_segments(robot.chain, np.asarray(q, dtype=float))
-        links = {n: math.inf for n in names}
-        by_kind = {"scene": math.inf, "environment": math.inf, "self": math.inf}
-        best = None
+def clearances(request: dict, qs: list[list[float]], runs, margin: float) -> dict:
+    """What the page asks ``POST /v1/check`` (one path per run of ``held_runs``, the held
+    fruit's radius with it), computed here by the worker's code
+    (``app.api.inspect_worker.check_job``): ``{valid, min_clearance_m, message, states}``
+    with one state per configuration."""
+    from app.api.inspect_worker import check_job
 
-        def consider(k, d, p, n, body, kind):
-            nonlocal best
-            links[names[k]] = min(links[names[k]], d)
-            by_kind[kind] = min(by_kind[kind], d)
-            if best is None or d < best[0]:
-                best = (d, names[k], body, kind, p, [p[i] - d * n[i] for i in range(3)])
-
-        for k in range(len(names)):
-            a, b, r = ca[k], cb[k], float(w.cap_radius[k])
-            for i, o in enumerate(w.obstacles):
-                if int(w.obstacle_skip[i]) >> k & 1:
-                    continue
-                d, px, py, pz, nx, ny, nz = pair_scalar(*a, *b, r, *o[0:3], *o[3:6], o[6])
-                consider(k, d, [px, py, pz], [nx, ny, nz], cm.obstacle_names[i],
-                         kinds[int(w.obstacle_kind[i])])
-            for i in range(len(w.boxes)):
-                if int(w.box_skip[i]) >> k & 1:
-                    continue
-                d, px, py, pz, nx, ny, nz = capsule_box(*a, *b, r, w.boxes, i)
-                consider(k, d, [px, py, pz], [nx, ny, nz], cm.box_names[i],
-                         kinds[int(w.box_kind[i])])
-            if math.isfinite(w.plane[0]) and not int(w.plane_skip[0]) >> k & 1:
-                d, px, py, pz, nx, ny, nz = capsule_plane(*a, *b, r, float(w.plane[0]))
-                consider(k, d, [px, py, pz], [nx, ny, nz], cm.plane_name, "environment")
-        for i, j in w.self_pairs:
-            i, j = int(i), int(j)
-            d, px, py, pz, nx, ny, nz = pair_scalar(*ca[i], *cb[i], float(w.cap_radius[i]),
-                                                    *ca[j], *cb[j], float(w.cap_radius[j]))
-            consider(i, d, [px, py, pz], [nx, ny, nz], names[j], "self")
-            links[names[j]] = min(links[names[j]], d)
-        for kind in least:
-            least[kind] = min(least[kind], by_kind[kind])
-        out.append({
-            "clearance_m": by_kind,
-            "min_clearance_m": min(by_kind.values()),
-            "links": links,
-            "closest": None if best is None else {
-                "link": best[1], "body": best[2], "kind": best[3], "distance_m": best[0],
-                "point_on_link": best[4], "point_on_body": best[5]},
-        })
-    least_all = min(least.values())
-    return {"valid": least_all > 0, "clearance_m": least, "min_clearance_m": least_all,
-            "contact": least_all <= 0, "states": out, "safety_margin": safety_margin}
+    states: list[dict] = []
+    summary = {"valid": True, "min_clearance_m": None, "message": None}
+    for start, stop, radius in runs:
+        part = qs[start:stop]
+        body = {"path": part if len(part) > 1 else part * 2,
+                "scene": request.get("scene") or {}, "safety_margin": margin}
+        if request.get("environment") is not None:
+            body["environment"] = request["environment"]
+        if radius is not None:
+            body["held_fruit_radius"] = radius
+        answer = check_job(_job("check", body))
+        states += answer["states"][:len(part)]
+        if not answer["valid"] and summary["valid"]:
+            summary["valid"], summary["message"] = False, answer["message"]
+        m = answer["min_clearance_m"]
+        if m is not None and (summary["min_clearance_m"] is None or m < summary["min_clearance_m"]):
+            summary["min_clearance_m"] = m
+    return {**summary, "states": states}
 
 
 # -- the file ------------------------------------------------------------------------------------
@@ -288,20 +209,17 @@ def check_states(robot, request: dict, qs, safety_margin: float) -> dict:
 
 def view_document(request: dict, response: dict, *, source: str = "") -> str:
     """The self-contained viewer of one planned request (``request``, ``response``: JSON)."""
-    from app.api import convert
     from app.api.settings import get_settings
     from app.api.viewer import page_html, robot_environment
     from app.core.defaults import SAFETY_MARGIN
-    from app.core.model.robot import load_robot
 
     settings = get_settings()
-    robot = load_robot(settings.robot)
-    ts, qs = samples(request, response)
+    tl = timeline(request, response)
+    ts = sample_times(tl["duration"])
+    qs = [configuration_at(tl, t) for t in ts]
+    runs = held_runs(tl, ts)
     margin = ((request.get("planner") or {}).get("safety_margin"))
     margin = SAFETY_MARGIN if margin is None else float(margin)
-    path = qs if len(qs) > 1 else qs * 2
-    check = convert.json_safe(check_states(robot, request, path, margin))
-    check["states"] = check["states"][:len(qs)]
     stamp = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M")
     config = {
         "mode": "file",
@@ -313,8 +231,8 @@ def view_document(request: dict, response: dict, *, source: str = "") -> str:
             "request": request,
             "response": response,
             "environment": robot_environment(settings.robot),
-            "frames": {"t": ts, "q": qs, "fk": convert.json_safe(fk_states(robot, qs)),
-                       "check": check},
+            "frames": {"t": ts, "q": qs, "runs": runs, "fk": forward_kinematics(qs),
+                       "check": clearances(request, qs, runs, margin)},
             "note": f"{source or 'a request'}, planned in-process by citrus-planner plan"
                     f" --view on {stamp}. Nothing here is fetched.",
         },

@@ -35,13 +35,9 @@ SHOTS = os.environ.get("CITRUS_VIEWER_SHOTS")
 
 
 def service_app():
-    """The service as it ships, with a key; plus the interim ``/v1/fk`` and ``/v1/check``
-    (``tests.viewer.interim``) while the app has none of its own."""
+    """The service as it ships, with a key."""
     app = create_app(ServiceSettings(workers=1, queue_size=4, api_key=API_KEY, access_log=False,
                                      time_budget_ms=2000.0))
-    from tests.viewer import interim
-
-    interim.install(app)
     routes_of(app)  # the page reads the routes from the OpenAPI document: build it now
     return app
 

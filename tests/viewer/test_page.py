@@ -255,8 +255,11 @@ def test_the_file_embeds_the_samples_the_page_would_take(watched, view_file):
         let worst = 0;
         ts.forEach((t, i) => M.configurationAt(s.tl, t).q.forEach((x, j) =>
             { worst = Math.max(worst, Math.abs(x - f.q[i][j])); }));
+        const runs = M.heldRuns(s.tl, ts).map(r => [r.from, r.to, r.radius]);
         return {same_times: JSON.stringify(ts) === JSON.stringify(f.t), worst, n: ts.length,
+                same_runs: JSON.stringify(runs) === JSON.stringify(f.runs), runs,
                 fk: f.fk.poses.length, check: f.check.states.length}; }""")
     assert result["same_times"] and result["worst"] < 1e-12, result
+    assert result["same_runs"] and len(result["runs"]) == 2, result  # the retreat holds the fruit
     assert result["fk"] == result["check"] == result["n"]
     w.assert_clean()

@@ -69,17 +69,13 @@ function describeError(status, data) {
   return `${reason} (HTTP ${status})${loc ? ` at ${loc}` : ""}: ${item.msg}`;
 }
 
-// The per-configuration states of a /v1/fk answer.
+// The per-configuration poses of a /v1/fk answer.
 function fkStates(data) {
-  if (!data) return null;
-  for (const key of ["poses", "states"]) {
-    if (Array.isArray(data[key])) return data[key];
-  }
-  return Array.isArray(data) ? data : null;
+  return data && Array.isArray(data.poses) ? data.poses : null;
 }
 
 function toolOf(s) {
-  return s.tool || s.tool_pose || null;
+  return s.tool || null;
 }
 
 async function forwardKinematics(qs) {
@@ -92,22 +88,38 @@ async function forwardKinematics(qs) {
   return { states, note: "" };
 }
 
-function checkBody(request, qs) {
+function checkBody(request, qs, heldRadius) {
   const path = qs.length === 1 ? [qs[0], qs[0]] : qs;
   const body = { path, scene: (request && request.scene) || {}, safety_margin: state.margin };
   if (request && request.environment !== undefined) body.environment = request.environment;
+  if (heldRadius != null) body.held_fruit_radius = heldRadius;
   return body;
 }
 
-async function clearanceStates(request, qs) {
-  if (!config.routes.check) return { states: null, note: "clearance unavailable (no /v1/check on this service)" };
+// The clearance states of the samples `qs`: one /v1/check path per run of samples with the
+// same fruit held (`runs`, motion.js heldRuns; the held fruit is checked too), merged.
+async function clearanceStates(request, qs, runs = [{ from: 0, to: qs.length, radius: null }]) {
+  const unavailable = "clearance unavailable (no /v1/check on this service)";
+  if (!config.routes.check) return { states: null, note: unavailable };
   if (keyMissing()) return { states: null, note: "clearance: type the API key" };
-  const r = await call(config.routes.check, checkBody(request, qs));
-  if (r.status === 404) return { states: null, note: "clearance unavailable (no /v1/check on this service)" };
-  if (!r.ok) return { states: null, note: `clearance unavailable: ${r.message}` };
-  const states = r.data && Array.isArray(r.data.states) ? r.data.states : null;
-  if (!states || states.length < qs.length) return { states: null, note: "clearance unavailable: unexpected answer" };
-  return { states: states.slice(0, qs.length), note: "", summary: r.data };
+  const states = [];
+  const summary = { valid: true, min_clearance_m: null, message: null };
+  for (const run of runs) {
+    const part = qs.slice(run.from, run.to);
+    const r = await call(config.routes.check, checkBody(request, part, run.radius));
+    if (r.status === 404) return { states: null, note: unavailable };
+    if (!r.ok) return { states: null, note: `clearance unavailable: ${r.message}` };
+    const got = r.data && Array.isArray(r.data.states) ? r.data.states : null;
+    if (!got || got.length < part.length) return { states: null, note: "clearance unavailable: unexpected answer" };
+    states.push(...got.slice(0, part.length));
+    if (!r.data.valid && summary.valid) {
+      summary.valid = false;
+      summary.message = r.data.message;
+    }
+    const m = r.data.min_clearance_m;
+    if (m != null && (summary.min_clearance_m == null || m < summary.min_clearance_m)) summary.min_clearance_m = m;
+  }
+  return { states, note: "", summary };
 }
 
 async function loadSurroundings() {
@@ -157,7 +169,7 @@ function listMotions(tl) {
       const sw = document.createElement("span");
       sw.className = "k";
       sw.style.background = hex(KIND_COLORS[it.m.kind] ?? KIND_COLORS.picking);
-      li.append(sw, `${it.m.label} (${(it.m.t1 - it.m.t0).toFixed(2)} s${it.m.untimed ? ", untimed" : ""})`);
+      li.append(sw, `${it.m.label} (${(it.m.t1 - it.m.t0).toFixed(2)} s)`);
       li.dataset.motion = String(it.k);
       li.addEventListener("click", () => { pause(); seek(it.m.t0); });
     } else {
@@ -182,9 +194,10 @@ function showClearance(k) {
     rows.push(`<tr><td>${kind}</td><td class="${d != null && d < state.margin ? "bad" : ""}">${fmtMm(d)}</td></tr>`);
   }
   const c = s.closest;
-  const closest = c ? `closest: <b>${c.link}</b> to <b>${c.body}</b> (${c.kind}), ${fmtMm(c.distance_m)}` : "nothing near";
-  el.innerHTML = `<table>${rows.join("")}</table><div>${closest}</div>`
-    + `<div>safety margin ${fmtMm(state.margin)}</div>`;
+  const closest = c ? `closest: <b>${c.link}</b> to <b>${c.body}</b> (${c.kind}), ${fmtMm(c.distance_m)}` : "nothing within 0.2 m";
+  const held = s.links && s.links.held_fruit !== undefined ? `<div>held fruit: ${fmtMm(s.links.held_fruit)}</div>` : "";
+  el.innerHTML = `<table>${rows.join("")}</table><div>${closest}</div>${held}`
+    + `<div>safety margin ${fmtMm(state.margin)}: ${s.valid === false ? '<span class="bad">not kept</span>' : "kept"}</div>`;
 }
 
 function showJoints(q, qd) {
@@ -243,6 +256,8 @@ function seek(t) {
       state.shownState = s.nearest;
       const chk = state.checks ? state.checks[s.nearest] : null;
       view.colorLinks(chk ? chk.links : null, state.margin);
+      const held = M.heldAt(tl, state.t);
+      view.colorFruits(held ? held.index : null, chk && chk.links ? chk.links.held_fruit : null, state.margin);
       view.markClosest(chk ? chk.closest : null);
       showClearance(s.nearest);
     }
@@ -350,7 +365,7 @@ async function show(request, response, embedded = null) {
   } else {
     setStatus(`placing the arm: ${qs.length} configurations to ${config.routes.fk} ...`);
     fk = await forwardKinematics(qs);
-    chk = await clearanceStates(request, qs);
+    chk = await clearanceStates(request, qs, M.heldRuns(tl, ts));
   }
   view.clearArm();
   state.frames = fk.states ? { t: ts, q: qs, states: fk.states, kinds } : null;
@@ -367,7 +382,8 @@ async function show(request, response, embedded = null) {
   if (tl.duration > 0) parts.push(`${tl.motions.length} motions, ${tl.duration.toFixed(2)} s`);
   if (fk.note) parts.push(fk.note);
   if (chk.summary && typeof chk.summary.min_clearance_m === "number") {
-    parts.push(`least clearance ${fmtMm(chk.summary.min_clearance_m)}${chk.summary.valid === false ? " (not valid)" : ""}`);
+    parts.push(`least clearance ${fmtMm(chk.summary.min_clearance_m)} (/v1/check of the samples)`);
+    if (chk.summary.valid === false && chk.summary.message) parts.push(`margin not kept between two samples: ${chk.summary.message}`);
   } else if (chk.note) parts.push(chk.note);
   setStatus(parts.join("\n"), tl.cycle || response.status === "reached" ? "ok" : "error");
   seek(0);

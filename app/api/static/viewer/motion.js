@@ -2,8 +2,8 @@
 // quintic between trajectory points (what ROS's joint_trajectory_controller executes), the
 // samples sent to /v1/fk and /v1/check, and the surroundings merged by name.
 //
-// app/view.py mirrors `timeline` and `sampleTimes` in Python for `citrus-planner plan --view`
-// (tests/viewer check that both give the same configurations).
+// app/view.py mirrors `timeline`, `sampleTimes` and `heldRuns` in Python for `citrus-planner
+// plan --view` (tests/viewer check that both give the same samples).
 
 export const SAMPLE_RATE_HZ = 30;
 export const MAX_SAMPLES = 2000;
@@ -64,126 +64,76 @@ export function trajectoryAt(traj, t) {
   return quintic(a, b, b.time_from_start - a.time_from_start, t - a.time_from_start);
 }
 
-// -- the responses as JointTrajectory motions -------------------------------------------------
-
-function isJointTrajectory(x) {
-  return x && Array.isArray(x.points);
-}
-
-// A response's trajectory as {joint_names, points}. Accepts the JointTrajectory of issue 13 and,
-// until that shape is on main, the older {waypoints, times} pair (velocities and accelerations
-// from `trajectory.velocities`/`.accelerations` when given, else estimated: an approximation of
-// the old spline; the new shape carries the certified ones).
-export function asJointTrajectory(x, jointNames) {
-  if (x == null) return null;
-  if (isJointTrajectory(x)) return x;
-  const wps = x.waypoints;
-  if (!Array.isArray(wps) || wps.length === 0) return null;
-  let times = x.times;
-  const untimed = !Array.isArray(times) || times.length !== wps.length;
-  if (untimed) times = wps.map((_, i) => i);  // one second a waypoint: it was not timed
-  const info = x.trajectory || {};
-  const vel = Array.isArray(info.velocities) ? info.velocities : null;
-  const acc = Array.isArray(info.accelerations) ? info.accelerations : null;
-  const n = wps[0].length;
-  const points = wps.map((q, i) => {
-    let v = vel ? vel[i] : null;
-    if (!v) {
-      const i0 = Math.max(0, i - 1);
-      const i1 = Math.min(wps.length - 1, i + 1);
-      const dt = times[i1] - times[i0];
-      v = (i === 0 || i === wps.length - 1 || !(dt > 0)) ? new Array(n).fill(0)
-        : q.map((_, j) => (wps[i1][j] - wps[i0][j]) / dt);
-    }
-    return { positions: q, velocities: v, accelerations: acc ? acc[i] : new Array(n).fill(0),
-             time_from_start: times[i] };
-  });
-  return { joint_names: jointNames || [], points, untimed };
-}
+// -- the responses as one timeline --------------------------------------------------------------
 
 function fruitOfRequest(f, index) {
   if (!f || !Array.isArray(f.position)) return null;
-  return { index, position: f.position, radius: f.radius ?? 0.04, approach: f.approach ?? null,
-           approach_distance: f.approach_distance ?? 0.08, stem: f.stem ?? null };
+  return { index, position: f.position, radius: f.radius ?? 0.04, approach: null };
 }
 
 function approachOf(ap) {
   if (!ap || !Array.isArray(ap.direction)) return null;
-  return { direction: ap.direction, distance_m: ap.distance_m ?? 0, q_pregrasp: ap.q_pregrasp ?? null };
+  return { direction: ap.direction, distance_m: ap.distance_m ?? 0,
+           pregrasp_time_s: ap.pregrasp_time_s ?? null };
 }
 
-// One response of /plan or /plan/cycle as the viewer's timeline:
-// {cycle, status, message, start, motions: [{label, kind, fruit, traj, t0, t1}],
+// One answer of /v1/plan or /v1/plan/cycle as the viewer's timeline:
+// {cycle, status, message, start, motions: [{label, kind, fruit, traj, t0, t1, offset}],
 //  events: [{t, label, action, fruit}], fruits: [{index, position, radius, status, approach,
-//  heldFrom, heldUntil}], duration}.
+//  heldFrom, heldUntil}], duration}. A plan's `trajectory` runs to the fruit (through the
+// pre-grasp pose, an event here) and its `retreat` follows the gripper's closing; a cycle's
+// `fruits[].steps` are its motions and gripper actions in execution order.
 export function timeline(request, response) {
   const cycle = Array.isArray(request && request.fruits);
   const out = { cycle, status: response.status ?? null, message: "", start: response.start ?? request.start,
                 motions: [], events: [], fruits: [], duration: 0 };
-  const names = (response.trajectory && response.trajectory.joint_names) || null;
   let t = 0;
   const add = (label, kind, traj, fruit) => {
-    const jt = asJointTrajectory(traj, names);
-    if (!jt || jt.points.length === 0) return;
-    const t0 = jt.points[0].time_from_start;
-    const t1 = jt.points[jt.points.length - 1].time_from_start;
-    out.motions.push({ label, kind, fruit, traj: jt, t0: t, t1: t + (t1 - t0), offset: t0,
-                       untimed: !!jt.untimed });
+    if (!traj || !Array.isArray(traj.points) || traj.points.length === 0) return false;
+    const t0 = traj.points[0].time_from_start;
+    const t1 = traj.points[traj.points.length - 1].time_from_start;
+    out.motions.push({ label, kind, fruit, traj, t0: t, t1: t + (t1 - t0), offset: t0 });
     t += t1 - t0;
+    return true;
   };
-  const event = (action, fruit) => out.events.push({ t, action, fruit,
-                                                     label: `gripper ${action}` });
+  const event = (action, fruit, at = t, label = `gripper ${action}`) =>
+    out.events.push({ t: at, action, fruit, label });
+  const pregrasp = (ap, fruit) => {
+    const m = out.motions[out.motions.length - 1];
+    if (ap && ap.pregrasp_time_s != null) event("pregrasp", fruit, m.t0 + ap.pregrasp_time_s - m.offset, "pre-grasp pose");
+  };
   if (!cycle) {
     const fruit = fruitOfRequest(request.fruit, 0);
     const ap = approachOf(response.approach);
     if (fruit) out.fruits.push({ ...fruit, status: response.status, approach: ap });
-    // the approach and the retreat only after a transfer that reached (else the arm never
-    // gets to the pre-grasp pose they start from)
-    if (isJointTrajectory(response.trajectory) || response.retreat !== undefined) {
-      add(fruit ? "to the fruit" : "to the goal", "picking", response.trajectory, 0);  // issue 13
-      if (response.retreat && out.motions.length) {
+    if (add(fruit ? "to the fruit" : "to the goal", "picking", response.trajectory, 0)) {
+      pregrasp(ap, 0);
+      if (response.retreat) {
         event("close", 0);
         add("retreat", "retreat", response.retreat, 0);
-      }
-    } else {  // the shape before issue 13: waypoints/times, approach.{approach,retreat}
-      add(fruit ? "to the pre-grasp pose" : "to the goal", "picking", response, 0);
-      if (response.approach && response.approach.approach && out.motions.length) {
-        add("approach", "approach", response.approach.approach, 0);
-        event("close", 0);
-        add("retreat", "retreat", response.approach.retreat, 0);
       }
     }
     if (response.status && response.status !== "reached") {
       out.message = `${response.status}${response.reason ? `: ${response.reason}` : ""}`;
+    } else if (!response.trajectory) {
+      out.message = "not timed (motion.timing: false): no trajectory to play";
     }
   } else {
     const byIndex = new Map();
     (request.fruits || []).forEach((f, i) => {
       const fr = fruitOfRequest(f, i);
-      if (fr) byIndex.set(i, { ...fr, status: "not planned", approach: null });
+      if (fr) byIndex.set(i, { ...fr, status: "not planned" });
     });
     for (const f of response.fruits || []) {
       const entry = byIndex.get(f.index) || { index: f.index, position: null };
       entry.status = f.status;
       entry.reason = f.reason ?? null;
-      entry.approach = approachOf(f.approach) || entry.approach;
+      entry.approach = approachOf(f.approach);
       byIndex.set(f.index, entry);
-      const tag = `fruit ${f.index}`;
-      if (Array.isArray(f.steps)) {  // issue 13's shape: the steps in order
-        for (const step of f.steps) {
-          if (step.type === "gripper") event(step.action, f.index);
-          else add(`${tag}: ${step.kind}`, step.kind, step.trajectory, f.index);
-        }
-      } else {  // before issue 13: three motions, the approach and retreat apart
-        for (const m of f.motions || []) {
-          add(`${tag}: ${m.kind}`, m.kind, m, f.index);
-          if (m.kind === "picking" && f.approach && f.approach.approach) {
-            add(`${tag}: approach`, "approach", f.approach.approach, f.index);
-            event("close", f.index);
-            add(`${tag}: retreat`, "retreat", f.approach.retreat, f.index);
-          }
-          if (m.kind === "releasing") event("open", f.index);
-        }
+      for (const step of f.steps || []) {
+        if (step.type === "gripper") event(step.action, f.index);
+        else if (add(`fruit ${f.index}: ${step.kind}`, step.kind, step.trajectory, f.index)
+                 && step.kind === "picking") pregrasp(entry.approach, f.index);
       }
     }
     out.fruits = [...byIndex.values()].filter((f) => f.position);
@@ -200,6 +150,28 @@ export function timeline(request, response) {
     f.heldUntil = open ? open.t : null;
   }
   return out;
+}
+
+// The fruit held at time `t` (from the gripper's closing to its opening), or null.
+export function heldAt(tl, t) {
+  for (const f of tl.fruits) {
+    if (f.heldFrom != null && t >= f.heldFrom && (f.heldUntil == null || t < f.heldUntil)) return f;
+  }
+  return null;
+}
+
+// Runs of consecutive sample indices [from, to) holding the same fruit (or none): each is one
+// /v1/check path, with the held fruit's radius when there is one.
+export function heldRuns(tl, times) {
+  const runs = [];
+  times.forEach((t, i) => {
+    const f = heldAt(tl, t);
+    const radius = f ? f.radius : null;
+    const last = runs[runs.length - 1];
+    if (last && last.radius === radius && last.fruit === (f ? f.index : null)) last.to = i + 1;
+    else runs.push({ from: i, to: i + 1, radius, fruit: f ? f.index : null });
+  });
+  return runs;
 }
 
 // The configuration at time `t` of a timeline (the start when nothing moves).

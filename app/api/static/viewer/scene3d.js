@@ -292,7 +292,9 @@ export class View {
     this.fruitMeshes.clear();
     for (const f of fruits) {
       const skipped = f.status === "skipped" || f.status === "not_reached";
-      const mesh = new THREE.Mesh(SHADED_SPHERE, shaded(skipped ? COLORS.fruitSkipped : COLORS.fruit));
+      const color = skipped ? COLORS.fruitSkipped : COLORS.fruit;
+      const mesh = new THREE.Mesh(SHADED_SPHERE, shaded(color));
+      mesh.userData = { color, red: false };
       mesh.scale.setScalar(f.radius);
       mesh.position.copy(v3(f.position));
       mesh.name = `fruit ${f.index}`;
@@ -394,6 +396,18 @@ export class View {
       } else link.material.color.setHex(COLORS.link);
     }
     this.dirty = true;
+  }
+
+  // The held fruit red within the margin (its clearance from /v1/check), the others plain.
+  colorFruits(heldIndex, clearance, margin) {
+    for (const [index, mesh] of this.fruitMeshes) {
+      const red = index === heldIndex && clearance != null && clearance < margin;
+      if (mesh.userData.red !== red) {
+        mesh.material.color.setHex(red ? COLORS.within : mesh.userData.color);
+        mesh.userData.red = red;
+        this.dirty = true;
+      }
+    }
   }
 
   // The closest pair: a red dot on the link, a black one on the body, a line between.
