@@ -383,7 +383,7 @@ async function show(request, response, embedded = null) {
   if (fk.note) parts.push(fk.note);
   if (chk.summary && typeof chk.summary.min_clearance_m === "number") {
     parts.push(`least clearance ${fmtMm(chk.summary.min_clearance_m)} (/v1/check of the samples)`);
-    if (chk.summary.valid === false && chk.summary.message) parts.push(`margin not kept between two samples: ${chk.summary.message}`);
+    if (chk.summary.valid === false && chk.summary.message) parts.push(`/v1/check of the samples: ${chk.summary.message}`);
   } else if (chk.note) parts.push(chk.note);
   setStatus(parts.join("\n"), tl.cycle || response.status === "reached" ? "ok" : "error");
   seek(0);
