@@ -233,16 +233,21 @@ function interpolatedState(t) {
   return { capsules, tool, nearest: w < 0.5 ? i : Math.min(i + 1, f.states.length - 1) };
 }
 
-function seek(t) {
+// Show time `t`: the arm, its clearances, the panels. `panels` false (while playing, between
+// the panels' own updates at 10 Hz) leaves the text alone: redrawing it every frame costs the
+// software renderer as much as the 3-D view.
+function seek(t, panels = true) {
   const tl = state.tl;
   if (!tl) return;
   state.t = Math.min(Math.max(t, 0), tl.duration);
   const c = M.configurationAt(tl, state.t);
-  showJoints(c.q, tl.motions.length ? c.qd : null);
-  $("now").textContent = tl.motions.length
-    ? `${tl.motions[c.motion].label}` : (tl.message || "start configuration");
-  $("time").textContent = `${state.t.toFixed(3)} / ${tl.duration.toFixed(3)} s`;
-  $("scrub").value = String(state.t);
+  if (panels) {
+    showJoints(c.q, tl.motions.length ? c.qd : null);
+    $("now").textContent = tl.motions.length
+      ? `${tl.motions[c.motion].label}` : (tl.message || "start configuration");
+    $("time").textContent = `${state.t.toFixed(3)} / ${tl.duration.toFixed(3)} s`;
+    $("scrub").value = String(state.t);
+  }
   if (c.motion !== state.shownMotion) {
     for (const li of $("motions").children) li.classList.toggle("current", li.dataset.motion === String(c.motion));
     state.shownMotion = c.motion;
@@ -252,7 +257,7 @@ function seek(t) {
     const s = interpolatedState(state.t);
     view.placeArm(s.capsules, s.tool);
     tool = s.tool;
-    if (s.nearest !== state.shownState) {
+    if (s.nearest !== state.shownState && panels) {
       state.shownState = s.nearest;
       const chk = state.checks ? state.checks[s.nearest] : null;
       view.colorLinks(chk ? chk.links : null, state.margin);
@@ -471,14 +476,18 @@ function wireControls() {
 
 const counter = { renders: 0, windowStart: performance.now(), windowRenders: 0, fps: 0 };
 let last = performance.now();
+let lastPanels = 0;
 
 function tick(now) {
   const dt = Math.min(0.25, (now - last) / 1000);
   last = now;
   if (state.playing && state.tl) {
     const t = state.t + dt * state.speed;
-    seek(Math.min(t, state.tl.duration));
-    if (t >= state.tl.duration) pause();
+    const end = t >= state.tl.duration;
+    const panels = end || now - lastPanels >= 100;
+    if (panels) lastPanels = now;
+    seek(Math.min(t, state.tl.duration), panels);
+    if (end) pause();
   }
   if (view.dirty || state.playing) {
     view.render();
