@@ -251,14 +251,11 @@ class _Coal:
         self.first, self.second = pairs[:, 0], pairs[:, 1]
         self.kinds = self.checker.kinds
         self.own = self.kinds == K.SELF
-        self.names = [o.name for o in self.checker.geom.geometryObjects]
+        self.names = self.checker.names
         self.capsules = list(model.capsule_names)
 
     def _pair(self, k: int, d: np.ndarray) -> Pair:
-        c = self.checker
-        # index the result vectors (a list of all of them costs more than the distances)
-        r = (c.gdata.distanceResults[k] if k < c.n_obstacle_pairs
-             else c.gdata_self.distanceResults[k - c.n_obstacle_pairs])
+        r = self.checker.result(k)
         on_link, on_body = np.array(r.getNearestPoint1()), np.array(r.getNearestPoint2())
         if not (np.isfinite(on_link).all() and np.isfinite(on_body).all()):
             on_link = on_body = None  # coal gives none on degenerate shapes (a box of 1e-300 m)

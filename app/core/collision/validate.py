@@ -253,6 +253,8 @@ class CollisionChecker:
         """Every checked pair, ``(arm geometry, other)``: the others numbered after the arm's
         geometries in the order they were added (obstacles, boxes, covered boxes, plane), then
         the self pairs; the order of ``distances``."""
+        self.names = [o.name for o in arm_objects] + [o.name for o, _s, _k in others]
+        """The name of each geometry as ``pairs`` number them (the arm's, then the others')."""
         self.n_obstacles = len(rows)
         self.n_pairs = len(self.pairs)
         self.n_slots = 1 + self.n_self_pairs
@@ -263,6 +265,8 @@ class CollisionChecker:
         self.data_self = robot.model.createData()
         self.gdata_self = self.geom_self.createData()
         self._results_self = list(self.gdata_self.distanceResults)
+        self._results = ([r for _g, _d, results in self._chunks for r in results]
+                         + self._results_self)
         self.evaluations = 0
         self.last_clearance = np.inf
         """The least clearance (m) of the last ``slacks`` evaluation, all kinds."""
@@ -301,6 +305,11 @@ class CollisionChecker:
         self._evaluate(q)
         obstacles = [r.min_distance for _g, _d, results in self._chunks for r in results]
         return np.array(obstacles + [r.min_distance for r in self._results_self], dtype=float)
+
+    def result(self, k: int):
+        """Coal's ``DistanceResult`` of pair ``k`` (order of ``pairs``) at the configuration
+        evaluated last: its witness points, in the world frame."""
+        return self._results[k]
 
     def clearance(self, q: np.ndarray) -> float:
         """Smallest signed distance (m) over the checked pairs at ``q`` (inf when there are
