@@ -146,8 +146,8 @@ check_service() {  # base url
     curl -sf "$url/metrics" | grep -E '^citrus_planner_(pool_workers|pool_ready|build_info)' || true
     local t0 body
     t0=$(date +%s%N)
-    body=$(curl -sf "$url/plan" -H 'content-type: application/json' -d @examples/paper_table6.json)
-    echo "POST /plan (paper_table6): $(( ($(date +%s%N) - t0) / 1000000 )) ms," \
+    body=$(curl -sf "$url/v1/plan" -H 'content-type: application/json' -d @examples/paper_table6.json)
+    echo "POST /v1/plan (paper_table6): $(( ($(date +%s%N) - t0) / 1000000 )) ms," \
         "$(printf '%s' "$body" | python3 -c 'import json, sys; r = json.load(sys.stdin); print(r["status"], r["metrics"]["iterations"], "iterations,", len(r["waypoints"]), "waypoints")')"
     printf '%s' "$body" | python3 -c 'import json, sys; sys.exit(json.load(sys.stdin)["status"] != "reached")'
 }
@@ -216,14 +216,14 @@ for _ in $(seq 1 $((WAIT_S / 2))); do
 done
 ok=0
 for _ in $(seq 1 20); do
-    curl -sf http://127.0.0.1:8080/plan -H 'content-type: application/json' \
+    curl -sf http://127.0.0.1:8080/v1/plan -H 'content-type: application/json' \
         -d @examples/paper_table6.json | grep -q '"status":"reached"' && ok=$((ok + 1))
 done
 echo "fleet: $ok of 20 plans reached through nginx"
 echo "fleet: answers per replica (nginx's upstream_addr):"
-$FLEET logs --no-color balancer 2>/dev/null | grep -o '"uri":"/plan".*"upstream":"[^"]*"' \
+$FLEET logs --no-color balancer 2>/dev/null | grep -o '"uri":"/v1/plan".*"upstream":"[^"]*"' \
     | grep -o '"upstream":"[^"]*"' | sort | uniq -c
-replicas=$($FLEET logs --no-color balancer 2>/dev/null | grep '"uri":"/plan"' \
+replicas=$($FLEET logs --no-color balancer 2>/dev/null | grep '"uri":"/v1/plan"' \
     | grep -o '"upstream":"[^"]*"' | sort -u | wc -l)
 $FLEET down --remove-orphans
 echo "fleet: up, balanced over $replicas replicas and down in $(elapsed "$t") s"

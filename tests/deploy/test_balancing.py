@@ -145,7 +145,7 @@ def test_two_replicas_behind_nginx_lose_no_request_when_one_dies(tmp_path):
         assert failures == [] and done == {"reached": REQUESTS}, (failures[:5], done)
 
         lines = [json.loads(line) for line in access_log.read_text().splitlines()]
-        plans = [line for line in lines if line["uri"] == "/plan"]
+        plans = [line for line in lines if line["uri"] == "/v1/plan"]
         served = Counter()
         for line in plans:
             if line["status"] == 200:  # the replica that answered is the last one tried
