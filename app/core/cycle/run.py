@@ -76,6 +76,11 @@ from app.core.errors import (
     ShapeError,
     StartInCollisionError,
 )
+from app.core.cycle.bounds import joint_floor, line_time
+from app.core.cycle.order import cost_order
+from app.core.cycle.release import ReleaseBox, best_release, release_box, release_candidates
+from app.core.cycle.waiting import PRESET, ClearPose, WaitingSearch, clear_pose
+from app.core.defaults import DEFAULT_FRUIT_RADIUS
 from app.core.fruit import Fruit, as_fruit
 from app.core.motion.approach import ApproachPlan, plan_approach
 from app.core.model.ik import PickingSolution, picking_configuration
@@ -89,8 +94,11 @@ from app.core.collision.scene import Scene
 from app.core.settings import PlannerSettings, iapf_defaults
 from app.core.motion.timing import Trajectory
 
-ORDERS = ("given", "shortest")
+ORDERS = ("given", "shortest", "fastest")
 """The picking orders ``plan_cycle`` accepts (see the module docstring)."""
+MODES = ("direct", "paper")
+"""``direct``: no return to the waiting pose between fruits; ``paper``: the paper's three
+motions per fruit (Table 8)."""
 
 _INSIDE_TOL = 1e-9  # m: a primitive this far past a fruit's sphere still counts as inside
 
@@ -202,6 +210,11 @@ class FruitCycle:
     """The straight approach from the picking motion's end (the pre-grasp pose) into the fruit
     and the retreat back to it, after which the releasing motion starts; None without an
     approach distance (the picking motion then ends at the grasp itself)."""
+    release: np.ndarray | None = None
+    """Where the fruit was let go (radians): the releasing motion's goal; None when skipped."""
+    lower_bound_s: float = 0.0
+    """The joint limits' floor of this fruit's executed motions, seconds (docs/cycle.md,
+    "The floor"); 0 when skipped."""
 
     @property
     def motion_time_s(self) -> float:
@@ -242,11 +255,40 @@ class CycleResult:
     start: np.ndarray
     """The run's start configuration (radians)."""
     end: np.ndarray
-    """Where the arm is after the run: ``initial`` if any fruit was picked, else ``start``."""
+    """Where the arm is after the run: the waiting pose if any fruit was picked, else
+    ``start`` (direct mode: the last release pose when the return did not reach)."""
     presets: CyclePresets
+    """The presets asked for (the robot's with the call's overrides)."""
     fruit_obstacles: bool
     wall_time_ms: float
     """Wall time of the whole ``plan_cycle`` call (order, IK, planning, validation), ms."""
+    mode: str = "paper"
+    """``"direct"`` or ``"paper"`` (``MODES``)."""
+    waiting: ClearPose | None = None
+    """The waiting pose: the ``initial`` preset, or its nearest clear substitute."""
+    release_check: ClearPose | None = None
+    """The ``release`` preset's check with the largest fruit held (its substitute if it
+    touched)."""
+    return_reason: str | None = None
+    """Direct mode: why the final motion back to the waiting pose did not reach (the arm then
+    ends at the last release pose); None when it reached or nothing was picked."""
+
+    @property
+    def lower_bound_s(self) -> float:
+        """The joint limits' floor of the executed motions, seconds (``FruitCycle``'s summed)."""
+        return float(sum(f.lower_bound_s for f in self.fruits if f.picked))
+
+    @property
+    def seconds_per_fruit(self) -> float | None:
+        """Executed arm motion per picked fruit, seconds (None: none picked)."""
+        k = len(self.picked)
+        return self.motion_time_s / k if k else None
+
+    @property
+    def fruits_per_hour(self) -> float | None:
+        """Picked fruits per hour of executed arm motion (None: none picked)."""
+        k = len(self.picked)
+        return 3600.0 * k / self.motion_time_s if k and self.motion_time_s > 0 else None
 
     @property
     def picked(self) -> tuple[int, ...]:
@@ -487,6 +529,76 @@ def _out_of_time(index, fruit, start, scene) -> FruitCycle | None:
                     "the cycle's time budget was spent before this fruit's turn", None)
 
 
+_ROBOT_BOX = "robot"
+
+
+def _prepare(robot, sc, f: Fruit, origin, options: MotionOptions, settings, environment):
+    """Where the picking motion of ``f`` ends, from ``origin`` in ``sc``: ``(goal, approach,
+    picking)`` with the approach line (pre-grasp pose) or, without an approach distance, the
+    grasp configuration itself. Raises ``FruitUnreachableError``/``GoalInCollisionError``."""
+    distance = options.approach_distance if f.approach_distance is None else f.approach_distance
+    if distance > 0.0:
+        approach = plan_approach(
+            robot, sc, f.position, f.approach, origin, distance=distance,
+            fruit_radius=f.radius, velocity_scale=options.velocity_scale,
+            acceleration_scale=options.acceleration_scale, environment=environment,
+            max_duration=options.max_duration_s)
+        return approach.q_pregrasp, approach, None
+    picking = picking_configuration(robot, sc, f.position, f.approach, start=origin,
+                                    fruit_radius=f.radius, seed=settings.loop.seed,
+                                    environment=environment)
+    return picking.goal, None, picking
+
+
+def _limits(robot: RobotModel, options: MotionOptions) -> tuple[np.ndarray, np.ndarray]:
+    """The joint limits the motions are timed at (rad/s, rad/s^2)."""
+    acc = robot.acceleration_limit if robot.acceleration_limit is not None \
+        else np.full(robot.nq, np.inf)
+    return (options.velocity_scale * np.asarray(robot.velocity_limit),
+            options.acceleration_scale * np.asarray(acc))
+
+
+def _release_poses(robot, everything_held, pre: CyclePresets, overridden: bool, mode: str,
+                   box, radius: float, search: WaitingSearch) -> tuple[np.ndarray, ClearPose]:
+    """The release configurations the cycle may use (rows) and the release preset's check.
+
+    Paper mode, or a release preset the request gives: that preset alone (its nearest clear
+    substitute when it touches the world with the fruit held). Otherwise the candidates over
+    the box's opening (``release.release_candidates``) that are clear in the whole world with
+    the largest fruit held, and the preset when it is clear."""
+    preset = clear_pose(robot, everything_held, pre.release, search)
+    if preset is None:
+        raise GoalInCollisionError(
+            "the release preset is in collision and no clear configuration was found near it: "
+            f"{everything_held.describe_contact(pre.release)}", field="presets.release")
+    if mode == "paper" or overridden or box is None:
+        return preset.configuration[None, :].copy(), preset
+    cands = release_candidates(robot, box, radius)
+    clear = [c for c in cands if everything_held.clearance(c) > 0.0]
+    rows = ([pre.release] if preset.source == PRESET else []) + clear
+    return np.array(rows, dtype=float).reshape(-1, robot.nq), preset
+
+
+def _step_costs(targets, releases, start, end, vlim, alim, lower, upper, metric):
+    """``cost_order``'s arrays for targets ``targets[i]`` (None: unreachable) over the box."""
+    n = len(targets)
+    first, last = np.zeros(n), np.zeros(n)
+    step = np.zeros((n, n))
+    for i, a in enumerate(targets):
+        first[i] = _leg(start, a, vlim, alim, metric)
+        last[i] = best_release(releases, a, end, vlim, alim, lower, upper, metric)[1]
+        for j, b in enumerate(targets):
+            if i != j:
+                step[i, j] = best_release(releases, a, b, vlim, alim, lower, upper, metric)[1]
+    return first, step, last
+
+
+def _leg(a, b, vlim, alim, metric) -> float:
+    if metric == "distance":
+        return _joint_distance(a, b)
+    return float(line_time(a, b, vlim, alim))
+
+
 def plan_cycle(
     robot: RobotModel,
     scene: Scene,
@@ -496,12 +608,26 @@ def plan_cycle(
     settings: PlannerSettings | None = None,
     presets: Mapping[str, Sequence[float]] | CyclePresets | None = None,
     order: str = "given",
+    mode: str = "direct",
     fruit_obstacles: bool = True,
     clamp_tol: float = CLAMP_TOL,
     options: MotionOptions | None = None,
     environment: Environment | None = None,
+    box: ReleaseBox | None | str = _ROBOT_BOX,
+    waiting_search: WaitingSearch | None = None,
 ) -> CycleResult:
-    """Plan the picking cycle of every fruit: picking, releasing, initialization motions.
+    """Plan the picking cycle of every fruit.
+
+    ``mode="direct"`` (default): per fruit the picking motion (from where the arm is: the
+    start, or the previous fruit's release pose) and the releasing motion to a release pose
+    chosen for this fruit over the box's opening (``box``, default the robot's
+    ``[cycle.release_box]``; None: the release preset only), then at the end one motion back
+    to the waiting pose. ``mode="paper"``: the paper's three motions per fruit (picking,
+    releasing to the release preset, initialization to the waiting pose), as Table 8 plans.
+
+    The waiting pose is the ``initial`` preset when it is clear of the tree and the fruits,
+    else the nearest clear configuration ``waiting.clear_pose`` finds
+    (``CycleResult.waiting`` says which); the release preset likewise (with the fruit held).
 
     Every motion is judged for the whole robot: the tree, the robot's surroundings
     (``environment``, default the robot's: the mounting plane, the vehicle, the storage box's
@@ -517,30 +643,35 @@ def plan_cycle(
     configuration (radians; values outside a limit by at most ``clamp_tol`` rad are clamped).
     ``fruits``: ``Fruit`` objects, ``(position, approach | None, radius)`` tuples or mappings
     of ``Fruit``'s fields (``as_fruit``); a fruit's ``stem`` is a branch of the tree for the
-    whole cycle (appended after the tree's segments). ``settings``: the planner's for every motion (default ``iapf_defaults()``; its
+    whole cycle. ``settings``: the planner's for every motion (default ``iapf_defaults()``; its
     ``loop.seed`` also seeds the IK). ``presets``: overrides of the robot's ``initial`` and
-    ``release`` presets. ``order``: ``"given"`` or ``"shortest"``. ``fruit_obstacles``: fruits
-    still on the tree are spheres in the scene (the fruit rule of the module docstring).
+    ``release`` presets (a release given is the only release pose). ``order``: ``"given"``,
+    ``"shortest"`` (least straight-line joint distance of the run) or ``"fastest"`` (least
+    straight-line time of the run's moves between fruits at the joint limits).
 
     Returns a ``CycleResult``; unreachable fruits and motions that do not reach are skipped
     fruits in it, never exceptions. Raises a ``PlannerInputError`` subclass for bad input:
-    a malformed fruit (``fruits[i].…``), preset (``presets.…``) or order (``SettingsError``),
-    ``StartInCollisionError`` when ``start`` touches the tree or a fruit, and
-    ``GoalInCollisionError`` (field ``presets.<name>``) when a preset does.
+    a malformed fruit (``fruits[i].…``), preset (``presets.…``), order or mode
+    (``SettingsError``), ``StartInCollisionError`` when ``start`` touches the tree or a fruit,
+    and ``GoalInCollisionError`` (field ``presets.<name>``) when a preset does and no clear
+    configuration is found near it.
     """
     t0 = time.perf_counter()
     settings = settings or iapf_defaults()
     options = options or MotionOptions()
     if order not in ORDERS:
         raise SettingsError(f"must be one of {ORDERS}, got {order!r}", field="order")
+    if mode not in MODES:
+        raise SettingsError(f"must be one of {MODES}, got {mode!r}", field="mode")
+    search = waiting_search or WaitingSearch(seed=settings.loop.seed)
     q_start = robot.check_configuration(start, "start", clamp_tol=clamp_tol)
     fruit_list = tuple(as_fruit(f, i) for i, f in enumerate(fruits))
+    overridden = isinstance(presets, CyclePresets) or bool(
+        presets and presets.get("release") is not None)
     pre = cycle_presets(robot, presets, clamp_tol=clamp_tol)
     n = len(fruit_list)
-    stems = [f.stem for f in fruit_list if f.stem is not None]
-    if stems:
-        for stem in stems:
-            scene = scene.with_segment(stem)
+    for stem in (f.stem for f in fruit_list if f.stem is not None):
+        scene = scene.with_segment(stem)
     scenes = _CycleScenes(scene, fruit_list, fruit_obstacles)
     duplicates = duplicate_fruits(fruit_list)  # skipped below, and never obstacles
     unique = [k for k in range(n) if k not in duplicates]
@@ -548,14 +679,62 @@ def plan_cycle(
                                  influence=np.inf)
     everything.refuse_if_touching(q_start, StartInCollisionError, "start",
                                   "the start configuration")
-    for name in ("release", "initial"):
-        everything.refuse_if_touching(getattr(pre, name), GoalInCollisionError,
-                                      f"presets.{name}", f"the {name} preset")
+    radius = max((f.radius for f in fruit_list), default=DEFAULT_FRUIT_RADIUS)
+    held = collision_model(robot, scenes.scene(unique, []), environment, influence=np.inf,
+                           held_radius=radius)
+    box = release_box(robot) if isinstance(box, str) else box
+    releases, release_check = _release_poses(robot, held, pre, overridden, mode, box, radius,
+                                             search)
+    waiting = clear_pose(robot, everything, pre.initial, search)
+    if waiting is None:
+        raise GoalInCollisionError(
+            "the initial preset is in collision and no clear configuration was found near it: "
+            f"{everything.describe_contact(pre.initial)}", field="presets.initial")
+    home = waiting.configuration
+    vlim, alim = _limits(robot, options)
+    lower, upper = robot.lower, robot.upper
+    used = CyclePresets(initial=_frozen(home), release=_frozen(release_check.configuration))
 
-    if order == "shortest" and n > 1:
-        from_start, from_initial = _order_picks(robot, scenes, fruit_list, q_start, pre,
-                                                settings.loop.seed, duplicates)
-        sequence = shortest_order(q_start, pre, from_start, from_initial)
+    # direct mode: every fruit's pick prepared once, against the tree and every other fruit
+    # (a subset of the obstacles it will meet), from the waiting pose; reused at its turn
+    prepared: dict[int, tuple] = {}
+    if mode == "direct":
+        for i in unique:
+            if clock.left() <= 0.0:
+                break
+            sc = scenes.scene([k for k in unique if k != i], [i])
+            t_ik = time.perf_counter()
+            try:
+                goal, approach, picking = _prepare(robot, sc, fruit_list[i], home, options,
+                                                   settings, environment)
+                prepared[i] = (goal, approach, picking, (time.perf_counter() - t_ik) * 1e3)
+            except (FruitUnreachableError, GoalInCollisionError):
+                continue
+
+    if order != "given" and n > 1 and mode == "paper":
+        if order == "shortest":
+            from_start, from_initial = _order_picks(robot, scenes, fruit_list, q_start, used,
+                                                    settings.loop.seed, duplicates)
+            sequence = shortest_order(q_start, used, from_start, from_initial)
+        else:
+            # fastest: every fruit's cycle ends on the waiting pose, so only the first fruit
+            # matters: the one whose picking motion saves most by starting from ``start``
+            from_start, from_initial = _order_picks(robot, scenes, fruit_list, q_start, used,
+                                                    settings.loop.seed, duplicates)
+            ok = [i for i in range(n) if from_start[i] is not None and from_initial[i] is not None]
+            first = max(ok, key=lambda i: (_leg(home, from_initial[i], vlim, alim, "time")
+                                           - _leg(q_start, from_start[i], vlim, alim, "time"), -i),
+                        default=None)
+            sequence = tuple(([] if first is None else [first]) + [i for i in ok if i != first]
+                             + [i for i in range(n) if i not in ok])
+    elif order != "given" and n > 1:
+        reach = [i for i in unique if i in prepared]
+        metric = "distance" if order == "shortest" else "time"
+        targets = [prepared[i][0] for i in reach]
+        f_c, s_c, l_c = _step_costs(targets, releases, q_start, home, vlim, alim, lower, upper,
+                                    metric)
+        best = cost_order(f_c, s_c, l_c)
+        sequence = tuple([reach[k] for k in best] + [i for i in range(n) if i not in reach])
     else:
         sequence = tuple(range(n))
 
@@ -563,7 +742,7 @@ def plan_cycle(
     gone: list[int] = []
     current = q_start
     outcomes: list[FruitCycle] = []
-    for i in sequence:
+    for pos, i in enumerate(sequence):
         f = fruit_list[i]
         sc = scenes.scene([k for k in on_tree if k != i], gone + [i])
         if i in duplicates:
@@ -574,72 +753,55 @@ def plan_cycle(
             outcomes.append(late)
             continue
         t_ik = time.perf_counter()
-        picking = approach = None
         try:
-            distance = options.approach_distance if f.approach_distance is None \
-                else f.approach_distance
-            if distance > 0.0:
-                approach = plan_approach(
-                    robot, sc, f.position, f.approach, current,
-                    distance=distance, fruit_radius=f.radius,
-                    velocity_scale=options.velocity_scale,
-                    acceleration_scale=options.acceleration_scale, environment=environment,
-                    max_duration=options.max_duration_s,
-                )
-                pick_goal = approach.q_pregrasp
+            if i in prepared:
+                pick_goal, approach, picking, ik_ms = prepared[i]
             else:
-                picking = picking_configuration(robot, sc, f.position, f.approach, start=current,
-                                                fruit_radius=f.radius, seed=settings.loop.seed,
-                                                environment=environment)
-                pick_goal = picking.goal
+                pick_goal, approach, picking = _prepare(
+                    robot, sc, f, current if mode == "paper" else home, options, settings,
+                    environment)
+                ik_ms = (time.perf_counter() - t_ik) * 1e3
         except (FruitUnreachableError, GoalInCollisionError) as exc:
             ik_ms = (time.perf_counter() - t_ik) * 1e3
             outcomes.append(_skipped(i, f, current, sc, None, (), ik_ms, exc.reason, exc.message,
                                      MotionKind.PICKING))
             continue
-        ik_ms = (time.perf_counter() - t_ik) * 1e3
-        motions: list[CycleMotion] = []
-        failure = None
-        q_from = current
-        for kind, goal in ((MotionKind.PICKING, pick_goal), (MotionKind.RELEASING, pre.release),
-                           (MotionKind.INITIALIZATION, pre.initial)):
-            held = f.radius if kind == MotionKind.RELEASING else None
-            try:
-                res = plan(robot, sc, q_from, goal, settings, clamp_tol=clamp_tol,
-                           environment=environment, held_radius=held,
-                           validate=not options.timing)
-                traj = None
-                if res.reached and options.timing:
-                    traj = time_path(robot, sc, res.waypoints, options, environment=environment,
-                                     held_radius=held)[0]
-            except (StartInCollisionError, GoalInCollisionError) as exc:
-                failure = (exc.reason, f"{kind.value}: {exc.message}", kind)
-                break
-            except PlannerInputError as exc:
-                if isinstance(exc, SettingsError):
-                    raise
-                # no timed motion passed coal's check: never returned as reached
-                res = replace(res, status=Status.NOT_REACHED, reason=Reason.VALIDATION_FAILED,
-                              waypoints=np.zeros((0, robot.nq)))
-            if not res.reached:
-                motions.append(CycleMotion(kind, i, sc, res))
-                reason = res.reason.value if res.reason is not None else Reason.LOCAL_MINIMUM.value
-                failure = (reason, f"the {kind.value} motion did not reach ({reason})", kind)
-                break
-            motions.append(CycleMotion(kind, i, sc, res, traj))
-            # with an approach, the retreat brings the arm back to where the picking motion
-            # ended, so the releasing motion starts there
-            q_from = res.waypoints[-1]
+        if mode == "paper":
+            release = used.release
+            legs = ((MotionKind.PICKING, pick_goal), (MotionKind.RELEASING, release),
+                    (MotionKind.INITIALIZATION, home))
+        else:
+            after = next((prepared[k][0] for k in sequence[pos + 1:] if k in prepared), home)
+            release = best_release(releases, pick_goal, after, vlim, alim, lower, upper)[0]
+            legs = ((MotionKind.PICKING, pick_goal), (MotionKind.RELEASING, release))
+        motions, failure = _plan_legs(robot, sc, current, legs, f, i, settings, options,
+                                      clamp_tol, environment)
         if failure is not None:
             outcomes.append(_skipped(i, f, current, sc, picking, motions, ik_ms, *failure))
             continue
         outcomes.append(FruitCycle(index=i, fruit=f, status=FruitStatus.PICKED, reason=None,
                                    message=None, failed_motion=None, start=current, scene=sc,
                                    picking=picking, motions=tuple(motions), ik_time_ms=ik_ms,
-                                   approach=approach))
+                                   approach=approach, release=_frozen(release)))
         on_tree.remove(i)
         gone.append(i)
         current = motions[-1].end
+
+    return_reason = None
+    last = max((k for k, o in enumerate(outcomes) if o.picked), default=None)
+    if mode == "direct" and last is not None:
+        # one motion back to the waiting pose, after the last fruit's release
+        sc = scenes.scene(on_tree, gone)
+        back, failure = _plan_legs(robot, sc, current, ((MotionKind.INITIALIZATION, home),),
+                                   None, outcomes[last].index, settings, options, clamp_tol,
+                                   environment)
+        if failure is None:
+            outcomes[last] = replace(outcomes[last], motions=outcomes[last].motions + tuple(back))
+            current = back[-1].end
+        else:
+            return_reason = failure[0]
+    outcomes = _with_floors(outcomes, q_start, home, releases, mode, vlim, alim, lower, upper,
+                            returned=return_reason is None)
     return CycleResult(
         fruits=tuple(outcomes),
         order=tuple(sequence),
@@ -649,12 +811,88 @@ def plan_cycle(
         presets=pre,
         fruit_obstacles=fruit_obstacles,
         wall_time_ms=(time.perf_counter() - t0) * 1e3,
+        mode=mode,
+        waiting=waiting,
+        release_check=release_check,
+        return_reason=return_reason,
     )
 
 
+def _plan_legs(robot, sc, q_from, legs, f: Fruit | None, index, settings, options, clamp_tol,
+               environment):
+    """Plan and time the motions ``legs`` (``(kind, goal)``) one after the other from
+    ``q_from``: ``(motions, None)``, or ``(motions so far, (reason, message, kind))`` at the
+    first that does not reach. The fruit ``f`` is held on the releasing motion."""
+    motions: list[CycleMotion] = []
+    for kind, goal in legs:
+        held = f.radius if (f is not None and kind == MotionKind.RELEASING) else None
+        try:
+            res = plan(robot, sc, q_from, goal, settings, clamp_tol=clamp_tol,
+                       environment=environment, held_radius=held,
+                       validate=not options.timing)
+            traj = None
+            if res.reached and options.timing:
+                traj = time_path(robot, sc, res.waypoints, options, environment=environment,
+                                 held_radius=held)[0]
+        except (StartInCollisionError, GoalInCollisionError) as exc:
+            return motions, (exc.reason, f"{kind.value}: {exc.message}", kind)
+        except PlannerInputError as exc:
+            if isinstance(exc, SettingsError):
+                raise
+            # no timed motion passed coal's check: never returned as reached
+            res = replace(res, status=Status.NOT_REACHED, reason=Reason.VALIDATION_FAILED,
+                          waypoints=np.zeros((0, robot.nq)))
+        if not res.reached:
+            motions.append(CycleMotion(kind, index, sc, res))
+            reason = res.reason.value if res.reason is not None else Reason.LOCAL_MINIMUM.value
+            return motions, (reason, f"the {kind.value} motion did not reach ({reason})", kind)
+        motions.append(CycleMotion(kind, index, sc, res, traj))
+        # with an approach, the retreat brings the arm back to where the picking motion
+        # ended, so the next motion starts there
+        q_from = res.waypoints[-1]
+    return motions, None
+
+
+def _with_floors(outcomes, q_start, home, releases, mode, vlim, alim, lower, upper, *,
+                 returned: bool):
+    """Each picked fruit with ``lower_bound_s``: the joint-limit floor (``bounds.joint_floor``)
+    of the motions it executes, for the configurations the cycle chose (picking and grasp)
+    and the best release pose over the box for the same neighbours (docs/cycle.md)."""
+    picked = [k for k, o in enumerate(outcomes) if o.picked]
+    out = list(outcomes)
+    prev = q_start
+    for p, k in enumerate(picked):
+        f = outcomes[k]
+        pick = f.motion(MotionKind.PICKING).goal
+        floor = joint_floor(prev, pick, vlim, alim)
+        if f.approach is not None:
+            floor += 2.0 * joint_floor(f.approach.q_pregrasp, f.approach.q_grasp, vlim, alim)
+        nxt = outcomes[picked[p + 1]].motion(MotionKind.PICKING).goal if p + 1 < len(picked) \
+            else (home if returned else None)
+        if mode == "paper":
+            rel = releases[0]
+            floor += joint_floor(pick, rel, vlim, alim)
+            if f.motion(MotionKind.INITIALIZATION) is not None:
+                floor += joint_floor(rel, home, vlim, alim)
+            prev = home
+        else:
+            rel, _ = best_release(releases, pick, nxt, vlim, alim, lower, upper, "floor")
+            floor += joint_floor(pick, rel, vlim, alim)
+            if nxt is not None and p + 1 == len(picked):
+                floor += joint_floor(rel, home, vlim, alim)
+            prev = rel
+        out[k] = replace(f, lower_bound_s=float(floor))
+    return out
+
+
+def _frozen(a) -> np.ndarray:
+    out = np.array(a, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
 __all__ = [
-    "DUPLICATE_FRUIT", "ORDERS", "CycleMotion", "CyclePresets", "CycleResult", "Fruit", "FruitCycle",
-    "FruitStatus", "MotionKind", "as_fruit", "cycle_presets", "duplicate_fruits", "plan_cycle",
-    "run_joint_distance",
-    "shortest_order",
+    "DUPLICATE_FRUIT", "MODES", "ORDERS", "CycleMotion", "CyclePresets", "CycleResult", "Fruit",
+    "FruitCycle", "FruitStatus", "MotionKind", "as_fruit", "cycle_presets", "duplicate_fruits",
+    "plan_cycle", "run_joint_distance", "shortest_order",
 ]
