@@ -167,7 +167,8 @@ def plan_cycle_request(robot: RobotModel, request: CycleRequest, *,
         robot, scene(request.scene), request.start,
         [fruit(f, i) for i, f in enumerate(request.fruits)],
         settings=planner_settings(request.planner, time_budget_s),
-        presets=presets, order=request.order, fruit_obstacles=request.fruit_obstacles,
+        presets=presets, order=request.order, mode=request.mode,
+        fruit_obstacles=request.fruit_obstacles,
         clamp_tol=clamp_tol, options=options or motion_options(request.motion, max_motion_s),
         environment=environment(robot, request.environment),
     )
@@ -375,12 +376,30 @@ def cycle_response(robot: RobotModel, res: CycleResult, request: CycleRequest, *
         "start": res.start.tolist(),
         "end": np.asarray(res.end).tolist(),
         "presets": {"initial": res.presets.initial.tolist(), "release": res.presets.release.tolist()},
+        "mode": res.mode,
+        "waiting": _pose_check(res.waiting),
+        "release_preset": _pose_check(res.release_check),
+        "return_reason": res.return_reason,
         "fruits": [_fruit_out(robot, f, request, max_samples) for f in res.fruits],
         "planning_time_ms": res.planning_time_ms,
         "ik_time_ms": res.ik_time_ms,
         "wall_time_ms": res.wall_time_ms,
         "motion_time_s": res.motion_time_s,
+        "lower_bound_s": res.lower_bound_s,
+        "seconds_per_fruit": res.seconds_per_fruit,
+        "lower_bound_per_fruit_s": (res.lower_bound_s / len(res.picked)) if res.picked else None,
+        "fruits_per_hour": res.fruits_per_hour,
     })
+
+
+def _pose_check(p) -> dict | None:
+    """``PoseCheck`` of a ``cycle.ClearPose``."""
+    if p is None:
+        return None
+    return {"configuration": np.asarray(p.configuration).tolist(),
+            "preset": np.asarray(p.preset).tolist(), "source": p.source,
+            "distance_rad": float(p.distance_rad), "clearance_m": float(p.clearance_m),
+            "contact": p.contact}
 
 
 def _fruit_out(robot: RobotModel, f, request: CycleRequest, max_samples: int) -> dict:
@@ -407,9 +426,11 @@ def _fruit_out(robot: RobotModel, f, request: CycleRequest, max_samples: int) ->
         "approach": None if f.approach is None else approach_info(
             f.approach, _picking_transfer_duration(f)),
         "steps": steps,
+        "release": None if f.release is None else np.asarray(f.release).tolist(),
         "planning_time_ms": f.planning_time_ms,
         "ik_time_ms": f.ik_time_ms,
         "motion_time_s": f.motion_time_s,
+        "lower_bound_s": f.lower_bound_s,
     }
 
 

@@ -1,11 +1,15 @@
-"""``POST /plan/cycle``: fruit after fruit, three motions each (the paper's §2.2, Figure 4).
+"""``POST /plan/cycle``: fruit after fruit, pick and release over the box (docs/cycle.md).
 
-For every fruit: the picking motion from the arm's current configuration to the pre-grasp pose
-(then the straight approach into the fruit and the retreat along it), the releasing motion to
-the release preset over the storage box, and the initialization motion back to the initial
-preset. Fruits still on the tree are obstacles for every motion but their own picking; a
-picked fruit leaves the scene (it is in the gripper). A fruit that cannot be reached is
-reported with its reason and skipped; the others are still planned.
+For every fruit: the picking motion from where the arm is to the pre-grasp pose (then the
+straight approach into the fruit and the retreat along it) and the releasing motion to a
+release pose over the storage box's opening chosen for this fruit; after the last fruit, one
+motion back to the waiting pose (``mode: "direct"``, the default). ``mode: "paper"`` plans the
+paper's three motions per fruit (§2.2, Figure 4: releasing to the release preset,
+initialization back to the waiting pose every time), as its Table 8 does. The waiting pose is
+the initial preset when it is clear of the tree, else the nearest clear configuration found.
+Fruits still on the tree are obstacles for every motion but their own picking; a picked fruit
+leaves the scene (it is in the gripper). A fruit that cannot be reached is reported with its
+reason and skipped; the others are still planned.
 """
 
 from __future__ import annotations
@@ -56,13 +60,24 @@ class CycleRequest(BaseModel):
                                 "max_fruits (CITRUS_MAX_FRUITS). A stem given with a fruit is "
                                 "an obstacle throughout the cycle (unlike /plan, it may not "
                                 "touch the gripper on the approach).")
-    order: Literal["given", "shortest"] = Field(
+    order: Literal["given", "shortest", "fastest"] = Field(
         default="given",
         description="given: the fruits' order; shortest: the order that shortens the whole run "
-        "in joint space (every fruit's cycle ends on the initial preset, so only the first "
-        "choice matters; it is made exactly).",
+        "in straight-line joint distance; fastest: the order whose moves between fruits (over "
+        "the box) take least time at the joint limits along straight joint lines. Exact up to "
+        "10 fruits (paper mode: only the first fruit matters, every cycle ending on the "
+        "waiting pose).",
     )
-    presets: CyclePresetsSpec | None = Field(default=None, description="Preset overrides.")
+    mode: Literal["direct", "paper"] = Field(
+        default="direct",
+        description="direct: after a release the arm goes straight to the next fruit, and back "
+        "to the waiting pose only at the end, each fruit released over the box where its moves "
+        "are quickest; paper: the paper's three motions per fruit (picking, releasing to the "
+        "release preset, initialization to the waiting pose), as its Table 8.",
+    )
+    presets: CyclePresetsSpec | None = Field(
+        default=None, description="Preset overrides. A release preset given is the only "
+        "release pose (no choice over the box).")
     fruit_obstacles: bool = Field(
         default=True, description="Fruits still on the tree are sphere obstacles (the rule above)."
     )
@@ -87,6 +102,19 @@ class _Response(BaseModel):
 
 
 MotionKind = Literal["picking", "retreat", "releasing", "initialization"]
+
+
+class PoseCheck(_Response):
+    """A preset as the cycle used it: itself when clear, else the nearest clear configuration."""
+
+    configuration: list[float] = Field(description="What the cycle used, radians.")
+    preset: list[float] = Field(description="The preset asked for, radians.")
+    source: Literal["preset", "nearest_clear"] = Field(
+        description="preset: it was clear; nearest_clear: it touched the tree, a fruit or the "
+        "robot's surroundings, and this is the nearest clear configuration found.")
+    distance_rad: float = Field(description="Joint distance from the preset (Euclidean), rad.")
+    clearance_m: float | None = Field(description="Clearance of the configuration used, m.")
+    contact: str | None = Field(default=None, description="What the preset touched, if it did.")
 
 
 class CycleMotionStep(_Response):
@@ -139,25 +167,41 @@ class CycleFruitResponse(_Response):
     approach: ApproachInfo | None = Field(description="The straight approach that ends the "
                                           "picking motion (and that the retreat reverses).")
     steps: list[CycleStep] = Field(description="In execution order: picking, gripper close, "
-                                   "retreat, releasing, gripper open, initialization (a "
-                                   "skipped fruit: the motions planned until one failed, "
-                                   "none of them executed).")
+                                   "retreat, releasing, gripper open, then initialization "
+                                   "(paper mode: every fruit; direct mode: the last fruit "
+                                   "picked, the return to the waiting pose). A skipped "
+                                   "fruit: the motions planned until one failed, none of "
+                                   "them executed.")
+    release: list[float] | None = Field(default=None, description="Where the fruit was let "
+                                        "go over the box, radians; null when skipped.")
     planning_time_ms: float = Field(description="Sum of the motions' planning times, ms.")
     ik_time_ms: float = Field(description="IK and approach line, ms.")
     motion_time_s: float = Field(description="Seconds of executed motion for this fruit.")
+    lower_bound_s: float = Field(default=0.0, description="The least time the joint limits "
+                                 "allow for the same motions (each motion's slowest joint at "
+                                 "its speed and acceleration limits, from rest to rest; "
+                                 "docs/cycle.md); 0 when skipped.")
 
 
 class CycleResponse(_Response):
     """The whole run: one entry per fruit, in the order planned."""
 
     order: list[int] = Field(description="Fruit indices in the order planned.")
-    order_mode: Literal["given", "shortest"]
+    order_mode: Literal["given", "shortest", "fastest"]
+    mode: Literal["direct", "paper"] = "direct"
     picked: list[int]
     skipped: list[int]
     start: list[float]
-    end: list[float] = Field(description="Where the arm is after the run (initial if any fruit "
-                             "was picked, else start).")
-    presets: dict[str, list[float]] = Field(description="The initial and release presets used.")
+    end: list[float] = Field(description="Where the arm is after the run: the waiting pose if "
+                             "any fruit was picked, else start (direct mode: the last release "
+                             "pose if the return did not reach, return_reason says why).")
+    presets: dict[str, list[float]] = Field(description="The initial and release presets asked "
+                                            "for (the robot's, with the request's overrides).")
+    waiting: PoseCheck | None = Field(default=None, description="The waiting pose used.")
+    release_preset: PoseCheck | None = Field(default=None, description="The release preset's "
+                                             "check with the largest fruit held.")
+    return_reason: str | None = Field(default=None, description="Direct mode: why the final "
+                                      "return to the waiting pose did not reach; null otherwise.")
     fruits: list[CycleFruitResponse]
     planning_time_ms: float = Field(description="Sum of every motion's planning time, ms.")
     ik_time_ms: float
@@ -165,4 +209,14 @@ class CycleResponse(_Response):
                                 "validation, timing), ms.")
     motion_time_s: float = Field(description="Seconds the arm moves for the picked fruits: what "
                                  "the paper argues dominates planning time.")
+    lower_bound_s: float = Field(default=0.0, description="The joint limits' floor for the "
+                                 "same fruits and box, seconds: motion_time_s can approach, "
+                                 "never beat it (docs/cycle.md).")
+    seconds_per_fruit: float | None = Field(default=None, description="motion_time_s per "
+                                            "picked fruit; null when none.")
+    lower_bound_per_fruit_s: float | None = Field(default=None, description="lower_bound_s "
+                                                  "per picked fruit; null when none.")
+    fruits_per_hour: float | None = Field(default=None, description="Picked fruits per hour "
+                                          "of executed arm motion (3600 x picked / "
+                                          "motion_time_s); null when none.")
     worker_time_ms: float

@@ -7,7 +7,8 @@ branches around the fruits) that it does not publish. The tree here is ours,
 service's own ``app.core.cycle.plan_cycle`` with ``iapf_defaults()`` (the request has no
 ``planner`` block), parsed and planned as the service does (``app.api.convert``): the three fruits in the
 given order, so citrus 2 is picked from the initial preset after citrus 1, as in the paper's
-Figure 4. The field alone (no RRT fallback), as in the paper. Nothing is tuned here.
+Figure 4, in the paper's three-motion cycle (``mode: "paper"``; the service's default goes from
+one fruit's release straight to the next fruit, docs/cycle.md). The field alone (no RRT fallback), as in the paper. Nothing is tuned here.
 
 Run times are milliseconds of wall time on the machine that runs the reproduction (median of
 the timed runs after a warm-up); joint errors are degrees where the field stopped (the paper's
@@ -77,9 +78,11 @@ class CycleRun:
 
 
 def field_alone(request: CycleRequest) -> CycleRequest:
-    """``request`` planned with the field alone (no RRT fallback: the paper's planner has
-    none), ``iapf_defaults()`` otherwise."""
-    return request.model_copy(update={"planner": request.planner.model_copy(
+    """``request`` planned as the paper does: its three motions per fruit (``mode: "paper"``:
+    releasing to the release preset, initialization to the initial preset every time) and the
+    field alone (no RRT fallback: the paper's planner has none), ``iapf_defaults()``
+    otherwise."""
+    return request.model_copy(update={"mode": "paper", "planner": request.planner.model_copy(
         update={"fallback": False})})
 
 

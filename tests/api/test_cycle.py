@@ -19,6 +19,7 @@ def cycle() -> dict:
 
 
 def test_the_example_tree_cycle_picks_every_fruit(client, cycle):
+    cycle["mode"] = "paper"
     response = client.post("/v1/plan/cycle", json=cycle)
     assert response.status_code == 200, response.text
     body = response.json()
@@ -81,6 +82,8 @@ def test_the_shortest_order_and_preset_overrides(client, cycle):
     (lambda c: c["scene"]["spheres"][0].update(radius=-0.01), "invalid_geometry"),
     (lambda c: c.update(start=[0.0] * 5), "wrong_shape"),
     (lambda c: c.update(order="random"), "invalid_request"),
+    (lambda c: c.update(mode="fast"), "invalid_request"),
+    (lambda c: c.update(presets={"waiting": [0.0] * 6}), "invalid_request"),
     (lambda c: c.update(presets={"initial": [0, 0, 9.0, 0, 0, 0]}), "joint_limits"),
 ])
 def test_bad_cycle_requests_are_422_with_a_reason(client, cycle, change, reason):
@@ -88,6 +91,41 @@ def test_bad_cycle_requests_are_422_with_a_reason(client, cycle, change, reason)
     response = client.post("/plan/cycle", json=cycle)
     assert response.status_code == 422, response.text
     assert response.json()["reason"] == reason
+
+
+@pytest.mark.parametrize("field, value", [("mode", "fast"), ("order", "quickest")])
+def test_a_mode_or_order_not_understood_is_a_422_naming_the_field(client, cycle, field, value):
+    cycle[field] = value
+    response = client.post("/plan/cycle", json=cycle)
+    assert response.status_code == 422, response.text
+    assert [field] in [d["loc"][1:] for d in response.json()["detail"]]
+
+
+def test_the_direct_cycle_returns_once_and_reports_the_floor(client, cycle):
+    """The default cycle: after each release the arm goes to the next fruit; only the last
+    fruit picked ends with the return to the waiting pose. Motions are continuous, the answer
+    gives the joint limits' floor beside the executed seconds, and fruits per hour."""
+    body = client.post("/v1/plan/cycle", json=cycle).json()
+    assert body["mode"] == "direct" and body["picked"] == [0, 1, 2]
+    previous = np.array(cycle["start"])
+    for k, fruit in enumerate(body["fruits"]):
+        steps = [s.get("kind", s.get("action")) for s in fruit["steps"]]
+        tail = ["initialization"] if k == 2 else []
+        assert steps == ["picking", "close", "retreat", "releasing", "open", *tail]
+        for m in (s for s in fruit["steps"] if s["type"] == "motion"):
+            assert_trajectory(m["trajectory"], end=m["waypoints"][-1])
+            np.testing.assert_allclose(m["trajectory"]["points"][0]["positions"], previous,
+                                       atol=1e-9)
+            previous = np.array(m["trajectory"]["points"][-1]["positions"])
+        assert fruit["release"] == fruit["steps"][3]["goal"]
+        assert 0.0 < fruit["lower_bound_s"] <= fruit["motion_time_s"]
+    np.testing.assert_allclose(body["end"], body["waiting"]["configuration"])
+    assert body["waiting"]["source"] == "preset"
+    assert body["waiting"]["configuration"] == body["presets"]["initial"]
+    assert 0.0 < body["lower_bound_s"] <= body["motion_time_s"]
+    assert body["seconds_per_fruit"] == pytest.approx(body["motion_time_s"] / 3)
+    assert body["lower_bound_per_fruit_s"] == pytest.approx(body["lower_bound_s"] / 3)
+    assert body["fruits_per_hour"] == pytest.approx(3600.0 * 3 / body["motion_time_s"])
 
 
 def test_more_fruits_than_the_service_allows_is_a_422_naming_fruits(client, cycle):

@@ -71,6 +71,14 @@ def request_():
 
 @pytest.fixture(scope="module")
 def cycle(robot):
+    """The paper's three-motion cycle on the example tree (``mode: "paper"``)."""
+    req = convert.load_cycle_request(CYCLE_FILE).model_copy(update={"mode": "paper"})
+    return convert.plan_cycle_request(robot, req)
+
+
+@pytest.fixture(scope="module")
+def direct(robot):
+    """The default cycle on the example tree: no return between fruits."""
     return convert.plan_cycle_request(robot, convert.load_cycle_request(CYCLE_FILE))
 
 
@@ -210,7 +218,7 @@ def test_without_fruit_obstacles_only_the_tree_is_in_the_scenes(robot, request_)
 def test_an_unreachable_fruit_is_skipped_and_the_others_are_planned(robot, request_):
     far = Fruit(np.array([1.6, 0.0, 0.6]), None, 0.04)
     fruits = [request_.fruits[0], far, request_.fruits[1]]
-    res = plan_cycle(robot, request_.scene, request_.start, fruits)
+    res = plan_cycle(robot, request_.scene, request_.start, fruits, mode="paper")
     assert res.picked == (0, 2) and res.skipped == (1,)
     skipped = res.fruit(1)
     assert skipped.status == FruitStatus.SKIPPED
@@ -255,7 +263,8 @@ def test_a_fruit_given_again_is_skipped_once_planned_and_never_an_obstacle(robot
 def test_a_motion_that_does_not_reach_skips_its_fruit_and_nothing_moves(robot, request_):
     # releasing needs ~540 iterations of 0.01 rad (a 5.5 rad move), picking ~110: cap at 300
     settings = with_overrides(iapf_defaults(), fallback=False, loop={"max_iterations": 300})
-    res = plan_cycle(robot, request_.scene, request_.start, request_.fruits[:2], settings=settings)
+    res = plan_cycle(robot, request_.scene, request_.start, request_.fruits[:2], settings=settings,
+                     mode="paper")
     assert res.picked == ()
     for f in res.fruits:
         assert f.reason == "iteration_limit"
@@ -304,7 +313,7 @@ def test_shortest_order_is_the_best_permutation_and_plans(robot, request_):
     assert cost[order] == pytest.approx(min(cost.values()), abs=1e-12)
     assert cost[order] <= cost[(0, 1, 2)]
     assert order[0] == 2  # turned towards citrus 3, it goes first
-    res = plan_cycle(robot, request_.scene, start, request_.fruits, order="shortest")
+    res = plan_cycle(robot, request_.scene, start, request_.fruits, order="shortest", mode="paper")
     assert res.order == order and res.order_mode == "shortest"
     assert res.picked == order
 
@@ -337,6 +346,9 @@ def test_bad_input_raises_with_the_field(robot, request_):
     with pytest.raises(SettingsError) as exc:
         plan_cycle(robot, tree, start, fruits, order="random")
     assert exc.value.field == "order"
+    with pytest.raises(SettingsError) as exc:
+        plan_cycle(robot, tree, start, fruits, mode="fast")
+    assert exc.value.field == "mode"
     with pytest.raises(InvalidGeometryError) as exc:
         plan_cycle(robot, tree, start, [fruits[0], ([0.5, 0.0, 0.6], [0, 0, 0], 0.04)])
     assert exc.value.field == "fruits[1].approach"
@@ -354,11 +366,15 @@ def test_bad_input_raises_with_the_field(robot, request_):
     pick = _picks(robot, request_, robot.presets["initial"])[1]
     with pytest.raises(StartInCollisionError):
         plan_cycle(robot, tree, pick, fruits)
-    # a preset inside the tree
+    # a preset inside the tree with no clear configuration found near it (a search that
+    # looks only 1 mrad away): refused naming the preset
+    from app.core.cycle import WaitingSearch
+
     tool = robot.tool_pose(robot.presets["initial"]).translation
     crowded = Scene.from_primitives([*tree.spheres().tolist(), [*tool, 0.05]], tree.segments())
     with pytest.raises(GoalInCollisionError) as exc:
-        plan_cycle(robot, crowded, robot.presets["release"], fruits)
+        plan_cycle(robot, crowded, robot.presets["release"], fruits,
+                   waiting_search=WaitingSearch(radii=(1e-3,), samples=4))
     assert exc.value.field == "presets.initial"
 
 
@@ -425,3 +441,176 @@ def test_every_motion_of_the_tree_cycle_keeps_the_joint_limits(robot, cycle):
             assert np.all(np.abs(qd) <= vmax), f.index
             assert np.all(np.abs(qdd) <= amax), f.index
             np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-9)  # at rest at both ends
+
+
+# -- issue 19: the direct cycle, the release over the box, the waiting pose, the floor --------
+
+OPENING_MIN, OPENING_MAX, RIM = np.array([-0.49, -0.14]), np.array([-0.21, 0.14]), 0.20
+"""The storage box's inside, read here from its four walls in robots/ec63m.toml (not from the
+cycle's [cycle.release_box])."""
+
+
+def test_the_release_box_is_the_inside_of_the_storage_box_walls(robot):
+    import tomllib
+
+    from app.core.cycle import release_box
+    from app.core.defaults import ROBOTS_DIR
+
+    table = tomllib.loads((ROBOTS_DIR / "ec63m.toml").read_text())
+    boxes = {e["name"]: (np.asarray(e["center"]), np.asarray(e["half_extents"]))
+             for e in table["environment"] if e["name"].startswith("storage_box_")}
+    inner_x = (boxes["storage_box_back"][0][0] + boxes["storage_box_back"][1][0],
+               boxes["storage_box_front"][0][0] - boxes["storage_box_front"][1][0])
+    inner_y = (boxes["storage_box_right"][0][1] + boxes["storage_box_right"][1][1],
+               boxes["storage_box_left"][0][1] - boxes["storage_box_left"][1][1])
+    box = release_box(robot)
+    np.testing.assert_allclose(box.opening_min, [inner_x[0], inner_y[0]], atol=1e-12)
+    np.testing.assert_allclose(box.opening_max, [inner_x[1], inner_y[1]], atol=1e-12)
+    top = boxes["storage_box_front"][0][2] + boxes["storage_box_front"][1][2]
+    assert box.rim_height == pytest.approx(top)
+    np.testing.assert_allclose([inner_x[0], inner_y[0]], OPENING_MIN)
+    np.testing.assert_allclose([inner_x[1], inner_y[1]], OPENING_MAX)
+
+
+def test_the_direct_cycle_goes_from_release_to_the_next_fruit_and_returns_once(robot, direct,
+                                                                              request_):
+    assert direct.mode == "direct" and direct.picked == (0, 1, 2)
+    for k, f in enumerate(direct.fruits):
+        kinds = [m.kind for m in f.motions]
+        tail = [MotionKind.INITIALIZATION] if k == 2 else []
+        assert kinds == [MotionKind.PICKING, MotionKind.RELEASING, *tail]
+        assert all(m.reached and m.trajectory is not None for m in f.motions)
+    previous = request_.start
+    for m in direct.motions:  # continuous: each starts where the one before ended
+        np.testing.assert_array_equal(m.start, previous)
+        previous = m.waypoints[-1]
+    np.testing.assert_allclose(direct.end, robot.presets["initial"], atol=1e-12)
+    assert direct.waiting.source == "preset"
+
+
+def test_each_fruit_is_let_go_over_the_box_opening(robot, direct):
+    """Pinocchio's forward kinematics puts the held fruit's centre (the tool point) over the
+    opening shrunk by the fruit's radius, above the rim, the tool leaning at most 30 degrees
+    from down; the release configuration is clear by coal with the fruit held."""
+    from app.core.collision.validate import CollisionChecker
+    from app.core.collision.world import collision_model
+
+    for f in direct.fruits:
+        pose = robot.tool_pose(f.release)
+        p, r = pose.translation, f.fruit.radius
+        assert np.all(p[:2] >= OPENING_MIN + r - 1e-9) and np.all(p[:2] <= OPENING_MAX - r + 1e-9)
+        assert p[2] - r > RIM
+        assert -pose.rotation[2, 2] >= np.cos(np.radians(30.0)) - 1e-9
+        np.testing.assert_allclose(f.motion(MotionKind.RELEASING).goal, f.release)
+        held = CollisionChecker(robot, collision_model(robot, f.scene, None, influence=np.inf,
+                                                       held_radius=r))
+        assert held.clearance(f.release) > 0.0
+        assert np.all(f.release >= robot.lower) and np.all(f.release <= robot.upper)
+
+
+def test_every_direct_path_is_free_in_its_scene_and_keeps_the_limits(robot, direct, request_):
+    vmax, amax = robot.velocity_limit * 1.001, robot.acceleration_limit * 1.001
+    for f in direct.fruits:
+        for m in f.motions:
+            assert dense_min_clearance(robot, m.scene, m.waypoints) > 0.0, (f.index, m.kind)
+            t, q, qd, qdd = m.trajectory.sample_dense(0.001)
+            assert np.all(np.abs(qd) <= vmax) and np.all(np.abs(qdd) <= amax)
+
+
+def test_the_direct_cycle_is_quicker_than_the_papers_and_above_its_floor(direct, cycle):
+    assert direct.motion_time_s < 0.8 * cycle.motion_time_s
+    for res in (direct, cycle):
+        assert 0.0 < res.lower_bound_s <= res.motion_time_s
+        for f in res.fruits:
+            assert 0.0 < f.lower_bound_s <= f.motion_time_s + 1e-9
+        assert res.lower_bound_s == pytest.approx(sum(f.lower_bound_s for f in res.fruits))
+    assert direct.seconds_per_fruit == pytest.approx(direct.motion_time_s / 3)
+    assert direct.fruits_per_hour == pytest.approx(3600 * 3 / direct.motion_time_s)
+
+
+def test_the_floor_of_each_executed_motion_is_below_its_duration(robot, direct, cycle):
+    """The floor is a lower bound: every timed motion (and each approach line) lasts at least
+    the slowest joint's bang-bang time between its ends."""
+    from app.core.cycle import joint_floor
+
+    v, a = robot.velocity_limit, robot.acceleration_limit
+    for res in (direct, cycle):
+        for f in res.fruits:
+            for m in f.motions:
+                assert joint_floor(m.start, m.end, v, a) <= m.duration_s + 1e-9
+            ap = f.approach
+            assert joint_floor(ap.q_pregrasp, ap.q_grasp, v, a) <= ap.approach.duration + 1e-9
+
+
+def test_joint_floor_by_hand_and_against_toppra(robot):
+    """Golden values (the issue's joint 1 to the box: 2.84 rad at 2.618 rad/s, 5 rad/s^2 is
+    1.6095 s), and TOPP-RA's time-optimal timing of the straight line, one joint moving and
+    several."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    from app.core.cycle import joint_floor, joint_times, line_time
+
+    assert joint_times(2.84, 2.618, 5.0) == pytest.approx(2.84 / 2.618 + 2.618 / 5.0)
+    assert joint_times(0.5, 2.618, 5.0) == pytest.approx(2.0 * math.sqrt(0.5 / 5.0))
+    v, a = robot.velocity_limit, robot.acceleration_limit
+    rng = np.random.default_rng(3)
+    for d in (np.r_[2.84, np.zeros(5)], np.r_[0, 0.3, 0, 0, 0, 0], rng.uniform(-2, 2, 6)):
+        q0 = rng.uniform(-1, 1, 6)
+        q1 = q0 + d
+        path = ta.SplineInterpolator([0.0, 1.0], np.vstack([q0, q1]))
+        inst = algo.TOPPRA([constraint.JointVelocityConstraint(np.c_[-v, v]),
+                            constraint.JointAccelerationConstraint(np.c_[-a, a])], path,
+                           gridpoints=np.linspace(0.0, 1.0, 2001))
+        t_toppra = inst.compute_trajectory(0.0, 0.0).duration
+        assert line_time(q0, q1, v, a) == pytest.approx(t_toppra, rel=5e-3)
+        assert joint_floor(q0, q1, v, a) <= line_time(q0, q1, v, a) + 1e-12
+        if np.count_nonzero(d) == 1:
+            assert joint_floor(q0, q1, v, a) == pytest.approx(t_toppra, rel=5e-3)
+
+
+def test_a_preset_in_the_tree_is_replaced_by_the_nearest_clear_pose(robot, request_):
+    """Issue 19: a leaf cluster round the initial preset's tool no longer sinks the cycle. The
+    waiting pose is a clear configuration near the preset (coal: 20 mm from the tree and the
+    fruits), reported, and the cycle ends there."""
+    from app.core.collision.validate import CollisionChecker
+
+    tool = robot.tool_pose(robot.presets["initial"]).translation
+    crowded = Scene.from_primitives([*request_.scene.spheres().tolist(), [*tool, 0.05]],
+                                    request_.scene.segments())
+    res = plan_cycle(robot, crowded, robot.presets["release"], request_.fruits[1:2])
+    w = res.waiting
+    assert w.source == "nearest_clear" and "scene.spheres" in w.contact
+    assert 0.0 < w.distance_rad == pytest.approx(np.linalg.norm(w.configuration - w.preset))
+    np.testing.assert_array_equal(w.preset, robot.presets["initial"])
+    everything = rule_scene(crowded, request_.fruits[1:2], [0])
+    kinds = CollisionChecker(robot, everything).clearance_by_kind(w.configuration)
+    assert min(kinds["scene"], kinds["environment"]) > 0.02 - 1e-9 and kinds["self"] > 0.0
+    assert res.picked == (0,)
+    np.testing.assert_allclose(res.end, w.configuration, atol=1e-12)
+    paper = plan_cycle(robot, crowded, robot.presets["release"], request_.fruits[1:2],
+                       mode="paper")
+    np.testing.assert_allclose(paper.fruits[0].motion("initialization").goal, w.configuration)
+
+
+def test_the_order_by_cost_is_the_best_permutation():
+    from app.core.cycle.order import cost_order, order_cost
+
+    rng = np.random.default_rng(7)
+    for n in (2, 4, 6):
+        first, last = rng.uniform(0, 3, n), rng.uniform(0, 3, n)
+        step = rng.uniform(0, 3, (n, n))
+        best = min(itertools.permutations(range(n)), key=lambda p: order_cost(p, first, step, last))
+        got = cost_order(first, step, last)
+        assert sorted(got) == list(range(n))
+        assert order_cost(got, first, step, last) == pytest.approx(order_cost(best, first, step, last))
+    n = 14  # beyond the exact size: a permutation no worse than nearest neighbour's
+    first, last, step = rng.uniform(0, 3, n), rng.uniform(0, 3, n), rng.uniform(0, 3, (n, n))
+    assert sorted(cost_order(first, step, last)) == list(range(n))
+
+
+def test_the_fastest_order_plans_the_order_its_costs_choose(robot, request_):
+    res = plan_cycle(robot, request_.scene, request_.start, request_.fruits, order="fastest")
+    assert res.order_mode == "fastest" and sorted(res.order) == [0, 1, 2]
+    assert res.picked == res.order

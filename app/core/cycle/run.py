@@ -691,6 +691,7 @@ def plan_cycle(
             "the initial preset is in collision and no clear configuration was found near it: "
             f"{everything.describe_contact(pre.initial)}", field="presets.initial")
     home = waiting.configuration
+    fixed = mode == "paper" or overridden or box is None  # one release pose, as given
     vlim, alim = _limits(robot, options)
     lower, upper = robot.lower, robot.upper
     used = CyclePresets(initial=_frozen(home), release=_frozen(release_check.configuration))
@@ -772,7 +773,8 @@ def plan_cycle(
                     (MotionKind.INITIALIZATION, home))
         else:
             after = next((prepared[k][0] for k in sequence[pos + 1:] if k in prepared), home)
-            release = best_release(releases, pick_goal, after, vlim, alim, lower, upper)[0]
+            release = releases[0] if fixed else \
+                best_release(releases, pick_goal, after, vlim, alim, lower, upper)[0]
             legs = ((MotionKind.PICKING, pick_goal), (MotionKind.RELEASING, release))
         motions, failure = _plan_legs(robot, sc, current, legs, f, i, settings, options,
                                       clamp_tol, environment)
@@ -800,8 +802,8 @@ def plan_cycle(
             current = back[-1].end
         else:
             return_reason = failure[0]
-    outcomes = _with_floors(outcomes, q_start, home, releases, mode, vlim, alim, lower, upper,
-                            returned=return_reason is None)
+    outcomes = _with_floors(outcomes, q_start, home, releases, mode, fixed, vlim, alim, lower,
+                            upper, returned=return_reason is None)
     return CycleResult(
         fruits=tuple(outcomes),
         order=tuple(sequence),
@@ -853,7 +855,7 @@ def _plan_legs(robot, sc, q_from, legs, f: Fruit | None, index, settings, option
     return motions, None
 
 
-def _with_floors(outcomes, q_start, home, releases, mode, vlim, alim, lower, upper, *,
+def _with_floors(outcomes, q_start, home, releases, mode, fixed, vlim, alim, lower, upper, *,
                  returned: bool):
     """Each picked fruit with ``lower_bound_s``: the joint-limit floor (``bounds.joint_floor``)
     of the motions it executes, for the configurations the cycle chose (picking and grasp)
@@ -876,7 +878,8 @@ def _with_floors(outcomes, q_start, home, releases, mode, vlim, alim, lower, upp
                 floor += joint_floor(rel, home, vlim, alim)
             prev = home
         else:
-            rel, _ = best_release(releases, pick, nxt, vlim, alim, lower, upper, "floor")
+            rel = releases[0] if fixed else \
+                best_release(releases, pick, nxt, vlim, alim, lower, upper, "floor")[0]
             floor += joint_floor(pick, rel, vlim, alim)
             if nxt is not None and p + 1 == len(picked):
                 floor += joint_floor(rel, home, vlim, alim)

@@ -29,7 +29,9 @@ class WaitingSearch:
     """How the nearest clear configuration is searched for (radians, metres)."""
 
     margin_m: float = 0.02
-    """Clearance a substitute keeps from everything (the preset itself need only be clear)."""
+    """Clearance a substitute keeps from the scene and the surroundings (the preset itself
+    need only be clear); from the arm's own links, any clearance (the presets themselves keep
+    a few millimetres between neighbouring links)."""
     radii: tuple[float, ...] = (0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3, 1.6, 2.0)
     """Joint-space radii of the spheres tried, in order (rad, Euclidean over the joints)."""
     samples: int = 128
@@ -61,6 +63,12 @@ class ClearPose:
     """What the preset touched (``CollisionModel.describe_contact``), when it did."""
 
 
+def _clear(model: CollisionModel, q, margin: float) -> bool:
+    kinds = model.clearance_by_kind(q)
+    return (kinds.get("scene", np.inf) > margin and kinds.get("environment", np.inf) > margin
+            and kinds.get("self", np.inf) > 0.0)
+
+
 def clear_pose(robot: RobotModel, model: CollisionModel, preset,
                search: WaitingSearch | None = None) -> ClearPose | None:
     """``preset`` when ``model`` finds it clear, else the nearest clear configuration the
@@ -78,14 +86,14 @@ def clear_pose(robot: RobotModel, model: CollisionModel, preset,
         dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
         cands = np.clip(q0 + radius * dirs, lo, hi)
         clear = [(float(np.linalg.norm(c - q0)), k) for k, c in enumerate(cands)
-                 if model.clearance(c) > search.margin_m]
+                 if _clear(model, c, search.margin_m)]
         if not clear:
             continue
         _, k = min(clear)
         inside, outside = 0.0, 1.0  # fractions along preset -> candidate: touching, clear
         for _ in range(search.bisections):
             mid = 0.5 * (inside + outside)
-            if model.clearance(q0 + mid * (cands[k] - q0)) > search.margin_m:
+            if _clear(model, q0 + mid * (cands[k] - q0), search.margin_m):
                 outside = mid
             else:
                 inside = mid
