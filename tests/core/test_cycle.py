@@ -508,13 +508,26 @@ def test_each_fruit_is_let_go_over_the_box_opening(robot, direct):
         assert np.all(f.release >= robot.lower) and np.all(f.release <= robot.upper)
 
 
-def test_every_direct_path_is_free_in_its_scene_and_keeps_the_limits(robot, direct, request_):
+def test_every_direct_motion_as_executed_is_free_and_keeps_the_limits(robot, direct):
+    """What the controller runs, sampled every millisecond, is clear by coal in the motion's
+    scene (the fruit held on the releasing motion) and within the joint limits; a motion
+    timed along its ends' straight line (``_straight_if_free``) included."""
+    from app.core.collision.validate import CollisionChecker
+    from app.core.collision.world import collision_model
+
     vmax, amax = robot.velocity_limit * 1.001, robot.acceleration_limit * 1.001
+    straight = 0
     for f in direct.fruits:
         for m in f.motions:
-            assert dense_min_clearance(robot, m.scene, m.waypoints) > 0.0, (f.index, m.kind)
+            held = f.fruit.radius if m.kind == MotionKind.RELEASING else None
+            coal = CollisionChecker(robot, collision_model(robot, m.scene, None,
+                                                           influence=np.inf, held_radius=held))
             t, q, qd, qdd = m.trajectory.sample_dense(0.001)
+            assert min(coal.clearance(x) for x in q) > 0.0, (f.index, m.kind)
             assert np.all(np.abs(qd) <= vmax) and np.all(np.abs(qdd) <= amax)
+            np.testing.assert_allclose(q[[0, -1]], [m.start, m.end], atol=1e-9)
+            straight += len(m.trajectory.waypoints) == 2
+    assert straight >= 1
 
 
 def test_the_direct_cycle_is_quicker_than_the_papers_and_above_its_floor(direct, cycle):

@@ -1,52 +1,62 @@
-"""The picking cycle: fruit after fruit, pick, release, return (Tang et al. 2021, section 2.2).
+"""The picking cycle: fruit after fruit, pick and release over the box (Tang et al. 2021, §2.2).
 
-Each fruit costs three motions (the paper's Figure 4 and Table 8):
+**Modes.** ``mode="direct"`` (the default, issue 19): each fruit costs two motions, and the run
+one more at its end:
 
-1. **picking**: from the arm's current configuration to the picking configuration, found by
-   inverse kinematics at the fruit (``app.core.model.ik.picking_configuration``, the collision-free
-   solution nearest to the current configuration);
-2. **releasing**: from there to the ``release`` preset, over the storage box;
-3. **initialization**: from there to the ``initial`` preset, where the arm waits for the next
-   fruit.
+1. **picking**: from where the arm is (the start, or the previous fruit's release pose) to the
+   pre-grasp pose (``plan_approach``: the straight approach into the fruit and the retreat
+   follow) or, without an approach distance, the grasp configuration
+   (``picking_configuration``);
+2. **releasing**: from there to a release pose over the box's opening chosen for this fruit
+   (``release.best_release``: the quickest way on to the next fruit's pre-grasp pose);
+3. after the last fruit picked, one **initialization** motion to the waiting pose.
 
-Each motion is one ``app.core.planning.planner.plan`` call with its own waypoints and metrics, validated
-with coal like every plan. Presets are the robot's (``robots/<name>.toml``, ``[presets]``) unless
-the call overrides them.
+``mode="paper"``: the paper's three motions per fruit (Figure 4, Table 8): picking, releasing
+to the ``release`` preset, initialization to the waiting pose, every time.
 
-**The fruit rule.** The scene of a fruit's three motions is the tree plus every fruit still on
-it, as a sphere of the fruit's radius, *except* the fruit being picked: it is the target of its
-own picking motion, and from then on it is in the gripper, so it has left the tree for its
-releasing and initialization motions and for every later fruit. (The three motions of a fruit
-therefore share one scene.) Tree primitives lying entirely inside a fruit's sphere (the fruit
-itself modelled in the scene, its calyx) belong to that fruit and leave with it, the rule
-``picking_configuration`` applies to the fruit being picked. The fruit in the gripper is not
-added to the arm's collision geometry: the gripper capsule ends where a fruit of 0.04 m begins,
-and the held fruit is not checked against the tree (the paper does not either).
-``fruit_obstacles=False`` drops the fruits from every scene (only the tree is an obstacle).
+Each motion is one ``app.core.planning.planner.plan`` call, timed under the robot's limits and
+checked by coal along the timed motion. When the kernel certifies the straight joint line
+between a reached path's ends free, that line is what is timed (the shortest shortcut).
 
-**Failures are outcomes.** A fruit's three motions are planned before any of them is executed
-and are executed only as a whole. When the inverse kinematics fails (``fruit_unreachable``:
-out of reach or outside the joint limits; ``goal_in_collision``: every picking configuration
-touches the tree or another fruit) or a motion ends ``not_reached`` (its ``Reason``:
-``local_minimum``, ``iteration_limit``, ``time_budget``, ``validation_failed``), the fruit is
-reported as skipped with that reason and the motions planned so far. Nothing is executed: the
-arm stays where it was when the fruit's cycle began, the fruit stays on the tree (an obstacle
-for the fruits after it), and the next fruit is planned from that same configuration. Only bad
-input raises (``PlannerInputError``): a malformed fruit, preset or order, or a start or preset
-that touches the tree or a fruit.
+**Presets.** The robot's (``robots/<name>.toml``, ``[presets]``) unless the call overrides them.
+The waiting pose is the ``initial`` preset when it is clear of the tree and the fruits, else the
+nearest clear configuration ``waiting.clear_pose`` finds (reported in ``CycleResult.waiting``);
+the release preset likewise, with the largest fruit held. A given release preset is the only
+release pose; otherwise direct mode chooses among the candidates over the box's opening
+(``[cycle.release_box]``) that are clear with the largest fruit held.
 
-**Order.** ``order="given"`` plans the fruits in the order of the call. ``order="shortest"``
-picks the order that minimises the run's straight-line joint distance (``run_joint_distance``:
-the sum over picked fruits of ``|from - pick| + |pick - release| + |release - initial|``,
-Euclidean over the joints, radians). Because every fruit's cycle ends on the ``initial``
-preset, the next one always starts there, and the picking configuration chosen from there does
-not depend on which fruit came before: only the first fruit starts from ``start``. The exact
-minimiser is therefore to pick first the fruit for which starting from ``start`` instead of
-from ``initial`` saves the most (ties: the earlier fruit of the call), then the others in the
-given order; there are no pick-to-pick moves whose order would matter. When ``start`` is the
-``initial`` preset every order has the same distance and the given order is kept. Picking
-configurations for the order are solved against the tree and all the other fruits; a fruit
-they find unreachable goes last.
+**The fruit rule.** The scene of a fruit's motions is the tree plus every fruit still on it, as
+a sphere of the fruit's radius, *except* the fruit being picked: it is the target of its own
+picking motion, and from then on it is in the gripper, so it has left the tree for its later
+motions and for every later fruit. (The motions of a fruit therefore share one scene.) Tree
+primitives lying entirely inside a fruit's sphere (the fruit itself modelled in the scene, its
+calyx) belong to that fruit and leave with it, the rule ``picking_configuration`` applies to
+the fruit being picked. The held fruit is checked like a link on the releasing motion and the
+retreat. ``fruit_obstacles=False`` drops the fruits from every scene.
+
+**Failures are outcomes.** A fruit's motions are planned before any of them is executed and
+are executed only as a whole. When the inverse kinematics fails (``fruit_unreachable``,
+``goal_in_collision``) or a motion ends ``not_reached`` (its ``Reason``), the fruit is reported
+as skipped with that reason and the motions planned so far. Nothing of it is executed: the arm
+stays where it was, the fruit stays on the tree (an obstacle for the fruits after it), and the
+next fruit is planned from that same configuration. Direct mode: when the final return does
+not reach, the arm ends over the box (``CycleResult.return_reason``). Only bad input raises
+(``PlannerInputError``): a malformed fruit, preset, order or mode, a start that touches the
+tree or a fruit, or a preset that does with no clear configuration found near it.
+
+**Order.** ``order="given"`` plans the fruits in the order of the call. In paper mode every
+fruit's cycle ends on the waiting pose, so only the first fruit matters: ``"shortest"`` picks
+first the fruit for which starting from ``start`` instead of the waiting pose saves the most
+straight-line joint distance (``run_joint_distance``, ``shortest_order``: exact), ``"fastest"``
+the most straight-line time. In direct mode the moves between fruits pass over the box, and
+``order.cost_order`` minimises their sum (joint distance or straight-line time at the joint
+limits through each pair's best release pose, ``_step_costs``), exactly up to 10 fruits. Each
+fruit's pick is prepared once for this (against the tree and every other fruit, from the
+waiting pose) and reused at its turn; a fruit it finds unreachable goes last and is tried
+again at its turn.
+
+**The floor.** ``FruitCycle.lower_bound_s``: the joint limits' floor (``bounds.joint_floor``)
+of the motions the fruit executes, for the configurations the cycle chose (docs/cycle.md).
 
 **Requests.** A ``/plan/cycle`` body (a file such as ``examples/citrus_tree_cycle.json``) is
 parsed by one parser, the service's schema ``app.models.cycle.CycleRequest``, and
@@ -104,19 +114,19 @@ _INSIDE_TOL = 1e-9  # m: a primitive this far past a fruit's sphere still counts
 
 
 class MotionKind(str, Enum):
-    """The three motions of a fruit's cycle, named as in the paper's Table 8."""
+    """The motions of a cycle, named as in the paper's Table 8."""
 
     PICKING = "picking"
     """Current configuration -> picking configuration at the fruit."""
     RELEASING = "releasing"
-    """Picking configuration -> ``release`` preset (over the storage box)."""
+    """Picking configuration -> a release pose over the storage box."""
     INITIALIZATION = "initialization"
-    """``release`` preset -> ``initial`` preset (waiting for the next fruit)."""
+    """Release pose -> the waiting pose (paper mode: every fruit; direct: the run's end)."""
 
 
 class FruitStatus(str, Enum):
     PICKED = "picked"
-    """All three motions reached: the fruit's cycle is executed."""
+    """All its motions reached: the fruit's cycle is executed."""
     SKIPPED = "skipped"
     """IK failed or a motion did not reach: nothing of this fruit is executed."""
 
@@ -142,8 +152,9 @@ class CycleMotion:
     """The obstacles of this motion: the tree and the fruits still on it (the fruit rule)."""
     result: PlanResult
     trajectory: Trajectory | None = None
-    """The motion timed (``motion.time_path``): through a smoothed subset of ``waypoints``,
-    at rest at both ends; None when not reached or timing is off."""
+    """The motion timed (``motion.time_path``): through a smoothed subset of ``waypoints``
+    (its first and last alone when their straight line is free), at rest at both ends; None
+    when not reached or timing is off."""
 
     @property
     def duration_s(self) -> float:
@@ -834,8 +845,10 @@ def _plan_legs(robot, sc, q_from, legs, f: Fruit | None, index, settings, option
                        validate=not options.timing)
             traj = None
             if res.reached and options.timing:
-                traj = time_path(robot, sc, res.waypoints, options, environment=environment,
-                                 held_radius=held)[0]
+                traj = _straight_if_free(robot, sc, res.waypoints, options, environment, held)
+                if traj is None:
+                    traj = time_path(robot, sc, res.waypoints, options,
+                                     environment=environment, held_radius=held)[0]
         except (StartInCollisionError, GoalInCollisionError) as exc:
             return motions, (exc.reason, f"{kind.value}: {exc.message}", kind)
         except PlannerInputError as exc:
@@ -853,6 +866,28 @@ def _plan_legs(robot, sc, q_from, legs, f: Fruit | None, index, settings, option
         # ended, so the next motion starts there
         q_from = res.waypoints[-1]
     return motions, None
+
+
+def _straight_if_free(robot, sc, waypoints, options: MotionOptions, environment, held):
+    """The motion timed along the straight joint line from the path's first waypoint to its
+    last (the shortest shortcut of the path, the one the smoothing may miss) when the
+    kernel certifies that line free of everything, the fruit held if ``held``; None when it
+    is not, or when the timed line fails ``time_path``'s checks (coal on the executed motion),
+    the path is then timed as planned. Issue 19: half the transfers that the smoothing left
+    with a corner had a free straight line, and their corners cost 16 % over it."""
+    ends = np.asarray(waypoints)[[0, -1]]
+    if len(waypoints) <= 2 or not options.smooth:
+        return None
+    model = collision_model(robot, sc, environment, held_radius=held)
+    if model.certify(ends[0], ends[1]) is None:
+        return None
+    try:
+        return time_path(robot, sc, ends, replace(options, smooth=False),
+                         environment=environment, held_radius=held)[0]
+    except PlannerInputError as exc:
+        if isinstance(exc, SettingsError):
+            raise
+        return None
 
 
 def _with_floors(outcomes, q_start, home, releases, mode, fixed, vlim, alim, lower, upper, *,
