@@ -1,10 +1,20 @@
-"""Benchmark of the picking cycle against issue 5's "Numbers to reach".
+"""Benchmarks of the picking cycle: issue 5's "Numbers to reach" and issue 19's harvest.
 
-Run from the repository root (a few seconds):
+Run from the repository root:
 
-    .venv/bin/python bench/bench_cycle.py [--reps 50]
+    .venv/bin/python bench/bench_cycle.py [--reps 50]            # the example tree, seconds
+    .venv/bin/python bench/bench_cycle.py --trees 50 [--fruits 4] # harvest, ~2.5 min
 
-It plans the whole three-fruit cycle of ``examples/citrus_tree_cycle.json`` (nine motions:
+``--trees N``: issue 19's benchmark (``harvest``): N seeded synthetic trees of varied density
+(``synthetic_tree``), today's cycle (paper mode, given order, the tree refused whole when the
+initial preset touches it) beside the new one (direct mode, ``order="fastest"``): the share of
+the pickable fruits picked (``pickable``, independent of the cycle), the median and p90
+executed seconds per picked fruit, fruits per hour of arm motion, the joint limits' floor
+and the gap to it, the planning time per tree, and the targets (>= 95 % picked, <= 15 %
+over the floor) with ``met`` or ``MISSED``.
+
+Without ``--trees``:
+it plans the whole three-fruit cycle of ``examples/citrus_tree_cycle.json`` (nine motions:
 picking, releasing and initialization for each fruit, every one validated with coal) with
 ``iapf_defaults()``, ``--reps`` times after a warm-up, and prints the commit, the machine's load,
 and as median / p90 over the runs: the wall time of ``plan_cycle`` (order, IK, nine plans,
@@ -317,7 +327,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     robot = load_robot()
     warm_up()
-    request = load_cycle_request(EXAMPLE)  # no planner block: iapf_defaults()
+    # no planner block: iapf_defaults(); issue 5's figure is the paper's nine-motion cycle
+    request = load_cycle_request(EXAMPLE).model_copy(update={"mode": "paper"})
     tree = scene(request.scene)
     first = plan_cycle_request(robot, request)
     print(f"warm-up {(time.perf_counter() - t0):.1f} s (robot, kernels, one cycle)")
