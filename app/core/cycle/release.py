@@ -101,12 +101,18 @@ def _box_of(name: str) -> ReleaseBox | None:
 
 
 _CANDIDATES: dict = {}
+RADIUS_STEP = 0.005
+"""Metres: candidates are solved for the fruit radius rounded up to a multiple of this."""
 
 
 def release_candidates(robot: RobotModel, box: ReleaseBox, radius: float) -> np.ndarray:
-    """(m, n) configurations holding a fruit of ``radius`` over ``box``'s opening (every IK
-    branch of every centre and tool axis of the module docstring), radians; cached."""
-    key = (id(robot), box, round(float(radius), 4))
+    """(m, n) configurations holding a fruit of ``radius`` (or less) over ``box``'s opening
+    (every IK branch of every centre and tool axis of the module docstring), radians; cached
+    per robot, box and ``radius`` rounded up to ``RADIUS_STEP``."""
+    # the radius rounded up to RADIUS_STEP: a few cache entries however the fruits vary (each
+    # costs ~0.4 s of IK here), the centres kept over the opening for any smaller fruit
+    radius = RADIUS_STEP * math.ceil(float(radius) / RADIUS_STEP - 1e-9)
+    key = (id(robot), box, round(radius, 6))
     hit = _CANDIDATES.get(key)
     if hit is not None and hit[0] is robot:
         return hit[1]
