@@ -627,3 +627,22 @@ def test_the_fastest_order_plans_the_order_its_costs_choose(robot, request_):
     res = plan_cycle(robot, request_.scene, request_.start, request_.fruits, order="fastest")
     assert res.order_mode == "fastest" and sorted(res.order) == [0, 1, 2]
     assert res.picked == res.order
+
+
+def test_the_paper_cycles_floor_adds_its_motions_floors(robot, cycle):
+    """Paper mode, computed again from the configurations: from where the fruit's cycle began
+    to its pre-grasp pose, the approach and the retreat, to the release preset and back to the
+    initial preset, each the slowest joint's bang-bang time (formula written out here)."""
+    v, a = robot.velocity_limit, robot.acceleration_limit
+
+    def floor(q0, q1):
+        d = np.abs(np.asarray(q1) - np.asarray(q0))
+        return max(2 * math.sqrt(x / aa) if x <= vv * vv / aa else x / vv + vv / aa
+                   for x, vv, aa in zip(d, v, a))
+
+    rel, init = robot.presets["release"], robot.presets["initial"]
+    for f in cycle.fruits:
+        ap = f.approach
+        expected = (floor(f.start, ap.q_pregrasp) + 2 * floor(ap.q_pregrasp, ap.q_grasp)
+                    + floor(ap.q_pregrasp, rel) + floor(rel, init))
+        assert f.lower_bound_s == pytest.approx(expected, rel=1e-12)
