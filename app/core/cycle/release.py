@@ -137,16 +137,18 @@ def release_candidates(robot: RobotModel, box: ReleaseBox, radius: float) -> np.
     return out
 
 
-def best_release(candidates: np.ndarray, q_from, q_to, vlim, alim, lower, upper,
-                 metric: str = "time") -> tuple[np.ndarray, float] | None:
-    """The candidate (a row of ``candidates``, each joint turned by a multiple of 2 pi within
-    ``lower``/``upper`` where that is quicker) minimising the way from ``q_from`` to it plus
-    from it to ``q_to`` (``q_to`` None: the first leg alone), with that cost. ``metric``:
-    ``"time"`` (``bounds.line_time`` of the straight joint lines, s), ``"floor"``
-    (``bounds.joint_floor``, s) or ``"distance"`` (Euclidean joint distance, rad). None
-    without candidates."""
+def ranked_releases(candidates: np.ndarray, q_from, q_to, vlim, alim, lower, upper,
+                    metric: str = "time") -> tuple[np.ndarray, np.ndarray]:
+    """Every candidate (a row of ``candidates``, each joint turned by a multiple of 2 pi within
+    ``lower``/``upper`` where that is quicker) with the cost of the way from ``q_from`` to it
+    plus from it to ``q_to`` (``q_to`` None: the first leg alone), cheapest first: ``(configs
+    (m, n), costs (m,))``. ``metric``: ``"time"`` (``bounds.line_time`` of the straight joint
+    lines, s), ``"floor"`` (``bounds.joint_floor``, s) or ``"distance"`` (Euclidean joint
+    distance, rad)."""
+    if metric not in ("time", "floor", "distance"):
+        raise ValueError(f"metric must be time, floor or distance, got {metric!r}")
     if len(candidates) == 0:
-        return None
+        return np.zeros((0, len(lower))), np.zeros(0)
     q_from = np.asarray(q_from, dtype=float)
     turns = np.array([0.0, -2.0 * math.pi, 2.0 * math.pi])
     reps = candidates[:, :, None] + turns  # (m, n, 3)
@@ -167,12 +169,19 @@ def best_release(candidates: np.ndarray, q_from, q_to, vlim, alim, lower, upper,
         total = sum(np.linalg.norm(b - a, axis=-1) for a, b in legs)
     elif metric == "floor":
         total = sum(joint_times(b - a, vlim, alim).max(axis=-1) for a, b in legs)
-    elif metric == "time":
-        total = sum(line_time(a, b, vlim, alim) for a, b in legs)
     else:
-        raise ValueError(f"metric must be time, floor or distance, got {metric!r}")
-    i = int(np.argmin(total))
-    return chosen[i].copy(), float(total[i])
+        total = sum(line_time(a, b, vlim, alim) for a, b in legs)
+    order = np.argsort(total, kind="stable")
+    return chosen[order], np.asarray(total)[order]
 
 
-__all__ = ["ReleaseBox", "best_release", "release_box", "release_candidates"]
+def best_release(candidates: np.ndarray, q_from, q_to, vlim, alim, lower, upper,
+                 metric: str = "time") -> tuple[np.ndarray, float] | None:
+    """The cheapest of ``ranked_releases`` with its cost; None without candidates."""
+    configs, costs = ranked_releases(candidates, q_from, q_to, vlim, alim, lower, upper, metric)
+    if len(configs) == 0:
+        return None
+    return configs[0].copy(), float(costs[0])
+
+
+__all__ = ["ReleaseBox", "best_release", "ranked_releases", "release_box", "release_candidates"]

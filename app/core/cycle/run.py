@@ -88,7 +88,13 @@ from app.core.errors import (
 )
 from app.core.cycle.bounds import joint_floor, line_time
 from app.core.cycle.order import cost_order
-from app.core.cycle.release import ReleaseBox, best_release, release_box, release_candidates
+from app.core.cycle.release import (
+    ReleaseBox,
+    best_release,
+    ranked_releases,
+    release_box,
+    release_candidates,
+)
 from app.core.cycle.waiting import PRESET, ClearPose, WaitingSearch, clear_pose
 from app.core.defaults import DEFAULT_FRUIT_RADIUS
 from app.core.fruit import Fruit, as_fruit
@@ -784,8 +790,8 @@ def plan_cycle(
                     (MotionKind.INITIALIZATION, home))
         else:
             after = next((prepared[k][0] for k in sequence[pos + 1:] if k in prepared), home)
-            release = releases[0] if fixed else \
-                best_release(releases, pick_goal, after, vlim, alim, lower, upper)[0]
+            release = releases[0] if fixed else _release_for(
+                robot, sc, environment, f.radius, releases, pick_goal, after, vlim, alim)
             legs = ((MotionKind.PICKING, pick_goal), (MotionKind.RELEASING, release))
         motions, failure = _plan_legs(robot, sc, current, legs, f, i, settings, options,
                                       clamp_tol, environment)
@@ -866,6 +872,28 @@ def _plan_legs(robot, sc, q_from, legs, f: Fruit | None, index, settings, option
         # ended, so the next motion starts there
         q_from = res.waypoints[-1]
     return motions, None
+
+
+RELEASE_TRIES = 24
+"""Release candidates (cheapest first) whose straight lines are tried before the cheapest is
+taken regardless."""
+
+
+def _release_for(robot, sc, environment, radius, releases, pick, after, vlim, alim):
+    """The release pose for a fruit picked at ``pick`` before moving on to ``after``: the
+    cheapest candidate (``ranked_releases``) among the first ``RELEASE_TRIES`` whose straight
+    joint lines there (the fruit held) and on to ``after`` the kernel certifies free in
+    ``sc``, so that both transfers can be timed along their lines (``_straight_if_free``);
+    else the cheapest. Issue 19: transfers with a corner cost 25 % over their line."""
+    configs, costs = ranked_releases(releases, pick, after, vlim, alim, robot.lower, robot.upper)
+    held = collision_model(robot, sc, environment, held_radius=radius)
+    empty = collision_model(robot, sc, environment)
+    for q, c in zip(configs[:RELEASE_TRIES], costs[:RELEASE_TRIES]):
+        if c > 1.05 * costs[0]:
+            break  # a free line is worth a few per cent, not more
+        if held.certify(pick, q) is not None and empty.certify(q, after) is not None:
+            return q
+    return configs[0]
 
 
 def _straight_if_free(robot, sc, waypoints, options: MotionOptions, environment, held):
