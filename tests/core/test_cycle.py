@@ -646,3 +646,27 @@ def test_the_paper_cycles_floor_adds_its_motions_floors(robot, cycle):
         expected = (floor(f.start, ap.q_pregrasp) + 2 * floor(ap.q_pregrasp, ap.q_grasp)
                     + floor(ap.q_pregrasp, rel) + floor(rel, init))
         assert f.lower_bound_s == pytest.approx(expected, rel=1e-12)
+
+
+def test_ranked_releases_are_cheapest_first_and_beat_the_preset(robot, direct):
+    """Over the box's candidates, ranked by the straight-line time from a fruit's pre-grasp
+    pose to the box and on to the next fruit's: ascending, each cost recomputed from its two
+    legs, joints kept within their limits, and the cheapest no dearer than the release
+    preset's way (the preset being one pose over the opening)."""
+    from app.core.cycle import line_time, release_box, release_candidates
+    from app.core.cycle.release import best_release, ranked_releases
+
+    v, a = robot.velocity_limit, robot.acceleration_limit
+    cands = release_candidates(robot, release_box(robot), 0.04)
+    assert len(cands) > 100
+    pre = [f.approach.q_pregrasp for f in direct.fruits]
+    for p, q in zip(pre, pre[1:]):
+        configs, costs = ranked_releases(cands, p, q, v, a, robot.lower, robot.upper)
+        assert np.all(np.diff(costs) >= 0.0)
+        for r, c in zip(configs[:5], costs[:5]):
+            assert c == pytest.approx(line_time(p, r, v, a) + line_time(r, q, v, a))
+        assert np.all(configs >= robot.lower - 1e-12) and np.all(configs <= robot.upper + 1e-12)
+        best, cost = best_release(cands, p, q, v, a, robot.lower, robot.upper)
+        np.testing.assert_array_equal(best, configs[0])
+        preset = robot.presets["release"]
+        assert cost <= line_time(p, preset, v, a) + line_time(preset, q, v, a)
