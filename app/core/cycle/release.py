@@ -5,7 +5,7 @@ The robot's description says where the opening is (``robots/<name>.toml``,
 centre is the tool point (``collision.world``'s held fruit), so a fruit of radius r drops
 cleanly when its centre lies over the opening shrunk by r, at a height above the rim. The
 candidates are a grid of such centres, the tool pointing down or tilted up to
-``max_tilt_deg`` at ``azimuths`` azimuths and ``rolls`` rolls about its axis, each with every
+``max_tilt_deg`` at ``azimuths`` azimuths (its roll about its axis left free, ``free_roll``), each with every
 IK branch within the joint limits (``ik.solve_pose``); they do not depend on the tree and are
 solved once per robot, box and radius. ``best_release`` picks, for one fruit, the candidate
 clear in the request's world that makes the arm's way from the fruit's pre-grasp pose over the
@@ -46,7 +46,13 @@ class ReleaseBox:
     grid: int = 3
     """Fruit centres per side of the opening."""
     azimuths: int = 6
-    rolls: int = 4
+    rolls: int = 1
+    """Rolls about the tool axis solved by IK (with ``free_roll``, one is enough)."""
+    free_roll: bool = True
+    """The gripper and the held fruit are round about the tool axis and the last joint turns
+    about it (the EC63M's gripper capsule lies on the axis; checked once by forward
+    kinematics), so the roll at the release is free: the last joint takes whichever of its
+    values before and after, or their midpoint, costs least."""
 
     def __post_init__(self) -> None:
         lo, hi = np.asarray(self.opening_min, float), np.asarray(self.opening_max, float)
@@ -132,19 +138,35 @@ def release_candidates(robot: RobotModel, box: ReleaseBox, radius: float) -> np.
                 except FruitUnreachableError:
                     continue
     out = np.array(rows, dtype=float).reshape(-1, robot.nq)
+    if box.free_roll and len(out):
+        _check_free_roll(robot, out[0])
     out.setflags(write=False)
     _CANDIDATES[key] = (robot, out)
     return out
 
 
+def _check_free_roll(robot: RobotModel, q: np.ndarray) -> None:
+    """Refuse ``free_roll`` for a robot whose last joint does not turn the tool about its own
+    axis (the tool point or the axis would move)."""
+    turned = q.copy()
+    turned[-1] += 1.0
+    a, b = robot.tool_pose(q), robot.tool_pose(turned)
+    if np.linalg.norm(a.translation - b.translation) > 1e-9 or \
+            np.linalg.norm(a.rotation[:, 2] - b.rotation[:, 2]) > 1e-9:
+        raise ValueError(f"release_box.free_roll: {robot.name}'s last joint does not turn the"
+                         " tool about its axis")
+
+
 def ranked_releases(candidates: np.ndarray, q_from, q_to, vlim, alim, lower, upper,
-                    metric: str = "time") -> tuple[np.ndarray, np.ndarray]:
+                    metric: str = "time", free_roll: bool = False
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Every candidate (a row of ``candidates``, each joint turned by a multiple of 2 pi within
     ``lower``/``upper`` where that is quicker) with the cost of the way from ``q_from`` to it
     plus from it to ``q_to`` (``q_to`` None: the first leg alone), cheapest first: ``(configs
     (m, n), costs (m,))``. ``metric``: ``"time"`` (``bounds.line_time`` of the straight joint
     lines, s), ``"floor"`` (``bounds.joint_floor``, s) or ``"distance"`` (Euclidean joint
-    distance, rad)."""
+    distance, rad). ``free_roll``: the last joint is free (``ReleaseBox.free_roll``): it takes
+    its value at ``q_from``, at ``q_to`` or their midpoint, whichever costs least."""
     if metric not in ("time", "floor", "distance"):
         raise ValueError(f"metric must be time, floor or distance, got {metric!r}")
     if len(candidates) == 0:
@@ -164,21 +186,34 @@ def ranked_releases(candidates: np.ndarray, q_from, q_to, vlim, alim, lower, upp
     cost = np.where(inside, cost, np.inf)
     pick = np.argmin(cost, axis=2)
     chosen = np.take_along_axis(reps, pick[:, :, None], axis=2)[:, :, 0]
-    legs = [(q_from, chosen)] + ([] if q_to is None else [(chosen, ends[1])])
-    if metric == "distance":
-        total = sum(np.linalg.norm(b - a, axis=-1) for a, b in legs)
-    elif metric == "floor":
-        total = sum(joint_times(b - a, vlim, alim).max(axis=-1) for a, b in legs)
-    else:
-        total = sum(line_time(a, b, vlim, alim) for a, b in legs)
+
+    def totals(c):
+        legs = [(q_from, c)] + ([] if q_to is None else [(c, ends[1])])
+        if metric == "distance":
+            return sum(np.linalg.norm(b - a, axis=-1) for a, b in legs)
+        if metric == "floor":
+            return sum(joint_times(b - a, vlim, alim).max(axis=-1) for a, b in legs)
+        return sum(line_time(a, b, vlim, alim) for a, b in legs)
+
+    total = totals(chosen)
+    if free_roll:
+        last = [e[-1] for e in ends] + ([0.5 * (ends[0][-1] + ends[1][-1])] if q_to is not None
+                                        else [])
+        for value in last:
+            rolled = chosen.copy()
+            rolled[:, -1] = np.clip(value, lower[-1], upper[-1])
+            t = totals(rolled)
+            better = t < total
+            chosen[better], total = rolled[better], np.where(better, t, total)
     order = np.argsort(total, kind="stable")
     return chosen[order], np.asarray(total)[order]
 
 
 def best_release(candidates: np.ndarray, q_from, q_to, vlim, alim, lower, upper,
-                 metric: str = "time") -> tuple[np.ndarray, float] | None:
+                 metric: str = "time", free_roll: bool = False) -> tuple[np.ndarray, float] | None:
     """The cheapest of ``ranked_releases`` with its cost; None without candidates."""
-    configs, costs = ranked_releases(candidates, q_from, q_to, vlim, alim, lower, upper, metric)
+    configs, costs = ranked_releases(candidates, q_from, q_to, vlim, alim, lower, upper, metric,
+                                     free_roll)
     if len(configs) == 0:
         return None
     return configs[0].copy(), float(costs[0])

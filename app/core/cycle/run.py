@@ -596,17 +596,18 @@ def _release_poses(robot, everything_held, pre: CyclePresets, overridden: bool, 
     return np.array(rows, dtype=float).reshape(-1, robot.nq), preset
 
 
-def _step_costs(targets, releases, start, end, vlim, alim, lower, upper, metric):
+def _step_costs(targets, releases, start, end, vlim, alim, lower, upper, metric, roll):
     """``cost_order``'s arrays for targets ``targets[i]`` (None: unreachable) over the box."""
     n = len(targets)
     first, last = np.zeros(n), np.zeros(n)
     step = np.zeros((n, n))
     for i, a in enumerate(targets):
         first[i] = _leg(start, a, vlim, alim, metric)
-        last[i] = best_release(releases, a, end, vlim, alim, lower, upper, metric)[1]
+        last[i] = best_release(releases, a, end, vlim, alim, lower, upper, metric, roll)[1]
         for j, b in enumerate(targets):
             if i != j:
-                step[i, j] = best_release(releases, a, b, vlim, alim, lower, upper, metric)[1]
+                step[i, j] = best_release(releases, a, b, vlim, alim, lower, upper, metric,
+                                          roll)[1]
     return first, step, last
 
 
@@ -709,6 +710,7 @@ def plan_cycle(
             f"{everything.describe_contact(pre.initial)}", field="presets.initial")
     home = waiting.configuration
     fixed = mode == "paper" or overridden or box is None  # one release pose, as given
+    roll = not fixed and box.free_roll
     vlim, alim = _limits(robot, options)
     lower, upper = robot.lower, robot.upper
     used = CyclePresets(initial=_frozen(home), release=_frozen(release_check.configuration))
@@ -750,7 +752,7 @@ def plan_cycle(
         metric = "distance" if order == "shortest" else "time"
         targets = [prepared[i][0] for i in reach]
         f_c, s_c, l_c = _step_costs(targets, releases, q_start, home, vlim, alim, lower, upper,
-                                    metric)
+                                    metric, not fixed and box.free_roll)
         best = cost_order(f_c, s_c, l_c)
         sequence = tuple([reach[k] for k in best] + [i for i in range(n) if i not in reach])
     else:
@@ -791,7 +793,8 @@ def plan_cycle(
         else:
             after = next((prepared[k][0] for k in sequence[pos + 1:] if k in prepared), home)
             release = releases[0] if fixed else _release_for(
-                robot, sc, environment, f.radius, releases, pick_goal, after, vlim, alim)
+                robot, sc, environment, f.radius, releases, pick_goal, after, vlim, alim,
+                roll)
             legs = ((MotionKind.PICKING, pick_goal), (MotionKind.RELEASING, release))
         motions, failure = _plan_legs(robot, sc, current, legs, f, i, settings, options,
                                       clamp_tol, environment)
@@ -819,8 +822,8 @@ def plan_cycle(
             current = back[-1].end
         else:
             return_reason = failure[0]
-    outcomes = _with_floors(outcomes, q_start, home, releases, mode, fixed, vlim, alim, lower,
-                            upper, returned=return_reason is None)
+    outcomes = _with_floors(outcomes, q_start, home, releases, mode, fixed, roll, vlim, alim,
+                            lower, upper, returned=return_reason is None)
     return CycleResult(
         fruits=tuple(outcomes),
         order=tuple(sequence),
@@ -879,13 +882,14 @@ RELEASE_TRIES = 24
 taken regardless."""
 
 
-def _release_for(robot, sc, environment, radius, releases, pick, after, vlim, alim):
+def _release_for(robot, sc, environment, radius, releases, pick, after, vlim, alim, free_roll):
     """The release pose for a fruit picked at ``pick`` before moving on to ``after``: the
     cheapest candidate (``ranked_releases``) among the first ``RELEASE_TRIES`` whose straight
     joint lines there (the fruit held) and on to ``after`` the kernel certifies free in
     ``sc``, so that both transfers can be timed along their lines (``_straight_if_free``);
     else the cheapest. Issue 19: transfers with a corner cost 25 % over their line."""
-    configs, costs = ranked_releases(releases, pick, after, vlim, alim, robot.lower, robot.upper)
+    configs, costs = ranked_releases(releases, pick, after, vlim, alim, robot.lower, robot.upper,
+                                     free_roll=free_roll)
     held = collision_model(robot, sc, environment, held_radius=radius)
     empty = collision_model(robot, sc, environment)
     for q, c in zip(configs[:RELEASE_TRIES], costs[:RELEASE_TRIES]):
@@ -918,8 +922,8 @@ def _straight_if_free(robot, sc, waypoints, options: MotionOptions, environment,
         return None
 
 
-def _with_floors(outcomes, q_start, home, releases, mode, fixed, vlim, alim, lower, upper, *,
-                 returned: bool):
+def _with_floors(outcomes, q_start, home, releases, mode, fixed, roll, vlim, alim, lower, upper,
+                 *, returned: bool):
     """Each picked fruit with ``lower_bound_s``: the joint-limit floor (``bounds.joint_floor``)
     of the motions it executes, for the configurations the cycle chose (picking and grasp)
     and the best release pose over the box for the same neighbours (docs/cycle.md)."""
@@ -942,7 +946,7 @@ def _with_floors(outcomes, q_start, home, releases, mode, fixed, vlim, alim, low
             prev = home
         else:
             rel = releases[0] if fixed else \
-                best_release(releases, pick, nxt, vlim, alim, lower, upper, "floor")[0]
+                best_release(releases, pick, nxt, vlim, alim, lower, upper, "floor", roll)[0]
             floor += joint_floor(pick, rel, vlim, alim)
             if nxt is not None and p + 1 == len(picked):
                 floor += joint_floor(rel, home, vlim, alim)
