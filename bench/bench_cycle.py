@@ -145,41 +145,39 @@ def synthetic_tree(seed: int, fruits: int = 4) -> dict:
             "fruits": fruit_rows, "density": density}
 
 
-def pickable(robot, tree, fruits, index, distance: float = 0.08, step: float = 0.002) -> bool:
+def pickable(robot, tree, fruits, index, distance: float = 0.08) -> bool:
     """Whether ``fruits[index]`` has a collision-free grasp with its straight approach, found
-    independently of the cycle: over the requested approach and the directions tilted 15, 30,
-    45 degrees from it at 8 azimuths (the set ``plan_approach`` tries), some IK branch within
-    the limits (``ik.solve_pose``) is clear at the grasp by coal (``CollisionChecker``: the
-    tree, the robot's surroundings, its own links), and so is the straight tool line from
-    ``distance`` m back to it (``cartesian_line`` from the pre-grasp branch nearest the grasp
-    branch), sampled every ``step`` rad. The scene: the tree alone (the other fruits gone, the
-    most a cycle can hope for). Issue 11's ``inspect.ik_branches``/``check`` would be the
-    routes to use; on this tree they fail (``_Coal`` reads ``CollisionChecker.geom``, gone
-    since the checker is built in chunks), hence coal directly."""
+    independently of the cycle by the inspection routes' core (``app.core.inspect``, what
+    ``/v1/ik`` and ``/v1/check`` answer): over the requested approach and the directions tilted
+    15, 30, 45 degrees from it at 8 azimuths (the set ``plan_approach`` tries), some IK branch
+    within the limits is free at the grasp (``ik_branches``: the tree, the robot's
+    surroundings, its own links) and so is the straight tool line from ``distance`` m back to
+    it (``cartesian_line`` from the pre-grasp branch nearest the grasp branch, certified as a
+    path by ``check``). The scene: the tree alone (the other fruits gone, the most a cycle can
+    hope for)."""
     import pinocchio as pin
 
-    from app.core.collision.validate import CollisionChecker
     from app.core.errors import FruitUnreachableError
-    from app.core.model.ik import fruit_target, solve_pose
+    from app.core.inspect import check, ik_branches
+    from app.core.model.ik import fruit_target
     from app.core.motion.approach import _directions, cartesian_line
 
     f = fruits[index]
-    checker = CollisionChecker(robot, tree)
     z0 = np.asarray(f["approach"], float)
     for z in _directions(z0 / np.linalg.norm(z0), (15.0, 30.0, 45.0), 8):
+        fruit = {"position": f["position"], "radius": f["radius"], "approach": z.tolist()}
+        grasps = [b.configuration for b in ik_branches(robot, tree, fruit=fruit).branches
+                  if b.within_limits and b.collision_free]
+        if not grasps:
+            continue
         grasp = fruit_target(np.asarray(f["position"]), z)
-        try:
-            branches = solve_pose(robot, grasp)
-        except FruitUnreachableError:
-            continue
         pre = pin.SE3(grasp.rotation, grasp.translation - distance * grasp.rotation[:, 2])
-        try:
-            pres = solve_pose(robot, pre)
-        except FruitUnreachableError:
+        pres = [b.configuration for b in ik_branches(robot, tree, tool_pose=pre).branches
+                if b.within_limits]
+        if not pres:
             continue
-        for q in branches:
-            if checker.clearance(q) <= 0.0:
-                continue
+        pres = np.array(pres)
+        for q in grasps:
             p = pres[int(np.argmin(np.linalg.norm(pres - q, axis=1)))]
             try:
                 line = cartesian_line(robot, p, grasp)
@@ -187,14 +185,7 @@ def pickable(robot, tree, fruits, index, distance: float = 0.08, step: float = 0
                 continue
             if np.linalg.norm(line[-1] - q) > 0.05:
                 continue
-            free = True
-            for a, b in zip(line[:-1], line[1:]):
-                k = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
-                if any(checker.clearance(a + t * (b - a)) <= 0.0
-                       for t in np.linspace(0.0, 1.0, k + 1)):
-                    free = False
-                    break
-            if free:
+            if check(robot, tree, None, line, path=True).valid:
                 return True
     return False
 
@@ -247,7 +238,7 @@ def harvest(args) -> int:
     n_fruits = sum(len(r["pickable"]) for r in rows["new"])
     n_pickable = sum(sum(r["pickable"]) for r in rows["new"])
     print(f"\n{args.trees} trees (seeds {args.seed}..{args.seed + args.trees - 1}), {n_fruits}"
-          f" fruits, {n_pickable} pickable (IK and coal, the tree alone: pickable());"
+          f" fruits, {n_pickable} pickable (app.core.inspect: IK branches and a checked approach line, the tree alone);"
           f" start: the release preset; {total_s:.0f} s in all, {load()}")
     print(f"  {'':28s} {'today (paper, given)':>22s} {'new (direct, fastest)':>22s}")
 
