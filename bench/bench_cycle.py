@@ -238,7 +238,8 @@ def harvest(args) -> int:
     n_fruits = sum(len(r["pickable"]) for r in rows["new"])
     n_pickable = sum(sum(r["pickable"]) for r in rows["new"])
     print(f"\n{args.trees} trees (seeds {args.seed}..{args.seed + args.trees - 1}), {n_fruits}"
-          f" fruits, {n_pickable} pickable (app.core.inspect: IK branches and a checked approach line, the tree alone);"
+          f" fruits, {n_pickable} pickable (app.core.inspect: an IK branch and its approach line"
+          f" free, the tree alone);"
           f" start: the release preset; {total_s:.0f} s in all, {load()}")
     print(f"  {'':28s} {'today (paper, given)':>22s} {'new (direct, fastest)':>22s}")
 
