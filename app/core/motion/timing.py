@@ -63,9 +63,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-import toppra
-import toppra.algorithm
-import toppra.constraint
 
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import chain_arrays
@@ -75,6 +72,7 @@ from app.core.collision.world import CollisionModel, collision_model
 from app.core.defaults import MAX_MOTION_DURATION_S
 from app.core.errors import MotionTooSlowError, PlannerInputError, SettingsError, ShapeError
 from app.core.model.robot import RobotModel
+from app.core.motion import topp
 from app.core.motion.quintic import Quintic, chord_samples, overshoot, peaks, position_violations
 
 STOP_AND_GO = "stop_and_go"
@@ -730,18 +728,13 @@ def _grid(breaks: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.n
     return np.concatenate(pts), np.concatenate(piece), np.array(knot_at)
 
 
-def _toppra_profile(spline, grid, vlim, alim) -> np.ndarray | None:
-    """x = sd^2 at the grid points from TOPP-RA, or None when toppra fails."""
-    constraints = [
-        toppra.constraint.JointVelocityConstraint(np.column_stack([-vlim, vlim])),
-        toppra.constraint.JointAccelerationConstraint(np.column_stack([-alim, alim])),
-    ]
-    algo = toppra.algorithm.TOPPRA(constraints, spline, gridpoints=grid,
-                                   parametrizer="ParametrizeConstAccel")
-    _, sd, _ = algo.compute_parameterization(0.0, 0.0)
-    if sd is None or not np.all(np.isfinite(sd)):
+def _toppra_profile(breaks, coef, grid, piece, vlim, alim) -> np.ndarray | None:
+    """x = sd^2 at the grid points from TOPP-RA (``motion.topp``: toppra's algorithm,
+    compiled), or None when it finds no profile."""
+    x = topp.profile(breaks, coef, grid, piece, vlim, alim)
+    if x is None or not np.all(np.isfinite(x)):
         return None
-    x = np.maximum(np.asarray(sd, dtype=float), 0.0) ** 2
+    x = np.maximum(x, 0.0)
     x[0] = x[-1] = 0.0
     if np.any(x[1:-1] <= 0.0):
         return None  # an interior stop: the path is not followable at speed here
@@ -1001,8 +994,7 @@ def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, cl
     refinements = 0
     for refinements in range(rounds + 1):
         breaks = _chord_params(knots)
-        spline = toppra.SplineInterpolator(breaks, knots, bc_type="natural")
-        coef = np.asarray(spline.cspl.c)
+        coef = topp.spline_coefficients(breaks, knots)  # natural cubic spline
         h = np.diff(breaks)
         gap_rad = h[:, None] ** 2 / 8.0 * _second_derivative_bound(coef, breaks)
         dev = np.linalg.norm(gap_rad, axis=1)
@@ -1011,7 +1003,7 @@ def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, cl
         if not bad and checker is not None:
             bad = set(_collision_failures(checker, coef, breaks, clear_min, gap_m)[0])
         if not bad:
-            result = (breaks, spline, coef, float(dev.max()))
+            result = (breaks, coef, float(dev.max()))
             break
         # split every failing piece at its middle (a point of the polyline: consecutive knots
         # lie on one waypoint segment)
@@ -1027,13 +1019,13 @@ def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, cl
         knots, vertex = np.array(new_knots), np.array(new_vertex)
     if result is None:
         return None
-    breaks, spline, coef, dev_bound = result
+    breaks, coef, dev_bound = result
     # at least _MIN_INTERVALS grid intervals: a short move inside one interval would get
     # x = [0, 0] (at rest at both ends of the only interval) and an infinite duration
     grid, piece, _ = _grid(breaks, min(step, float(breaks[-1] - breaks[0]) / _MIN_INTERVALS))
     x = None
     for round_ in range(grid_rounds + 1):
-        x = _toppra_profile(spline, grid, vlim, alim)
+        x = _toppra_profile(breaks, coef, grid, piece, vlim, alim)
         if x is None:
             return None
         t, u = _times_of(grid, x)

@@ -1,0 +1,277 @@
+"""TOPP-RA compiled: the algorithm ``toppra`` 0.6 runs for ``timing``, in one numba call.
+
+``timing`` needs one thing from TOPP-RA (Pham & Pham 2018): the fastest path speed on a grid
+``s_0 < ... < s_N`` along a path ``q(s)``, from rest to rest, under joint velocity limits
+``|q'(s_i) sd| <= v`` and joint acceleration limits ``|q'(s) u + q''(s) x| <= a`` (``x = sd^2``,
+``u = sdd``). ``toppra`` builds it in Python around a Cython LP solver: about 20 us per grid
+stage plus a millisecond of constraint formatting per call (issue 14), several times what the
+rest of the timing costs. This module computes the same thing with the same discretisation:
+
+- **Velocity** (toppra's ``JointVelocityConstraint``): ``x_i <= min_j (v_j / |q'_j(s_i)|)^2``,
+  capped at ``sd <= 100`` and rounded through single precision as toppra's Cython does.
+- **Acceleration** (``JointAccelerationConstraint``, its default *interpolation* scheme): on
+  stage ``i`` both ``|q'(s_i) u + q''(s_i) x| <= a`` and, with ``x_{i+1} = x + 2 D_i u``,
+  ``|(q'(s_{i+1}) + 2 D_i q''(s_{i+1})) u + q''(s_{i+1}) x| <= a``.
+- **Controllable sets** by a backward pass from ``K_N = [0, 0]``: ``K_i`` is the range of ``x``
+  over the polygon of ``(u, x)`` that satisfies stage ``i``'s rows and lands in ``K_{i+1}``.
+  toppra solves two 2-variable LPs per stage (Seidel); here the polygon's projection on ``x``
+  is computed exactly, by eliminating ``u`` (Fourier-Motzkin over the row pairs: every lower
+  bound on ``u`` must stay below every upper bound). The same bounds on ``u`` and ``x``
+  (+-1e8) as toppra's solver.
+- **Greedy forward pass** from ``x_0 = 0``: the largest ``u`` whose ``x_{i+1}`` is
+  controllable, then toppra's guard ``x_{i+1} = max(x - 1e-8, 0.9999 x)`` clipped to
+  ``K_{i+1}``; a stage with no feasible ``u`` lowers ``x_i`` by 0.1 % and tries again (at most
+  10 times), as toppra does.
+
+``tests/core/motion/test_topp.py`` compares the profiles and durations with toppra's on many
+seeded paths (toppra stays a test dependency for that). Units: ``s`` in radians of joint
+travel, ``x`` in (rad/s)^2 per rad^2 of ``s``, limits in rad/s and rad/s^2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_MAXSD = 100.0
+"""toppra's cap on the path speed from the velocity constraint (``_CythonUtils.MAXSD``)."""
+_VAR = 1e8
+"""toppra's Seidel solver bounds every ``u`` and ``x`` to +-this (``VAR_MIN``/``VAR_MAX``)."""
+_TINY = 1e-8
+_SMALL = 1e-5
+_MAX_TRIES = 10
+
+
+@njit(cache=True)
+def natural_spline(breaks, knots, out):
+    """Coefficients of the natural cubic spline through ``knots`` (K+1, n) at ``breaks``
+    (K+1,) into ``out`` (4, K, n): ``q(s) = ((c0 t + c1) t + c2) t + c3``, ``t = s - breaks[p]``
+    (scipy's ``CubicSpline(..., bc_type="natural")`` layout). Second derivatives at the knots
+    from the tridiagonal system (Thomas algorithm; it is diagonally dominant), zero at both
+    ends."""
+    K = breaks.shape[0] - 1
+    n = knots.shape[1]
+    h = np.empty(K)
+    for p in range(K):
+        h[p] = breaks[p + 1] - breaks[p]
+    M = np.zeros((K + 1, n))
+    if K >= 2:
+        m = K - 1  # unknowns M_1..M_{K-1}
+        diag = np.empty(m)
+        sup = np.empty(m)
+        rhs = np.empty((m, n))
+        for r in range(m):
+            i = r + 1
+            diag[r] = 2.0 * (h[i - 1] + h[i])
+            sup[r] = h[i]
+            for j in range(n):
+                rhs[r, j] = 6.0 * ((knots[i + 1, j] - knots[i, j]) / h[i]
+                                   - (knots[i, j] - knots[i - 1, j]) / h[i - 1])
+        # forward elimination: the sub-diagonal of row r is h[r] (= h_{i-1})
+        for r in range(1, m):
+            w = h[r] / diag[r - 1]
+            diag[r] -= w * sup[r - 1]
+            for j in range(n):
+                rhs[r, j] -= w * rhs[r - 1, j]
+        for j in range(n):
+            M[m, j] = rhs[m - 1, j] / diag[m - 1]
+        for r in range(m - 2, -1, -1):
+            for j in range(n):
+                M[r + 1, j] = (rhs[r, j] - sup[r] * M[r + 2, j]) / diag[r]
+    for p in range(K):
+        for j in range(n):
+            out[0, p, j] = (M[p + 1, j] - M[p, j]) / (6.0 * h[p])
+            out[1, p, j] = 0.5 * M[p, j]
+            out[2, p, j] = ((knots[p + 1, j] - knots[p, j]) / h[p]
+                            - h[p] * (2.0 * M[p, j] + M[p + 1, j]) / 6.0)
+            out[3, p, j] = knots[p, j]
+
+
+def spline_coefficients(breaks: np.ndarray, knots: np.ndarray) -> np.ndarray:
+    """(4, K, n) natural cubic spline through ``knots`` at ``breaks`` (``natural_spline``)."""
+    out = np.empty((4, len(breaks) - 1, knots.shape[1]))
+    natural_spline(np.ascontiguousarray(breaks, dtype=float),
+                   np.ascontiguousarray(knots, dtype=float), out)
+    return out
+
+
+@njit(cache=True)
+def path_derivatives(breaks, coef, grid, piece, d1, d2):
+    """``q'(grid)`` and ``q''(grid)`` (N+1, n) into ``d1``, ``d2``; grid point ``i < N`` on
+    piece ``piece[i]``, the last on the last piece (its right end)."""
+    N = grid.shape[0] - 1
+    n = coef.shape[2]
+    for i in range(N + 1):
+        p = piece[i] if i < N else piece[N - 1]
+        t = grid[i] - breaks[p]
+        for j in range(n):
+            c0, c1, c2 = coef[0, p, j], coef[1, p, j], coef[2, p, j]
+            d1[i, j] = (3.0 * c0 * t + 2.0 * c1) * t + c2
+            d2[i, j] = 6.0 * c0 * t + 2.0 * c1
+
+
+@njit(cache=True)
+def _velocity_bound(d1, vlim, out):
+    """toppra's ``_create_velocity_constraint``: x <= sdmax^2 with sdmax held in single
+    precision (its Cython declares it ``float``), at most ``_MAXSD``."""
+    for i in range(d1.shape[0]):
+        sdmax = np.float32(_MAXSD)
+        for j in range(d1.shape[1]):
+            g = d1[i, j]
+            if g > 0.0:
+                sdmax = np.float32(min(vlim[j] / g, np.float64(sdmax)))
+            elif g < 0.0:
+                sdmax = np.float32(min(-vlim[j] / g, np.float64(sdmax)))
+        out[i] = np.float64(sdmax * sdmax)  # squared in single precision too
+
+
+@njit(cache=True)
+def _stage_rows(d1, d2, alim, delta, i, a, b, c):
+    """Stage ``i``'s acceleration rows ``a u + b x + c <= 0`` (4n of them, the interpolation
+    scheme) into ``a``, ``b``, ``c``; returns how many."""
+    n = d1.shape[1]
+    k = 0
+    for j in range(n):
+        a1, b1 = d1[i, j], d2[i, j]
+        a2 = d1[i + 1, j] + 2.0 * delta * d2[i + 1, j]
+        b2 = d2[i + 1, j]
+        for aa, bb in ((a1, b1), (-a1, -b1), (a2, b2), (-a2, -b2)):
+            a[k] = aa
+            b[k] = bb
+            c[k] = -alim[j]
+            k += 1
+    return k
+
+
+@njit(cache=True)
+def _x_range(a, b, c, rows, xlo, xhi):
+    """``[min x, max x]`` over the polygon ``{(u, x): a u + b x + c <= 0, |u| <= _VAR,
+    xlo <= x <= xhi}`` by eliminating ``u``; ``(nan, nan)`` when it is empty."""
+    lo, hi = xlo, xhi
+    # u <= alpha + beta x (a > 0) and u >= alpha + beta x (a < 0); the u box is one of each
+    for p in range(rows + 1):
+        if p < rows:
+            if not a[p] > 0.0:
+                if a[p] == 0.0:  # a bound on x alone: b x + c <= 0
+                    if b[p] > 0.0:
+                        hi = min(hi, -c[p] / b[p])
+                    elif b[p] < 0.0:
+                        lo = max(lo, -c[p] / b[p])
+                    elif c[p] > 0.0:
+                        return np.nan, np.nan
+                continue
+            ap, bp = -c[p] / a[p], -b[p] / a[p]
+        else:
+            ap, bp = _VAR, 0.0
+        for m in range(rows + 1):
+            if m < rows:
+                if not a[m] < 0.0:
+                    continue
+                am, bm = -c[m] / a[m], -b[m] / a[m]
+            else:
+                am, bm = -_VAR, 0.0
+            # am + bm x <= ap + bp x
+            beta = bm - bp
+            gamma = ap - am
+            if beta > 0.0:
+                hi = min(hi, gamma / beta)
+            elif beta < 0.0:
+                lo = max(lo, gamma / beta)
+            elif gamma < 0.0:
+                return np.nan, np.nan
+    if lo > hi:
+        return np.nan, np.nan
+    return lo, hi
+
+
+@njit(cache=True)
+def _u_max(a, b, c, rows, x):
+    """The largest ``u`` with ``a u + b x + c <= 0`` for every row and ``|u| <= _VAR``, or nan
+    when there is none."""
+    lo, hi = -_VAR, _VAR
+    for r in range(rows):
+        rest = b[r] * x + c[r]
+        if a[r] > 0.0:
+            hi = min(hi, -rest / a[r])
+        elif a[r] < 0.0:
+            lo = max(lo, -rest / a[r])
+        elif rest > 0.0:
+            return np.nan
+    if lo > hi:
+        return np.nan
+    return hi
+
+
+@njit(cache=True)
+def solve(grid, d1, d2, vlim, alim, xs, K):
+    """TOPP-RA from rest to rest: ``x = sd^2`` at the grid points into ``xs`` (N+1,) and the
+    controllable sets into ``K`` (N+1, 2); returns True, or False when the path is not
+    controllable or the forward pass fails (toppra's ``None``)."""
+    N = grid.shape[0] - 1
+    n = d1.shape[1]
+    xbound = np.empty(N + 1)
+    _velocity_bound(d1, vlim, xbound)
+    rows = 4 * n + 2
+    a = np.empty(rows)
+    b = np.empty(rows)
+    c = np.empty(rows)
+    K[N, 0] = 0.0
+    K[N, 1] = 0.0
+    for i in range(N - 1, -1, -1):
+        delta = grid[i + 1] - grid[i]
+        k = _stage_rows(d1, d2, alim, delta, i, a, b, c)
+        # K_{i+1,lo} <= x + 2 D u <= K_{i+1,hi}
+        a[k], b[k], c[k] = -2.0 * delta, -1.0, K[i + 1, 0]
+        a[k + 1], b[k + 1], c[k + 1] = 2.0 * delta, 1.0, -K[i + 1, 1]
+        lo, hi = _x_range(a, b, c, k + 2, max(-_VAR, 0.0), min(_VAR, xbound[i]))
+        if np.isnan(lo):
+            return False
+        K[i, 0] = max(lo, 0.0)
+        K[i, 1] = hi
+    xs[0] = 0.0
+    if xs[0] + _SMALL < K[0, 0] or K[0, 1] + _SMALL < xs[0]:
+        return False
+    tries = 0
+    i = 0
+    while i < N:
+        delta = grid[i + 1] - grid[i]
+        x = xs[i]
+        u = np.nan
+        if x <= xbound[i] and x >= 0.0:
+            k = _stage_rows(d1, d2, alim, delta, i, a, b, c)
+            a[k], b[k], c[k] = -2.0 * delta, -1.0, K[i + 1, 0]
+            a[k + 1], b[k + 1], c[k + 1] = 2.0 * delta, 1.0, -K[i + 1, 1]
+            u = _u_max(a, b, c, k + 2, x)
+        if np.isnan(u):
+            if tries < _MAX_TRIES:
+                xs[i] = max(x - _TINY, 0.999 * x)
+                tries += 1
+                continue
+            return False
+        tries = 0
+        x_next = x + 2.0 * delta * u
+        x_next = max(x_next - _TINY, 0.9999 * x_next)
+        xs[i + 1] = min(K[i + 1, 1], max(K[i + 1, 0], x_next))
+        i += 1
+    return True
+
+
+def profile(breaks: np.ndarray, coef: np.ndarray, grid: np.ndarray, piece: np.ndarray,
+            vlim: np.ndarray, alim: np.ndarray) -> np.ndarray | None:
+    """``x = sd^2`` (N+1,) at ``grid`` for the spline ``coef`` on ``breaks`` (grid interval
+    ``i`` inside piece ``piece[i]``), or None when TOPP-RA finds no profile."""
+    grid = np.ascontiguousarray(grid, dtype=float)
+    N = len(grid) - 1
+    n = coef.shape[2]
+    d1 = np.empty((N + 1, n))
+    d2 = np.empty((N + 1, n))
+    path_derivatives(np.ascontiguousarray(breaks, dtype=float), np.ascontiguousarray(coef),
+                     grid, np.ascontiguousarray(piece, dtype=np.int64), d1, d2)
+    xs = np.empty(N + 1)
+    K = np.empty((N + 1, 2))
+    ok = solve(grid, d1, d2, np.ascontiguousarray(vlim, dtype=float),
+               np.ascontiguousarray(alim, dtype=float), xs, K)
+    return xs if ok else None
+
+
+__all__ = ["natural_spline", "path_derivatives", "profile", "solve", "spline_coefficients"]

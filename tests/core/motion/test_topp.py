@@ -1,0 +1,77 @@
+"""The compiled TOPP-RA (``motion.topp``) against toppra itself, the independent computation.
+
+On many seeded paths (random polylines through the joint ranges, densified and splined as
+``timing`` does, at several grid steps and limit scales) both solve the same problem; the
+profiles ``x = sd^2`` and the durations must agree to rounding (the algorithm is the same:
+toppra's seidel LPs there, exact elimination here). The spline is checked against scipy's
+natural cubic spline (what toppra's ``SplineInterpolator`` builds).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import toppra
+import toppra.algorithm
+import toppra.constraint
+
+from app.core.motion import timing, topp
+
+
+def _toppra_x(breaks, knots, grid, vlim, alim):
+    spline = toppra.SplineInterpolator(breaks, knots, bc_type="natural")
+    constraints = [
+        toppra.constraint.JointVelocityConstraint(np.column_stack([-vlim, vlim])),
+        toppra.constraint.JointAccelerationConstraint(np.column_stack([-alim, alim])),
+    ]
+    algo = toppra.algorithm.TOPPRA(constraints, spline, gridpoints=grid,
+                                   parametrizer="ParametrizeConstAccel")
+    _, sd, _ = algo.compute_parameterization(0.0, 0.0)
+    return None if sd is None else np.asarray(sd) ** 2, np.asarray(spline.cspl.c)
+
+
+def _case(robot, seed):
+    rng = np.random.default_rng(seed)
+    path = rng.uniform(robot.lower, robot.upper, (int(rng.integers(2, 8)), robot.nq))
+    path = path[0] + rng.uniform(0.05, 1.0) * (path - path[0])  # short and long moves
+    knots, _ = timing._densify(path, 0.25)
+    breaks = timing._chord_params(knots)
+    step = float(rng.choice([0.005, 0.02, 0.05]))
+    grid, piece, _ = timing._grid(breaks, min(step, breaks[-1] / 16))
+    vlim = robot.velocity_limit * rng.uniform(0.05, 1.0)
+    alim = robot.acceleration_limit * rng.uniform(0.05, 1.0)
+    return knots, breaks, grid, piece, vlim, alim
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_profile_and_duration_equal_toppra(robot, seed):
+    knots, breaks, grid, piece, vlim, alim = _case(robot, seed)
+    expected, coef_scipy = _toppra_x(breaks, knots, grid, vlim, alim)
+    coef = topp.spline_coefficients(breaks, knots)
+    np.testing.assert_allclose(coef, coef_scipy, rtol=0, atol=1e-11)
+    x = topp.profile(breaks, coef, grid, piece, vlim, alim)
+    assert expected is not None and x is not None
+    scale = float(expected.max())
+    np.testing.assert_allclose(x, expected, rtol=0, atol=1e-9 * scale)
+    x[0] = expected[0] = x[-1] = expected[-1] = 0.0
+    t_mine = timing._times_of(grid, x)[0][-1]
+    t_toppra = timing._times_of(grid, expected)[0][-1]
+    assert t_mine == pytest.approx(t_toppra, rel=1e-8)
+
+
+def test_the_controllable_sets_bound_the_profile(robot):
+    """Every x of the forward pass lies in its controllable set, and the velocity bound."""
+    knots, breaks, grid, piece, vlim, alim = _case(robot, 7)
+    coef = topp.spline_coefficients(breaks, knots)
+    d1 = np.empty((len(grid), robot.nq))
+    d2 = np.empty_like(d1)
+    topp.path_derivatives(breaks, coef, grid, piece, d1, d2)
+    xs, K = np.empty(len(grid)), np.empty((len(grid), 2))
+    assert topp.solve(grid, d1, d2, vlim, alim, xs, K)
+    assert np.all(xs >= K[:, 0] - 1e-12) and np.all(xs <= K[:, 1] + 1e-12)
+    assert np.all(np.sqrt(xs)[:, None] * np.abs(d1) <= vlim * (1 + 1e-6))
+    # at grid points the acceleration holds (the constraint TOPP-RA enforces there)
+    u = np.diff(xs) / (2 * np.diff(grid))
+    qdd = d1[:-1] * u[:, None] + d2[:-1] * xs[:-1, None]
+    assert np.all(np.abs(qdd) <= alim * (1 + 1e-6) + 1e-9)
+
