@@ -30,6 +30,7 @@ from app.core.settings import PlannerSettings
 from app.core.motion.quintic import Quintic
 from app.core.motion.timing import (
     MotionChecker,
+    TimeBudgetSpent,
     Trajectory,
     kind_minima,
     merge_kinds,
@@ -138,15 +139,20 @@ def time_path(robot: RobotModel, scene: Scene, waypoints: np.ndarray,
     The smoothing and the timing judge motions in one model of the arm, its surroundings
     (``environment``, default the robot's) and the scene, a fruit held at the tool with
     ``held_radius``; coal checks the timed motion that is returned (``time_parameterize``).
-    Raises ``PlannerInputError`` (field ``waypoints``) if no timed motion passes."""
+    Raises ``PlannerInputError`` (field ``waypoints``) if no timed motion passes, and its
+    subclass ``TimeBudgetSpent`` once the job's budget (``app.core.clock``) is spent: both
+    stages read the clock, so a spent budget is never answered late.
+
+    One ``MotionChecker`` judges both stages; its coal checker (built once, from the
+    obstacles near the timed motion: ``MotionChecker.coal_near``) checks what is executed."""
     t0 = time.perf_counter()
     checker = MotionChecker(robot, scene, environment=environment, held_radius=held_radius,
                             influence=0.06)
-    path = smooth_path(robot, checker, waypoints) if options.smooth else waypoints
+    path = smooth_path(robot, checker, waypoints, budget=True) if options.smooth else waypoints
     t1 = time.perf_counter()
     traj = time_parameterize(robot, path, checker=checker, velocity_scale=options.velocity_scale,
                              acceleration_scale=options.acceleration_scale,
-                             max_duration=options.max_duration_s)
+                             max_duration=options.max_duration_s, budget=True)
     t2 = time.perf_counter()
     return traj, (t1 - t0) * 1e3, (t2 - t1) * 1e3
 
@@ -221,6 +227,11 @@ def plan_motion(
     try:
         traj, smooth_ms, timing_ms = time_path(robot, scene, result.waypoints, options,
                                                environment=environment)
+    except TimeBudgetSpent:
+        # the planner's own outcome when the budget runs out: nothing late is returned
+        spent = replace(result, status=Status.NOT_REACHED, reason=Reason.TIME_BUDGET,
+                        waypoints=np.zeros((0, robot.nq)))
+        return Motion(spent, None, approach, picking, ik_ms)
     except PlannerInputError as exc:
         if isinstance(exc, SettingsError):
             raise

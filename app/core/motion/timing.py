@@ -64,15 +64,16 @@ from typing import NamedTuple
 
 import numpy as np
 
+from app.core import clock
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import chain_arrays
 from app.core.collision.scene import Scene
 from app.core.collision.validate import CollisionChecker, swept_filter
-from app.core.collision.world import CollisionModel, collision_model
+from app.core.collision.world import DEFAULT_MAX_DEPTH, CollisionModel, collision_model
 from app.core.defaults import MAX_MOTION_DURATION_S
 from app.core.errors import MotionTooSlowError, PlannerInputError, SettingsError, ShapeError
 from app.core.model.robot import RobotModel
-from app.core.motion import topp
+from app.core.motion import checks, topp
 from app.core.motion.quintic import Quintic, chord_samples, overshoot, peaks, position_violations
 
 STOP_AND_GO = "stop_and_go"
@@ -88,6 +89,41 @@ _MIN_INTERVALS = 16
 """Fewest TOPP-RA grid intervals over a whole path, however short."""
 
 _RESOLVE_ABOVE = 1.01  # time scale above which the grid is refined and TOPP-RA solved again
+
+_FILTER_SKIN = 0.05
+"""Metres beyond what a motion needs at which ``MotionChecker.coal_near`` still gives coal an
+obstacle (the validator's skin, ``collision.validate``)."""
+
+
+def _boxes_near(w, reach, qs, boxes, margin) -> np.ndarray:
+    """Mask of the box rows ``validate.swept_filter`` keeps along ``qs``: a box enters it as
+    its world bounding box (ends at its corners, radius 0), as the validator does."""
+    keep = np.zeros(len(boxes), dtype=bool)
+    if len(boxes):
+        rot = boxes[:, 3:12].reshape(-1, 3, 3)
+        ext = np.einsum("bij,bj->bi", np.abs(rot), boxes[:, 12:15])  # world half-extents
+        rows = np.hstack([boxes[:, 0:3] - ext, boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
+        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+        swept_filter(arm, w.cap_radius, reach, qs, np.ascontiguousarray(rows), margin, keep)
+    return keep
+
+
+class TimeBudgetSpent(PlannerInputError):
+    """The job's time budget (``app.core.clock``) ran out while a motion was smoothed or
+    timed: no motion is returned. ``plan_motion`` answers it as ``not_reached`` with reason
+    ``time_budget``, the planner's outcome when its own budget is spent. (A
+    ``PlannerInputError`` only so that a caller which turns "no timed motion passed" into
+    ``not_reached`` never lets it through as a server error.)"""
+
+    reason = "time_budget"
+
+
+def _on_time(stage: str) -> None:
+    """Raise ``TimeBudgetSpent`` when the current job's budget is spent (``clock.left``;
+    outside a job there is none) and ``clock.Cancelled`` when the job was cancelled."""
+    clock.check()
+    if clock.left() <= 0.0:
+        raise TimeBudgetSpent(f"the time budget was spent during {stage}", field="time_budget")
 
 
 # -- collision checks with allowed contacts -------------------------------------------------------
@@ -116,6 +152,10 @@ class MotionChecker:
         self.robot = robot
         self.reach = self.model.world.reach
         self._coal: CollisionChecker | None = None
+        self._coal_near: CollisionChecker | None = None
+        self._coal_masks: tuple | None = None
+        self.coal_builds = 0
+        """How many near-motion coal checkers were built (``coal_near``)."""
 
     def clearance(self, q) -> float:
         """Least clearance (m) at ``q`` over every checked pair."""
@@ -144,10 +184,73 @@ class MotionChecker:
                              f" {self.model.world.self_margin[0]} m")
 
     def coal(self) -> CollisionChecker:
-        """Coal's checker of the same pairs (built once)."""
+        """Coal's checker of the same pairs, every obstacle of the model (built once)."""
         if self._coal is None:
             self._coal = CollisionChecker(self.robot, self.model)
         return self._coal
+
+    def coal_near(self, qs, margin: float) -> CollisionChecker:
+        """Coal's checker of the same pairs for motions along ``qs`` (S, n): every obstacle
+        (capsule, box, covered box) that the arm could come within ``margin`` + 5 cm of on the
+        straight joint moves between consecutive rows (``validate.swept_filter``, the
+        validator's pre-filter; the arm's capsules cover its coal geometry). One checker per
+        ``MotionChecker``: it is rebuilt, on the union of what it had and what ``qs`` needs,
+        only when ``qs`` brings the arm near an obstacle it lacks. Coal decides on every
+        obstacle kept; one left out is farther than ``margin`` from the arm all along ``qs``.
+        """
+        keep, boxes, covered = self._near(np.ascontiguousarray(qs, dtype=float),
+                                          float(margin) + _FILTER_SKIN)
+        built = self._coal_masks
+        if built is not None and all(np.all(new <= old) for new, old in zip((keep, boxes, covered),
+                                                                           built)):
+            return self._coal_near
+        if built is not None:
+            keep, boxes, covered = (new | old for new, old in zip((keep, boxes, covered), built))
+        self._coal_near = CollisionChecker(self.robot, self.model, keep, box_mask=boxes,
+                                           covered_mask=covered)
+        self._coal_masks = (keep, boxes, covered)
+        self.coal_builds += 1
+        return self._coal_near
+
+    def _near(self, qs: np.ndarray, margin: float):
+        w = self.model.world
+        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+        keep = np.zeros(len(w.obstacles), dtype=bool)
+        if len(w.obstacles):
+            swept_filter(arm, w.cap_radius, w.reach, qs, w.obstacles, margin, keep)
+        covered = np.array([row for _name, row, _skip in self.model.covered]).reshape(-1, 15)
+        return keep, _boxes_near(w, w.reach, qs, w.boxes, margin), \
+            _boxes_near(w, w.reach, qs, covered, margin)
+
+    # -- many configurations in one compiled call (``motion.checks``) -----------------------
+
+    def slacks_all(self, qs, margin: float = 0.0) -> np.ndarray:
+        """(S, slots) ``slacks`` of every row of ``qs``."""
+        qs = np.ascontiguousarray(qs, dtype=float)
+        out = np.empty((len(qs), self.model.n_slots))
+        checks.slacks_all(self.model.world, self.model.ws, qs, float(margin), out)
+        return out
+
+    def clearances(self, qs) -> np.ndarray:
+        """(S,) ``clearance`` of every row of ``qs``."""
+        qs = np.ascontiguousarray(qs, dtype=float)
+        out = np.empty(len(qs))
+        checks.clearances(self.model.world, self.model.ws, qs, out)
+        return out
+
+    def chord_failures(self, qs, owner, g, min_clearance: float) -> list[int]:
+        """Owners of the chords ``qs[k] -> qs[k+1]`` that the kernel cannot certify with
+        margin ``min_clearance + g[k]`` (and ``g[k]`` more than the model's own margin between
+        the arm's links, which must cover it), once each, in order."""
+        g = np.ascontiguousarray(g, dtype=float)
+        if len(g):
+            self._own(float(g.max()))
+        failed = np.empty(len(g), dtype=np.int64)
+        count = checks.chord_failures(self.model.world, self.model.ws,
+                                      np.ascontiguousarray(qs, dtype=float),
+                                      np.ascontiguousarray(owner, dtype=np.int64), g,
+                                      float(min_clearance), DEFAULT_MAX_DEPTH, failed)
+        return failed[:count].tolist()
 
 
 # -- input checks ---------------------------------------------------------------------------------
@@ -196,7 +299,7 @@ def _limits(robot: RobotModel, velocity_scale,
 
 
 def smooth_path(robot: RobotModel, scene: Scene | MotionChecker | None, waypoints, *,
-                clearance: float = 0.005) -> np.ndarray:
+                clearance: float = 0.005, budget: bool = False) -> np.ndarray:
     """A shorter path through a subset of ``waypoints``, every new segment certified free.
 
     Greedy shortcutting: from the current waypoint, the farthest later one that a straight
@@ -206,7 +309,8 @@ def smooth_path(robot: RobotModel, scene: Scene | MotionChecker | None, waypoint
     request's collision model (``scene``: a ``MotionChecker``, or a bare scene checked with the
     robot's surroundings); ``time_parameterize`` re-checks the timed motion with coal. Segments that are kept are the input's own (certified by the planner's
     validator). Returns a (W', n) array, W' <= W, first and last waypoints unchanged; without
-    a scene the path is the straight move start-goal.
+    a scene the path is the straight move start-goal. ``budget``: read the job's clock
+    (``app.core.clock``) and raise ``TimeBudgetSpent`` once it is spent.
     """
     path = _path_array(robot, waypoints)
     margin = _number(clearance, "clearance", 0.0, 1.0, lo_open=False)
@@ -216,40 +320,18 @@ def smooth_path(robot: RobotModel, scene: Scene | MotionChecker | None, waypoint
         return path[[0, -1]].copy()
     checker = scene if isinstance(scene, MotionChecker) else MotionChecker(
         robot, scene, influence=margin)
-    slack = [checker.slacks(q, margin) for q in path]
-    n = len(path)
-
-    def free(i: int, j: int) -> bool:
-        return j == i + 1 or checker.certify(path[i], path[j], margin,
-                                             ca=slack[i], cb=slack[j]) is not None
-
-    keep = [0]
-    i = 0
-    while i < n - 1:
-        if free(i, n - 1):
-            keep.append(n - 1)
-            break
-        good, step, bad = i + 1, 1, None
-        while True:  # doubling
-            j = min(i + 2 * step, n - 1)
-            if j == good:
-                break
-            if not free(i, j):
-                bad = j
-                break
-            good, step = j, 2 * step
-        if bad is not None:  # bisection between the last free and the first blocked index
-            lo, hi = good, bad
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                if free(i, mid):
-                    lo = mid
-                else:
-                    hi = mid
-            good = lo
-        keep.append(good)
-        i = good
-    return path[keep].copy()
+    if budget:
+        _on_time("smoothing")
+    # one compiled call for the waypoints' slacks and one for the shortcutting (the same
+    # kernel calls the Python loop made, without ~8 us of Python around each)
+    model = checker.model
+    slack = checker.slacks_all(path, margin)
+    keep = np.empty(len(path), dtype=np.int64)
+    count = checks.shortcut(model.world, model.ws, np.ascontiguousarray(path), slack, margin,
+                            DEFAULT_MAX_DEPTH, keep)
+    if budget:
+        _on_time("smoothing")
+    return path[keep[:count]].copy()
 
 
 # -- the trajectory -------------------------------------------------------------------------------
@@ -500,31 +582,27 @@ def _collision_failures(checker, coef, breaks, min_clearance, gap):
     the chords between samples (``sum_j reach_j h^2/8 max|q_j''|``); each chord must keep
     ``min_clearance + g`` from obstacles and ``g`` more than its own margin between the arm's
     links (``g <= gap``, the piece's own deviation), so the spline keeps ``min_clearance``.
-    ``checker``: a ``MotionChecker`` (the kernel) or a ``CollisionChecker`` (coal).
+    ``checker``: a ``MotionChecker`` (the kernel, every chord in one compiled call).
     """
     reach = checker.reach
     M = _second_derivative_bound(coef, breaks)
     lengths = np.diff(breaks)
-    failed = []
-    lowest = math.inf
-    for p in range(len(lengths)):
-        G = float(reach @ M[p])
-        m = 1 if G <= 0.0 else max(1, int(math.ceil(lengths[p] / math.sqrt(8.0 * gap / G))))
-        g = G * (lengths[p] / m) ** 2 / 8.0
-        sig = np.linspace(0.0, lengths[p], m + 1)[:, None]
-        qs = ((coef[0][p] * sig + coef[1][p]) * sig + coef[2][p]) * sig + coef[3][p]
-        # the chord's deviation g applies to every pair, the arm's own too
-        slack = [checker.slacks(q, min_clearance + g, self_margin=g) for q in qs]
-        lowest = min(lowest, min(checker.clearance(qs[0]), checker.clearance(qs[-1])))
-        ok = True
-        for k in range(m):
-            lb = checker.certify(qs[k], qs[k + 1], min_clearance + g, ca=slack[k], cb=slack[k + 1],
-                                 self_margin=g)
-            if lb is None:
-                ok = False
-                break
-        if not ok:
-            failed.append(p)
+    G = M @ reach
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m = np.where(G > 0.0, np.ceil(lengths / np.sqrt(8.0 * gap / G)), 1.0)
+    m = np.maximum(1, m).astype(np.int64)
+    owner = np.repeat(np.arange(len(lengths)), m)
+    frac = np.concatenate([np.arange(k) / k for k in m.tolist()])
+    sig = (frac * lengths[owner])[:, None]
+    c = coef[:, owner, :]
+    qs = ((c[0] * sig + c[1]) * sig + c[2]) * sig + c[3]
+    qs = np.vstack([qs, coef[3, -1] + lengths[-1] * (coef[2, -1] + lengths[-1] * (
+        coef[1, -1] + lengths[-1] * coef[0, -1]))])
+    # each piece's chords start on its own knot (the spline's value there)
+    g = G[owner] * (lengths[owner] / m[owner]) ** 2 / 8.0
+    failed = checker.chord_failures(qs, owner, g, min_clearance)
+    knots = np.flatnonzero(np.diff(np.concatenate([[-1], owner])) != 0)
+    lowest = float(checker.clearances(qs[np.append(knots, len(qs) - 1)]).min())
     return failed, lowest
 
 
@@ -538,12 +616,11 @@ def merge_kinds(*kinds: dict | None) -> dict | None:
 
 
 def kind_minima(checker: MotionChecker, points) -> dict:
-    """Least clearance per kind over ``points`` (configurations), metres."""
-    out = {"scene": math.inf, "environment": math.inf, "self": math.inf}
-    for q in points:
-        for kind, c in checker.model.clearance_by_kind(q).items():
-            out[kind] = min(out[kind], c)
-    return out
+    """Least clearance per kind over ``points`` (configurations), metres (one compiled call)."""
+    out = np.empty(3)
+    checks.kind_minima(checker.model.world, checker.model.ws,
+                       np.ascontiguousarray(np.atleast_2d(points), dtype=float), out)
+    return {"scene": float(out[0]), "environment": float(out[1]), "self": float(out[2])}
 
 
 def quintic_failures(checker, qu: Quintic, min_clearance: float, gap: float,
@@ -560,6 +637,9 @@ def quintic_failures(checker, qu: Quintic, min_clearance: float, gap: float,
     if len(owner) == 0:
         c = checker.clearance(qs[0])
         return ([] if c > min_clearance else [0]), c, qs
+    if isinstance(checker, MotionChecker):  # the kernel: every chord in one compiled call
+        failed = checker.chord_failures(qs, owner, g, min_clearance)
+        return failed, float(checker.clearances(qs[[0, -1]]).min()), qs
     failed: list[int] = []
     lowest = math.inf
     cb, g_b = None, None
@@ -584,8 +664,11 @@ def motion_is_free(traj: "Trajectory", checker: MotionChecker, min_clearance: fl
     """Whether the executed motion of ``traj`` is free in ``checker``'s model, by the kernel
     and then by coal (e.g. a retreat checked again with the fruit held)."""
     acc_max = peaks(traj.executed)[1]
-    return all(not quintic_failures(c, traj.executed, min_clearance, gap, acc_max)[0]
-               for c in (checker, checker.coal()))
+    failed, _, qs = quintic_failures(checker, traj.executed, min_clearance, gap, acc_max)
+    if failed:
+        return False
+    coal = checker.coal_near(qs, min_clearance + gap)
+    return not quintic_failures(coal, traj.executed, min_clearance, gap, acc_max)[0]
 
 
 SMOOTHING_S = 0.04
@@ -664,7 +747,7 @@ def _time_at(prof, s_target, w: float = SMOOTHING_S):
 
 
 def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
-             gap: float, w: float = SMOOTHING_S):
+             gap: float, w: float = SMOOTHING_S, budget: bool = False):
     """The executed motion of a timed profile, certified: ``(quintic, time_scale, lowest
     clearance, certified configurations)``, or None when some interval stays uncertified.
 
@@ -683,17 +766,19 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
     qdd[[0, -1]] = 0.0
     q[-1] = _smoothed(prof, np.array([T + w]), w)[0][0]  # the path's end exactly
     qu = Quintic(t, q, qd, qdd)
-    checkers = () if checker is None else (checker, checker.coal())
     lowest, qs = math.inf, qu.q
     for round_ in range(_EXECUTE_ROUNDS + 1):
+        if budget:
+            _on_time("timing")
         vel, acc = peaks(qu)
         bad = set(position_violations(qu, robot.lower, robot.upper, acc).tolist())
-        if not bad:
-            for c in checkers:
-                failed, lowest, qs = quintic_failures(c, qu, min_clearance, gap, acc)
-                if failed:
-                    bad = set(failed)
-                    break
+        if not bad and checker is not None:
+            # the kernel, then coal on the same chords: every obstacle near them (coal_near)
+            failed, lowest, qs = quintic_failures(checker, qu, min_clearance, gap, acc)
+            if not failed:
+                coal = checker.coal_near(qs, min_clearance + gap)
+                failed, lowest, qs = quintic_failures(coal, qu, min_clearance, gap, acc)
+            bad = set(failed)
         if not bad:
             break
         if round_ == _EXECUTE_ROUNDS:
@@ -815,6 +900,7 @@ def time_parameterize(
     grid_rounds: int = 2,
     method: str = TOPPRA_SPLINE,
     max_duration: float = MAX_MOTION_DURATION_S,
+    budget: bool = False,
 ) -> Trajectory:
     """The fastest motion (TOPP-RA) from rest to rest through ``waypoints`` (W, n) rad.
 
@@ -837,7 +923,8 @@ def time_parameterize(
     ``waypoints[i]``), ``SettingsError`` for bad options, ``MotionTooSlowError`` (field the
     smaller scale's) when the motion would last more than ``max_duration`` seconds, and
     ``PlannerInputError`` (field ``waypoints``) when the polyline itself is not collision-free
-    in ``scene``.
+    in ``scene``. ``budget``: read the job's clock (``app.core.clock``) between its stages and
+    raise ``TimeBudgetSpent`` once the budget is spent (never a motion finished late).
     """
     t0 = time.perf_counter()
     vlim, alim = _limits(robot, velocity_scale, acceleration_scale)
@@ -868,7 +955,8 @@ def time_parameterize(
             waypoints=given, times=np.zeros(len(given)), duration=0.0, velocity_limit=vlim,
             acceleration_limit=alim, peak_velocity_ratio=0.0, peak_acceleration_ratio=0.0,
             time_scale=1.0, deviation_bound=0.0,
-            min_clearance=checker.coal().clearance(path[0]) if checker else math.inf,
+            min_clearance=checker.coal_near(path, clear_min).clearance(path[0]) if checker
+            else math.inf,
             method=TOPPRA_SPLINE, refinements=0,
             clearance_by_kind=None if checker is None else kind_minima(checker, path[:1]),
             parameterization_ms=(time.perf_counter() - t0) * 1e3,
@@ -885,22 +973,26 @@ def time_parameterize(
     profile = None
     if method == TOPPRA_SPLINE:
         profile = _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step,
-                                  clear_min, gap_m, rounds, grid_rounds)
+                                  clear_min, gap_m, rounds, grid_rounds, budget)
     if profile is not None:
         _refuse_slow(profile, max_duration, velocity_scale, acceleration_scale)
+    if budget:
+        _on_time("timing")
     done = None if profile is None else _execute(profile, checker, robot, vlim, alim,
-                                                 clear_min, gap_m)
+                                                 clear_min, gap_m, budget=budget)
     if done is None:
         if checker is not None:
+            coal = checker.coal_near(path, clear_min)
             for a, b in zip(path[:-1], path[1:]):
-                for c in (checker, checker.coal()):  # the kernel, then coal on what it accepted
+                for c in (checker, coal):  # the kernel, then coal on what it accepted
                     if c.certify(a, b, clear_min) is None:
                         raise PlannerInputError(
                             "the path's own segments are not collision-free in the scene",
                             field="waypoints")
         profile = _stop_and_go_profile(path, vlim, alim)
         _refuse_slow(profile, max_duration, velocity_scale, acceleration_scale)
-        done = _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m)
+        done = _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m,
+                                     budget)
         executed, k_exec, clearance, certified, times = done
     else:
         executed, k_exec, clearance, certified = done
@@ -986,13 +1078,15 @@ def _scaled_profile(breaks, coef, grid, piece, knot_at, x, u, t, vlim, alim, dev
 
 
 def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, clear_min, gap_m,
-                    rounds, grid_rounds) -> _Profile | None:
+                    rounds, grid_rounds, budget: bool = False) -> _Profile | None:
     """TOPP-RA on a cubic spline through ``knots``, refined until it is within ``max_dev`` of
     the polyline, inside the joint limits and certified by the kernel; None when that takes
     more than ``rounds`` refinements or TOPP-RA fails. (Coal checks the executed motion.)"""
     result = None
     refinements = 0
     for refinements in range(rounds + 1):
+        if budget:
+            _on_time("timing")
         breaks = _chord_params(knots)
         coef = topp.spline_coefficients(breaks, knots)  # natural cubic spline
         h = np.diff(breaks)
@@ -1043,7 +1137,8 @@ def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, cl
                            TOPPRA_SPLINE, refinements)
 
 
-def _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m):
+def _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m,
+                          budget: bool = False):
     """The executed motion that stops at every waypoint: each straight segment its own
     smoothed trapezoid (the average must not cross a rest: the path turns there), certified,
     one after the other on one clock. Returns ``_execute``'s tuple plus each waypoint's time;
@@ -1051,7 +1146,7 @@ def _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m):
     parts, lowest, certified, k_max = [], math.inf, [], 1.0
     for a, b in zip(path[:-1], path[1:]):
         done = _execute(_stop_and_go_profile(np.stack([a, b]), vlim, alim), checker, robot,
-                        vlim, alim, clear_min, gap_m)
+                        vlim, alim, clear_min, gap_m, budget=budget)
         if done is None:
             raise PlannerInputError("no executed motion along the path's own segments passes "
                                     "the collision and limit checks", field="waypoints")
@@ -1073,7 +1168,7 @@ def _stop_and_go_profile(path, vlim, alim) -> _Profile:
                            STOP_AND_GO, 0)
 
 
-__all__ = ["MotionChecker", "SMOOTHING_S", "Trajectory", "kind_minima", "merge_kinds",
+__all__ = ["MotionChecker", "SMOOTHING_S", "TimeBudgetSpent", "Trajectory", "kind_minima", "merge_kinds",
            "motion_is_free", "smooth_path",
            "time_parameterize",
            "STOP_AND_GO", "TOPPRA_SPLINE"]

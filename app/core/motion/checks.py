@@ -1,0 +1,123 @@
+"""The kernel's checks of many configurations and chords in one compiled call each.
+
+``timing`` judges a motion chord by chord (hundreds per motion) and the smoothing judges every
+waypoint of the field's path (up to a few hundred); through ``CollisionModel``'s Python methods
+each is a numpy allocation and a dispatch (~8 us) around a kernel call of about the same cost.
+These loops do the same work inside numba, with the same rule and the same margins
+(``collision.certify``): nothing is checked less, only the Python between the checks is gone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from app.core.collision import certify as K
+
+
+@njit(cache=True)
+def slacks_all(world, ws, qs, margin, out):
+    """Slot slacks (``certify.slacks``) of every row of ``qs`` (W, n) into ``out`` (W, slots)."""
+    for i in range(qs.shape[0]):
+        K.slacks(world, ws, qs[i], margin, out[i])
+
+
+@njit(cache=True)
+def clearances(world, ws, qs, out):
+    """Least clearance (m, ``certify.clearance``) of every row of ``qs`` into ``out``."""
+    for i in range(qs.shape[0]):
+        out[i] = K.clearance(world, ws, qs[i])
+
+
+@njit(cache=True)
+def kind_minima(world, ws, qs, out):
+    """Least clearance per kind (``certify.KIND_NAMES``) over the rows of ``qs`` into ``out``
+    (3,), metres; the same evaluation as ``CollisionModel.clearance_by_kind``."""
+    for k in range(3):
+        out[k] = np.inf
+    for i in range(qs.shape[0]):
+        K.evaluate(world, ws, qs[i], K.ALL, -1.0, -1.0, -1.0)
+        for k in range(3):
+            if ws.kind_min[k] < out[k]:
+                out[k] = ws.kind_min[k]
+
+
+@njit(cache=True)
+def chord_failures(world, ws, qs, owner, g, min_clearance, max_depth, failed):
+    """Certify the chords ``qs[k] -> qs[k+1]``, each with margin ``min_clearance + g[k]``;
+    the owners (``owner[k]``, non-decreasing) of chords that fail into ``failed``, once each;
+    returns how many. A chord of an owner that already failed is skipped (that owner is
+    refined anyway). Consecutive chords with the same margin share their end's slacks."""
+    slots = world.cap_radius.shape[0] + world.self_pairs.shape[0]
+    sa = np.empty(slots)
+    sb = np.empty(slots)
+    count = 0
+    have_b = False
+    g_b = -1.0
+    for k in range(owner.shape[0]):
+        i = owner[k]
+        if count > 0 and failed[count - 1] == i:
+            continue
+        margin = min_clearance + g[k]
+        if have_b and g_b == g[k]:
+            sa[:] = sb
+        else:
+            K.slacks(world, ws, qs[k], margin, sa)
+        K.slacks(world, ws, qs[k + 1], margin, sb)
+        have_b, g_b = True, g[k]
+        if K.certify(world, ws, qs[k], sa, qs[k + 1], sb, margin, max_depth) == -np.inf:
+            failed[count] = i
+            count += 1
+            have_b = False
+    return count
+
+
+@njit(cache=True)
+def shortcut(world, ws, path, slack, margin, max_depth, keep):
+    """Greedy shortcutting of ``path`` (W, n) with end slacks ``slack`` (W, slots, margin
+    ``margin``): from the current waypoint, the farthest later one that a certified straight
+    move reaches (the goal first, then doubling, then bisection between the last free and the
+    first blocked index). Consecutive waypoints are taken as they are (the planner's own
+    certified segments). Indices kept into ``keep``; returns how many."""
+    n = path.shape[0]
+    keep[0] = 0
+    count = 1
+    i = 0
+    while i < n - 1:
+        if _free(world, ws, path, slack, margin, max_depth, i, n - 1):
+            keep[count] = n - 1
+            count += 1
+            break
+        good, step, bad = i + 1, 1, -1
+        while True:  # doubling
+            j = min(i + 2 * step, n - 1)
+            if j == good:
+                break
+            if not _free(world, ws, path, slack, margin, max_depth, i, j):
+                bad = j
+                break
+            good, step = j, 2 * step
+        if bad >= 0:  # bisection between the last free and the first blocked index
+            lo, hi = good, bad
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if _free(world, ws, path, slack, margin, max_depth, i, mid):
+                    lo = mid
+                else:
+                    hi = mid
+            good = lo
+        keep[count] = good
+        count += 1
+        i = good
+    return count
+
+
+@njit(cache=True)
+def _free(world, ws, path, slack, margin, max_depth, i, j):
+    if j == i + 1:
+        return True
+    return K.certify(world, ws, path[i], slack[i], path[j], slack[j], margin,
+                     max_depth) != -np.inf
+
+
+__all__ = ["chord_failures", "clearances", "kind_minima", "shortcut", "slacks_all"]
