@@ -9,13 +9,20 @@ leaves the same way. Here (``docs/motion.md`` has the geometry and the figures):
   to a target pose, orientation interpolated on SO(3) (constant for an approach). Each waypoint
   solves the pose at its point of the line by Gauss-Newton on ``log6`` with Pinocchio's frame
   Jacobian, started from the previous waypoint, so the solution stays on one IK branch; steps
-  shrink where the solve fails, jumps or strays. **Proof of the 2 mm:** between consecutive
-  waypoints the joints move on a straight segment; it is sampled so that the tool's motion
-  bound ``sum_j reach_j |dq_j|`` between samples is at most ``resolution``, so every point of
-  the segment is within ``resolution / 2`` of a sample and its distance to the line is at most
-  the sampled distance plus that (``path_line_deviation``). The executed motion (the quintic
-  through the timed motion's points) is bounded the same way plus its gap to its chords
-  (``trajectory_line_deviation``).
+  shrink where the solve fails, jumps or strays. **Proof of the 2 mm.** For revolute joints
+  with axes ``z_j`` through points ``o_j``, ``dp/dq_j = z_j x (p - o_j)`` and, for ``i <= j``,
+  ``d2p/dq_i dq_j = z_i x (z_j x (p - o_j))`` (Jacobi's identity), so
+  ``|d2p/dq_i dq_j| <= |p - o_j| <= reach[max(i, j)]`` (``Chain.reach``). Along a straight
+  joint move the tool's path ``p(lam)`` then has ``|p''| <= |dq|^T W |dq|`` with
+  ``W[i, j] = reach[max(i, j)]``; along the executed motion ``|p_ddot| <= V^T W V + reach . A``
+  with the exact per-interval peaks ``V``, ``A`` of the joint speeds and accelerations. Sampled
+  at steps where that bound times ``step^2 / 8`` is at most ``tolerance`` (5e-5 m), the tool is
+  within ``tolerance`` of the chords between its samples (linear interpolation error), and the
+  distance to the line, a convex function, is on a chord at most its ends' larger: the bound
+  is the largest sampled pair plus that term (``path_line_deviation``,
+  ``trajectory_line_deviation``). A second-order bound: a few samples per 13 ms interval of
+  the approach instead of one per 0.2 mm of the first-order motion bound (issue 14: about
+  4000 FK samples per line).
 - ``plan_approach``: for a fruit, the IK branches at the grasp (nearest the start first) and,
   when every branch's line is blocked, approach directions tilted away from the requested one
   (15 to 45 degrees, 8 azimuths each), until a branch has a grasp configuration, a straight line
@@ -43,7 +50,7 @@ from app.core.errors import (
 )
 from app.core.defaults import DEFAULT_APPROACH_DISTANCE, DEFAULT_FRUIT_RADIUS, MAX_MOTION_DURATION_S
 from app.core.model.ik import fruit_target, solve_pose
-from app.core.model.robot import RobotModel
+from app.core.model.robot import REVOLUTE, RobotModel
 from app.core.collision.scene import Scene
 from app.core.model.ik import levenberg_marquardt
 from app.core.model.kinematics import tool_positions
@@ -107,35 +114,53 @@ def _tool_positions(robot: RobotModel, data: pin.Data, qs: np.ndarray) -> np.nda
     return tool_positions(robot.chain, qs)
 
 
-def _chord_deviation(robot, data, line: _Line, qa, qb, resolution: float) -> float:
-    """Bound (m) on the tool's distance from the line along the straight joint move qa -> qb."""
-    travel = float(robot.chain.reach @ np.abs(qb - qa))
-    m = max(1, int(math.ceil(travel / resolution)))
+def _curvature(robot: RobotModel) -> np.ndarray:
+    """(n, n) ``W[i, j] = reach[max(i, j)]``: ``|d2 p / dq_i dq_j| <= W[i, j]`` for any point
+    ``p`` of the arm (proof: module docstring), so ``|p''| <= |qd|^T W |qd| + reach . |qdd|``."""
+    if np.any(robot.chain.joint_type != REVOLUTE):
+        raise ValueError("the line-deviation bound is proven for revolute joints only")
+    idx = np.arange(robot.nq)
+    return robot.chain.reach[np.maximum.outer(idx, idx)]
+
+
+def _chord_deviation(robot, data, line: _Line, qa, qb, tolerance: float) -> float:
+    """Bound (m) on the tool's distance from the line along the straight joint move qa -> qb:
+    the tool's path p(lam), lam in [0, 1], has |p''| <= Q = |dq|^T W |dq| (``_curvature``), so
+    on m equal pieces it is within Q / (8 m^2) <= ``tolerance`` of the chords between its
+    samples, and on a chord the (convex) distance to the line is at most its ends' larger."""
+    dq = np.abs(qb - qa)
+    Q = float(dq @ _curvature(robot) @ dq)
+    m = max(1, int(math.ceil(math.sqrt(Q / (8.0 * tolerance)))))
     qs = qa + np.linspace(0.0, 1.0, m + 1)[:, None] * (qb - qa)
-    return float(line.distance(_tool_positions(robot, data, qs)).max()) + 0.5 * travel / m
+    dist = line.distance(_tool_positions(robot, data, qs))
+    return float(np.maximum(dist[:-1], dist[1:]).max()) + Q / (8.0 * m * m)
 
 
-def path_line_deviation(robot: RobotModel, path, p0, p1, *, resolution: float = 2e-4) -> float:
+def path_line_deviation(robot: RobotModel, path, p0, p1, *, tolerance: float = 5e-5) -> float:
     """A bound (m) on the tool's distance from the segment p0-p1 along the joint path ``path``
-    (W, n) followed segment by segment in joint space (proof: module docstring)."""
+    (W, n) followed segment by segment in joint space (proof: module docstring); at most
+    ``tolerance`` m above the largest sampled distance."""
     path = np.asarray(path, dtype=float)
     line = _Line(np.asarray(p0, float), np.asarray(p1, float), np.eye(3), np.zeros(3))
     data = robot.model.createData()
     if len(path) == 1:
         return float(line.distance(_tool_positions(robot, data, path))[0])
-    return max(_chord_deviation(robot, data, line, a, b, resolution)
+    return max(_chord_deviation(robot, data, line, a, b, tolerance)
                for a, b in zip(path[:-1], path[1:]))
 
 
 def trajectory_line_deviation(robot: RobotModel, trajectory: Trajectory, p0, p1, *,
-                              resolution: float = 2e-4) -> float:
+                              tolerance: float = 5e-5, counts: dict | None = None) -> float:
     """A bound (m) on the tool's distance from the segment p0-p1 along the executed motion.
 
-    Each interval of the executed quintic (``trajectory.executed``) is cut into chords short
-    enough that the tool's motion bound along a chord (``sum_j reach_j |dq_j|``, at most
-    ``h max|qd_j|`` per joint) is at most ``resolution`` and the motion is within
-    ``g = sum_j reach_j d^2/8 max|qdd_j|`` of the chords: the bound is the sampled distance
-    plus half the chord's motion bound plus ``g``.
+    On an interval of the executed quintic (``trajectory.executed``) with exact per-joint
+    peaks ``V_j = max|qd_j|`` and ``A_j = max|qdd_j|`` (``quintic.peaks``), the tool's
+    acceleration is at most ``P = V^T W V + reach . A`` (``_curvature``). Cut into ``m`` pieces
+    of ``d <= sqrt(8 tolerance / P)`` seconds, the tool is within ``P d^2 / 8 <= tolerance`` of
+    the straight chords between its sampled positions, and on each chord the distance to the
+    line (a convex function) is at most its ends' larger: the bound is that plus ``P d^2/8``,
+    at most ``tolerance`` above the largest sampled distance. ``counts``: receives the number
+    of FK samples (``"samples"``).
     """
     line = _Line(np.asarray(p0, float), np.asarray(p1, float), np.eye(3), np.zeros(3))
     data = robot.model.createData()
@@ -146,17 +171,17 @@ def trajectory_line_deviation(robot: RobotModel, trajectory: Trajectory, p0, p1,
         return worst
     vel, acc = peaks(qu)
     h = qu.intervals
-    V, A = vel @ reach, acc @ reach
-    m = np.maximum(1, np.ceil(np.maximum(V * h / resolution,
-                                         h * np.sqrt(A / (8.0 * resolution))))).astype(int)
+    P = np.einsum("ij,jk,ik->i", vel, _curvature(robot), vel) + acc @ reach
+    m = np.maximum(1, np.ceil(h * np.sqrt(P / (8.0 * tolerance)))).astype(int)
     owner = np.repeat(np.arange(len(h)), m)
     frac = np.concatenate([np.arange(k) / k for k in m.tolist()])
     times = np.append(qu.t[:-1][owner] + frac * h[owner], qu.t[-1])
     qs = qu.sample(times)[0]
+    if counts is not None:
+        counts["samples"] = len(qs)
     dist = line.distance(_tool_positions(robot, data, qs))
-    chord = np.abs(np.diff(qs, axis=0)) @ reach
-    gap = A[owner] * (h[owner] / m[owner]) ** 2 / 8.0
-    return max(worst, float(np.max(np.maximum(dist[:-1], dist[1:]) + 0.5 * chord + gap)))
+    gap = P[owner] * (h[owner] / m[owner]) ** 2 / 8.0
+    return max(worst, float(np.max(np.maximum(dist[:-1], dist[1:]) + gap)))
 
 
 def _solve_near(robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarray,
@@ -166,7 +191,7 @@ def _solve_near(robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarra
 
 
 def _trace(robot: RobotModel, q_start: np.ndarray, target: pin.SE3, max_deviation: float,
-           step: float, max_joint_step: float, resolution: float):
+           step: float, max_joint_step: float, tolerance: float):
     """(waypoints, None) along the line from the tool at ``q_start`` to ``target``, or
     (None, reason)."""
     data = robot.model.createData()
@@ -191,7 +216,7 @@ def _trace(robot: RobotModel, q_start: np.ndarray, target: pin.SE3, max_deviatio
             reason = "the line leaves the joint limits"
         elif np.max(np.abs(q_new - q)) > max_joint_step:
             reason = "a joint jumps (the line passes near a singularity)"
-        elif _chord_deviation(robot, data, line, q, q_new, resolution) > budget:
+        elif _chord_deviation(robot, data, line, q, q_new, tolerance) > budget:
             reason = f"the joints cannot follow the line within {max_deviation * 1e3:g} mm"
         if reason is not None:
             d_lam *= 0.5
@@ -206,7 +231,7 @@ def _trace(robot: RobotModel, q_start: np.ndarray, target: pin.SE3, max_deviatio
 
 def cartesian_line(robot: RobotModel, q_pregrasp, target_pose: pin.SE3, *,
                    max_deviation: float = DEFAULT_MAX_DEVIATION, step: float = 0.01,
-                   max_joint_step: float = 0.2, resolution: float = 2e-4) -> np.ndarray:
+                   max_joint_step: float = 0.2, tolerance: float = 5e-5) -> np.ndarray:
     """Joint waypoints (K, n) moving the tool straight from its pose at ``q_pregrasp`` to
     ``target_pose``, first row ``q_pregrasp``, last row solving ``target_pose`` within
     ``POSE_TOL``.
@@ -221,7 +246,7 @@ def cartesian_line(robot: RobotModel, q_pregrasp, target_pose: pin.SE3, *,
     dev = _positive(max_deviation, "max_deviation", 0.1)
     path, reason = _trace(robot, q0, target_pose, dev, _positive(step, "step", 1.0),
                           _positive(max_joint_step, "max_joint_step", 3.2),
-                          _positive(resolution, "resolution", 0.01))
+                          _positive(tolerance, "tolerance", 0.01))
     if path is None:
         raise FruitUnreachableError(f"the straight line cannot be followed: {reason}",
                                     field="fruit.approach")
@@ -384,7 +409,7 @@ def plan_approach(
             if touching.clearance(q_grasp) <= clear_min:
                 rejected.append(f"{where}: the grasp configuration touches an obstacle")
                 continue
-            back, reason = _trace(robot, q_grasp, pre, dev, 0.01, 0.2, 2e-4)
+            back, reason = _trace(robot, q_grasp, pre, dev, 0.01, 0.2, 5e-5)
             if back is None:
                 rejected.append(f"{where}: {reason}")
                 continue

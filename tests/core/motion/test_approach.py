@@ -304,3 +304,48 @@ def test_slower_approach_with_scales(robot, cases, plans):
     assert np.max(np.abs(qd) / (0.25 * robot.velocity_limit)) <= 1.001
     assert np.max(np.abs(qdd) / (0.25 * robot.acceleration_limit)) <= 1.001
     assert slow.line_deviation <= LINE_TOL
+
+
+# -- the second-order line-deviation bound -------------------------------------------------------
+
+
+def test_the_tool_curvature_bound_holds(robot):
+    """|d2p/dlam2| <= |dq|^T W |dq| along straight joint moves (W: reach of the later joint),
+    against central finite differences of Pinocchio's tool position."""
+    from app.core.motion.approach import _curvature
+
+    W = _curvature(robot)
+    rng = np.random.default_rng(4)
+    worst = 0.0
+    for _ in range(200):
+        q = rng.uniform(robot.lower, robot.upper)
+        dq = rng.normal(size=robot.nq) * rng.uniform(0.01, 1.0)
+        h = 1e-3
+        p = tool_points(robot, [q - h * dq, q, q + h * dq])
+        second = np.linalg.norm(p[0] - 2 * p[1] + p[2]) / h ** 2
+        bound = float(np.abs(dq) @ W @ np.abs(dq))
+        worst = max(worst, second / bound)
+    assert worst <= 1.0 + 1e-4, worst
+
+
+def test_the_deviation_bounds_hold_and_are_tight(robot, plans):
+    """The bounds are never below the densely sampled distance (every 0.05 ms of the executed
+    motion, 2000 points per joint segment), and at most their tolerance above it; they take
+    far fewer FK samples than the first-order bound (one per 0.2 mm of motion) did."""
+    tol = 5e-5
+    for seed, p in plans.items():
+        p0, p1 = p.pregrasp_pose.translation, p.grasp_pose.translation
+        counts = {}
+        bound = trajectory_line_deviation(robot, p.approach, p0, p1, tolerance=tol,
+                                          counts=counts)
+        _, q, _, _ = p.approach.sample_dense(5e-5)
+        dense = segment_distance(tool_points(robot, q), p0, p1).max()
+        assert dense <= bound <= dense + tol + 1e-9, seed
+        # the first-order bound needed a sample per 0.2 mm of sum_j reach_j |dq_j| of motion
+        travel = np.abs(np.diff(q, axis=0)) @ robot.chain.reach
+        assert counts["samples"] < 0.25 * travel.sum() / 2e-4, seed
+        path = p.approach_path
+        seg = path_line_deviation(robot, path, p0, p1, tolerance=tol)
+        dense_path = segment_distance(tool_points(robot, dense_joint_segments(path, 2000)),
+                                      p0, p1).max()
+        assert dense_path <= seg <= dense_path + tol + 1e-9, seed
