@@ -278,8 +278,12 @@ def _path_array(robot: RobotModel, waypoints, field_name: str = "waypoints") -> 
     if path.ndim != 2 or path.shape[1] != robot.nq or len(path) == 0:
         raise ShapeError(f"must be (W >= 1, {robot.nq}) joint values, got shape {path.shape}",
                          field=field_name)
-    for i, q in enumerate(path):
-        path[i] = robot.check_configuration(q, f"{field_name}[{i}]", clamp_tol=1e-9)
+    tol = 1e-9
+    if np.all(np.isfinite(path)) and np.all(path >= robot.lower - tol) and \
+            np.all(path <= robot.upper + tol):
+        return np.clip(path, robot.lower, robot.upper)  # what the row checks would return
+    for i, q in enumerate(path):  # the first bad row raises, naming itself and its joint
+        path[i] = robot.check_configuration(q, f"{field_name}[{i}]", clamp_tol=tol)
     return path
 
 
@@ -736,14 +740,12 @@ def _smoothed(prof, t, w: float = SMOOTHING_S):
 
 def _time_at(prof, s_target, w: float = SMOOTHING_S):
     """Times at which the smoothed motion reaches path parameters ``s_target`` (bisection on
-    the monotone ``s~``)."""
-    lo = np.zeros(len(s_target))
-    hi = np.full(len(s_target), float(prof.grid_t[-1]) + w)
-    for _ in range(36):  # 2^-36 of the duration: below a nanosecond
-        mid = 0.5 * (lo + hi)
-        below = (_integral_of_s(prof, mid) - _integral_of_s(prof, mid - w)) / w < s_target
-        lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return 0.5 * (lo + hi)
+    the monotone ``s~``, compiled: ``topp.smoothed_times``)."""
+    out = np.empty(len(s_target))
+    topp.smoothed_times(*(np.ascontiguousarray(a, dtype=float) for a in (
+        prof.grid_t, prof.grid_s, prof.grid_x, prof.grid_u)), float(w),
+        np.ascontiguousarray(s_target, dtype=float), out)
+    return out
 
 
 def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,

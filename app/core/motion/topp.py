@@ -256,6 +256,43 @@ def solve(grid, d1, d2, vlim, alim, xs, K):
     return True
 
 
+@njit(cache=True)
+def _integral(gt, gs, sd, gu, cum, t):
+    """``int_0^t s`` (rad s) of the profile (``timing._integral_of_s``, one time)."""
+    if t <= 0.0:
+        return 0.0
+    N = gu.shape[0]
+    T = gt[N]
+    tc = min(t, T)
+    i = min(max(np.searchsorted(gt, tc, side="right") - 1, 0), N - 1)
+    tau = tc - gt[i]
+    inside = cum[i] + gs[i] * tau + sd[i] * tau * tau / 2 + gu[i] * tau ** 3 / 6
+    return inside + max(t - T, 0.0) * gs[N]
+
+
+@njit(cache=True)
+def smoothed_times(gt, gs, gx, gu, w, targets, out):
+    """Times (s) at which the profile averaged over ``w`` seconds, ``(1/w) int_{t-w}^t s``,
+    reaches each path parameter of ``targets`` (``timing._time_at``): bisection on that
+    monotone function, 36 halvings of ``[0, T + w]`` (below a nanosecond)."""
+    N = gu.shape[0]
+    sd = np.sqrt(gx)
+    cum = np.zeros(N + 1)
+    for i in range(N):
+        h = gt[i + 1] - gt[i]
+        cum[i + 1] = cum[i] + gs[i] * h + sd[i] * h * h / 2 + gu[i] * h ** 3 / 6
+    for k in range(targets.shape[0]):
+        lo, hi = 0.0, gt[N] + w
+        for _ in range(36):
+            mid = 0.5 * (lo + hi)
+            if (_integral(gt, gs, sd, gu, cum, mid)
+                    - _integral(gt, gs, sd, gu, cum, mid - w)) / w < targets[k]:
+                lo = mid
+            else:
+                hi = mid
+        out[k] = 0.5 * (lo + hi)
+
+
 def profile(breaks: np.ndarray, coef: np.ndarray, grid: np.ndarray, piece: np.ndarray,
             vlim: np.ndarray, alim: np.ndarray) -> np.ndarray | None:
     """``x = sd^2`` (N+1,) at ``grid`` for the spline ``coef`` on ``breaks`` (grid interval
@@ -274,4 +311,5 @@ def profile(breaks: np.ndarray, coef: np.ndarray, grid: np.ndarray, piece: np.nd
     return xs if ok else None
 
 
-__all__ = ["natural_spline", "path_derivatives", "profile", "solve", "spline_coefficients"]
+__all__ = ["natural_spline", "path_derivatives", "profile", "smoothed_times", "solve",
+           "spline_coefficients"]
