@@ -453,3 +453,58 @@ def test_a_tiny_motion_has_a_finite_bang_bang_duration(robot, move):
     _, _, qd, qdd = traj.sample_dense(traj.duration / 200)
     assert np.all(np.abs(qdd) <= robot.acceleration_limit * 1.001)
     assert np.all(np.abs(qd) <= robot.velocity_limit * 1.001)
+
+
+# -- coal near the motion -------------------------------------------------------------------------
+
+
+def test_coal_near_the_motion_judges_as_coal_on_everything(robot, timed):
+    """The near checker (``coal_near``) leaves out only obstacles farther than its margin all
+    along the motion: on every certified configuration its clearance equals the full coal
+    checker's wherever that is below the margin, every chord verdict is the same, and on a
+    big scene it holds a small part of the obstacles."""
+    from app.core.motion.quintic import chord_samples
+    from app.core.motion.timing import quintic_failures
+
+    margin = 0.001
+    for name, (scene, wp, traj) in list(timed.items())[:6]:
+        checker = MotionChecker(robot, scene, influence=0.06)
+        qs = chord_samples(traj.executed, checker.reach, 0.001)[0]
+        near = checker.coal_near(qs, margin)
+        full = checker.coal()
+        assert near.n_obstacles <= full.n_obstacles
+        for q in qs[:: max(1, len(qs) // 40)]:
+            c_full, c_near = full.clearance(q), near.clearance(q)
+            assert c_near >= c_full - 1e-12
+            if c_full < margin + 0.05:  # what the filter's margin and skin promise
+                assert c_near == pytest.approx(c_full, abs=1e-12), name
+        for c in (near, full):
+            assert quintic_failures(c, traj.executed, 0.0, 0.001)[0] == [], name
+        # reused while the motion stays where it was, grown for a motion elsewhere
+        builds = checker.coal_builds
+        assert checker.coal_near(qs[: len(qs) // 2], margin) is near
+        assert checker.coal_builds == builds
+
+
+def test_coal_near_catches_an_obstacle_on_the_motion(robot):
+    """An obstacle put on the executed motion is in the near checker and fails it, while a
+    wall of far obstacles is left out."""
+    sc = paper_table6()
+    wp = plan(robot, sc.scene, sc.start, sc.goal).waypoints
+    traj = time_parameterize(robot, wp, scene=sc.scene)
+    q_mid = traj.sample(0.5 * traj.duration)[0]
+    from app.core.collision.geometry import link_segments
+
+    ca, cb = link_segments(robot.chain, q_mid)
+    hit = [*(0.5 * (ca[2] + cb[2])), 0.02]
+    far = [[3.0 + 0.1 * i, 3.0, 0.5, 0.05] for i in range(200)]
+    scene = Scene.from_primitives(np.vstack([sc.scene.spheres(), [hit], far]))
+    checker = MotionChecker(robot, scene, influence=np.inf)
+    from app.core.motion.quintic import chord_samples
+    from app.core.motion.timing import quintic_failures
+
+    qs = chord_samples(traj.executed, checker.reach, 0.001)[0]
+    near = checker.coal_near(qs, 0.001)
+    assert near.n_obstacles < 20 < checker.coal().n_obstacles
+    assert quintic_failures(near, traj.executed, 0.0, 0.001)[0]
+    assert quintic_failures(checker.coal(), traj.executed, 0.0, 0.001)[0]
