@@ -74,17 +74,19 @@ def chord_failures(world, ws, qs, owner, g, min_clearance, max_depth, failed):
 
 @njit(cache=True)
 def shortcut(world, ws, path, slack, margin, max_depth, keep):
-    """Greedy shortcutting of ``path`` (W, n) with end slacks ``slack`` (W, slots, margin
-    ``margin``): from the current waypoint, the farthest later one that a certified straight
-    move reaches (the goal first, then doubling, then bisection between the last free and the
+    """Greedy shortcutting of ``path`` (W, n), judged with margin ``margin``: from the
+    current waypoint, the farthest later one that a certified straight move reaches (the goal first, then doubling, then bisection between the last free and the
     first blocked index). Consecutive waypoints are taken as they are (the planner's own
-    certified segments). Indices kept into ``keep``; returns how many."""
+    certified segments). ``slack`` (W, slots): a buffer for the waypoints' slacks, evaluated
+    when a waypoint is first the end of a candidate (the search probes a few per step, not
+    all). Indices kept into ``keep``; returns how many."""
     n = path.shape[0]
+    have = np.zeros(n, dtype=np.bool_)
     keep[0] = 0
     count = 1
     i = 0
     while i < n - 1:
-        if _free(world, ws, path, slack, margin, max_depth, i, n - 1):
+        if _free(world, ws, path, slack, have, margin, max_depth, i, n - 1):
             keep[count] = n - 1
             count += 1
             break
@@ -93,7 +95,7 @@ def shortcut(world, ws, path, slack, margin, max_depth, keep):
             j = min(i + 2 * step, n - 1)
             if j == good:
                 break
-            if not _free(world, ws, path, slack, margin, max_depth, i, j):
+            if not _free(world, ws, path, slack, have, margin, max_depth, i, j):
                 bad = j
                 break
             good, step = j, 2 * step
@@ -101,7 +103,7 @@ def shortcut(world, ws, path, slack, margin, max_depth, keep):
             lo, hi = good, bad
             while hi - lo > 1:
                 mid = (lo + hi) // 2
-                if _free(world, ws, path, slack, margin, max_depth, i, mid):
+                if _free(world, ws, path, slack, have, margin, max_depth, i, mid):
                     lo = mid
                 else:
                     hi = mid
@@ -113,9 +115,13 @@ def shortcut(world, ws, path, slack, margin, max_depth, keep):
 
 
 @njit(cache=True)
-def _free(world, ws, path, slack, margin, max_depth, i, j):
+def _free(world, ws, path, slack, have, margin, max_depth, i, j):
     if j == i + 1:
         return True
+    for k in (i, j):
+        if not have[k]:
+            K.slacks(world, ws, path[k], margin, slack[k])
+            have[k] = True
     return K.certify(world, ws, path[i], slack[i], path[j], slack[j], margin,
                      max_depth) != -np.inf
 

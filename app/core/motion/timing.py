@@ -65,6 +65,7 @@ from typing import NamedTuple
 import numpy as np
 
 from app.core import clock
+from app.core.collision import certify as K
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import chain_arrays
 from app.core.collision.scene import Scene
@@ -93,6 +94,10 @@ _RESOLVE_ABOVE = 1.01  # time scale above which the grid is refined and TOPP-RA 
 _FILTER_SKIN = 0.05
 """Metres beyond what a motion needs at which ``MotionChecker.coal_near`` still gives coal an
 obstacle (the validator's skin, ``collision.validate``)."""
+
+_FILTER_HOP = 0.02
+"""Metres of arm travel (``sum_j reach_j |dq_j|``) between the configurations the near filter
+is given (straight moves between the rows it is handed are cut to this)."""
 
 
 def _boxes_near(w, reach, qs, boxes, margin) -> np.ndarray:
@@ -153,6 +158,8 @@ class MotionChecker:
         self.reach = self.model.world.reach
         self._coal: CollisionChecker | None = None
         self._coal_near: CollisionChecker | None = None
+        self._kernel_near: MotionChecker | None = None
+        self._last_near: tuple = (None, None)
         self._coal_masks: tuple | None = None
         self.coal_builds = 0
         """How many near-motion coal checkers were built (``coal_near``)."""
@@ -196,21 +203,66 @@ class MotionChecker:
         validator's pre-filter; the arm's capsules cover its coal geometry). One checker per
         ``MotionChecker``: it is rebuilt, on the union of what it had and what ``qs`` needs,
         only when ``qs`` brings the arm near an obstacle it lacks. Coal decides on every
-        obstacle kept; one left out is farther than ``margin`` from the arm all along ``qs``.
+        obstacle kept; one left out is farther than ``margin`` + 5 cm from the arm all along
+        ``qs`` (so clearances coal reports are exact up to that, as the validator's are).
         """
-        keep, boxes, covered = self._near(np.ascontiguousarray(qs, dtype=float),
-                                          float(margin) + _FILTER_SKIN)
-        built = self._coal_masks
-        if built is not None and all(np.all(new <= old) for new, old in zip((keep, boxes, covered),
-                                                                           built)):
-            return self._coal_near
-        if built is not None:
-            keep, boxes, covered = (new | old for new, old in zip((keep, boxes, covered), built))
-        self._coal_near = CollisionChecker(self.robot, self.model, keep, box_mask=boxes,
-                                           covered_mask=covered)
-        self._coal_masks = (keep, boxes, covered)
-        self.coal_builds += 1
+        self._grow(qs, margin)
+        if self._coal_near is None:
+            keep, boxes, covered = self._coal_masks
+            self._coal_near = CollisionChecker(self.robot, self.model, keep, box_mask=boxes,
+                                               covered_mask=covered)
+            self.coal_builds += 1
         return self._coal_near
+
+    def kernel_near(self, qs, margin: float) -> "MotionChecker":
+        """The kernel's checker of the same pairs for motions along ``qs``: this model's world
+        with only the obstacles and boxes ``coal_near`` keeps (the same masks: the filter is
+        the kernel's own capsules, so for the kernel it is exact). Every obstacle left out is
+        farther than ``margin`` + 5 cm from the arm along ``qs``: a motion the sub-world
+        certifies within that margin is certified in the whole world."""
+        self._grow(qs, margin)
+        if self._kernel_near is None:
+            keep, boxes, _covered = self._coal_masks
+            w = self.model.world
+            sub = w._replace(obstacles=np.ascontiguousarray(w.obstacles[keep]),
+                             obstacle_kind=np.ascontiguousarray(w.obstacle_kind[keep]),
+                             obstacle_skip=np.ascontiguousarray(w.obstacle_skip[keep]),
+                             boxes=np.ascontiguousarray(w.boxes[boxes]),
+                             box_kind=np.ascontiguousarray(w.box_kind[boxes]),
+                             box_skip=np.ascontiguousarray(w.box_skip[boxes]))
+            m = self.model
+            model = CollisionModel(
+                sub, K.workspace(sub), m.capsule_names,
+                [n for n, k in zip(m.obstacle_names, keep) if k],
+                [n for n, k in zip(m.box_names, boxes) if k], m.plane_name, m.covered)
+            self._kernel_near = MotionChecker(self.robot, model)
+        return self._kernel_near
+
+    def _grow(self, qs, margin: float) -> None:
+        """The near masks along ``qs`` joined to what was built; drops the built checkers
+        when they grow."""
+        if qs is self._last_near[0] and margin == self._last_near[1]:
+            return  # the kernel's and coal's checks of one motion ask with the same rows
+        self._last_near = (qs, margin)
+        # rows at most _FILTER_HOP apart in arm travel: the filter grows each row's boxes by
+        # the travel to its neighbours, so coarse rows (a spline's few samples) would keep
+        # obstacles the motion never nears
+        qs = np.ascontiguousarray(qs, dtype=float)
+        hops = np.abs(np.diff(qs, axis=0)) @ self.reach
+        m = np.maximum(1, np.ceil(hops / _FILTER_HOP)).astype(np.int64)
+        if len(qs) > 1 and m.max() > 1:
+            owner = np.repeat(np.arange(len(m)), m)
+            frac = np.concatenate([np.arange(k) / k for k in m.tolist()])
+            qs = np.vstack([qs[owner] + frac[:, None] * (qs[owner + 1] - qs[owner]), qs[-1:]])
+        masks = self._near(qs, float(margin) + _FILTER_SKIN)
+        built = self._coal_masks
+        if built is not None and all(np.all(new <= old) for new, old in zip(masks, built)):
+            return
+        if built is not None:
+            masks = tuple(new | old for new, old in zip(masks, built))
+        self._coal_masks = masks
+        self._coal_near = None
+        self._kernel_near = None
 
     def _near(self, qs: np.ndarray, margin: float):
         w = self.model.world
@@ -326,10 +378,10 @@ def smooth_path(robot: RobotModel, scene: Scene | MotionChecker | None, waypoint
         robot, scene, influence=margin)
     if budget:
         _on_time("smoothing")
-    # one compiled call for the waypoints' slacks and one for the shortcutting (the same
-    # kernel calls the Python loop made, without ~8 us of Python around each)
+    # one compiled call for the shortcutting: the kernel calls the Python loop made, without
+    # ~8 us of Python around each, and a waypoint's slacks only once it ends a candidate
     model = checker.model
-    slack = checker.slacks_all(path, margin)
+    slack = np.empty((len(path), model.n_slots))
     keep = np.empty(len(path), dtype=np.int64)
     count = checks.shortcut(model.world, model.ws, np.ascontiguousarray(path), slack, margin,
                             DEFAULT_MAX_DEPTH, keep)
@@ -604,6 +656,7 @@ def _collision_failures(checker, coef, breaks, min_clearance, gap):
         coef[1, -1] + lengths[-1] * coef[0, -1]))])
     # each piece's chords start on its own knot (the spline's value there)
     g = G[owner] * (lengths[owner] / m[owner]) ** 2 / 8.0
+    checker = checker.kernel_near(qs, min_clearance + gap)  # the obstacles near the spline
     failed = checker.chord_failures(qs, owner, g, min_clearance)
     knots = np.flatnonzero(np.diff(np.concatenate([[-1], owner])) != 0)
     lowest = float(checker.clearances(qs[np.append(knots, len(qs) - 1)]).min())
@@ -628,16 +681,17 @@ def kind_minima(checker: MotionChecker, points) -> dict:
 
 
 def quintic_failures(checker, qu: Quintic, min_clearance: float, gap: float,
-                     acc_max: np.ndarray | None = None):
+                     acc_max: np.ndarray | None = None, samples=None):
     """Intervals of the executed motion ``qu`` that cannot be certified free, the smallest
     clearance evaluated (m) and the configurations certified.
 
     The motion is cut into chords within ``g <= gap`` metres of it (``quintic.chord_samples``);
     each chord must keep ``min_clearance + g`` from obstacles and ``g`` more than the model's
     own margin between the arm's links, so the motion itself keeps ``min_clearance``.
-    ``checker``: a ``MotionChecker`` (the kernel) or a ``CollisionChecker`` (coal).
+    ``checker``: a ``MotionChecker`` (the kernel) or a ``CollisionChecker`` (coal);
+    ``samples``: ``chord_samples``'s result for this motion, when known.
     """
-    qs, owner, g = chord_samples(qu, checker.reach, gap, acc_max)
+    qs, owner, g = chord_samples(qu, checker.reach, gap, acc_max) if samples is None else samples
     if len(owner) == 0:
         c = checker.clearance(qs[0])
         return ([] if c > min_clearance else [0]), c, qs
@@ -668,11 +722,12 @@ def motion_is_free(traj: "Trajectory", checker: MotionChecker, min_clearance: fl
     """Whether the executed motion of ``traj`` is free in ``checker``'s model, by the kernel
     and then by coal (e.g. a retreat checked again with the fruit held)."""
     acc_max = peaks(traj.executed)[1]
-    failed, _, qs = quintic_failures(checker, traj.executed, min_clearance, gap, acc_max)
-    if failed:
-        return False
-    coal = checker.coal_near(qs, min_clearance + gap)
-    return not quintic_failures(coal, traj.executed, min_clearance, gap, acc_max)[0]
+    samples = chord_samples(traj.executed, checker.reach, gap, acc_max)
+    near = min_clearance + gap
+    for c in (checker.kernel_near(samples[0], near), checker.coal_near(samples[0], near)):
+        if quintic_failures(c, traj.executed, min_clearance, gap, acc_max, samples)[0]:
+            return False
+    return True
 
 
 SMOOTHING_S = 0.04
@@ -775,11 +830,14 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
         vel, acc = peaks(qu)
         bad = set(position_violations(qu, robot.lower, robot.upper, acc).tolist())
         if not bad and checker is not None:
-            # the kernel, then coal on the same chords: every obstacle near them (coal_near)
-            failed, lowest, qs = quintic_failures(checker, qu, min_clearance, gap, acc)
+            # the kernel, then coal, on the same chords, each with every obstacle near them
+            samples = chord_samples(qu, checker.reach, gap, acc)
+            near = min_clearance + gap
+            failed, lowest, qs = quintic_failures(checker.kernel_near(samples[0], near), qu,
+                                                  min_clearance, gap, acc, samples)
             if not failed:
-                coal = checker.coal_near(qs, min_clearance + gap)
-                failed, lowest, qs = quintic_failures(coal, qu, min_clearance, gap, acc)
+                failed, lowest, qs = quintic_failures(checker.coal_near(samples[0], near), qu,
+                                                      min_clearance, gap, acc, samples)
             bad = set(failed)
         if not bad:
             break
@@ -1016,7 +1074,8 @@ def time_parameterize(
         method=profile.method,
         refinements=profile.refinements,
         parameterization_ms=(time.perf_counter() - t0) * 1e3,
-        clearance_by_kind=None if checker is None else kind_minima(checker, certified),
+        clearance_by_kind=None if checker is None else kind_minima(
+            checker.kernel_near(certified, clear_min + gap_m), certified),
         breaks=np.ascontiguousarray(profile.breaks),
         coef=np.ascontiguousarray(profile.coef),
         grid_s=profile.grid_s,
