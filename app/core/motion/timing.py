@@ -425,8 +425,9 @@ class Trajectory:
     """rad: no configuration of the motion is farther (joint-space Euclidean) from the polyline
     through ``waypoints`` than this (0 for ``stop_and_go``)."""
     min_clearance: float
-    """m: the smallest coal clearance among the configurations the collision check evaluated
-    (inf without a scene); the check certifies more than ``time_parameterize``'s
+    """m: the smallest coal clearance at the motion's ends among the obstacles coal was given
+    (those near the motion: exact up to ``min_clearance + gap + 0.05`` m, as the validator's
+    figure; inf without a scene); the check certifies more than ``time_parameterize``'s
     ``min_clearance`` everywhere along the motion."""
     method: str
     """``toppra_spline`` or ``stop_and_go`` (the fallback: straight segments, rest at each
@@ -444,7 +445,8 @@ class Trajectory:
     grid_piece: np.ndarray = field(repr=False)
     clearance_by_kind: dict | None = None
     """m per kind (``scene``, ``environment``, ``self``): the least clearance at the
-    configurations where the executed motion was certified (``None`` without a check)."""
+    configurations where the executed motion was certified, over the obstacles near it (exact
+    up to ``min_clearance + gap + 0.05`` m; ``None`` without a check)."""
 
     executed: Quintic | None = field(default=None, repr=False)
     """The motion the controller runs: points and the quintic between each two
