@@ -16,13 +16,6 @@ from app.core.collision import certify as K
 
 
 @njit(cache=True)
-def slacks_all(world, ws, qs, margin, out):
-    """Slot slacks (``certify.slacks``) of every row of ``qs`` (W, n) into ``out`` (W, slots)."""
-    for i in range(qs.shape[0]):
-        K.slacks(world, ws, qs[i], margin, out[i])
-
-
-@njit(cache=True)
 def clearances(world, ws, qs, out):
     """Least clearance (m, ``certify.clearance``) of every row of ``qs`` into ``out``."""
     for i in range(qs.shape[0]):
@@ -126,4 +119,4 @@ def _free(world, ws, path, slack, have, margin, max_depth, i, j):
                      max_depth) != -np.inf
 
 
-__all__ = ["chord_failures", "clearances", "kind_minima", "shortcut", "slacks_all"]
+__all__ = ["chord_failures", "clearances", "kind_minima", "shortcut"]

@@ -276,13 +276,6 @@ class MotionChecker:
 
     # -- many configurations in one compiled call (``motion.checks``) -----------------------
 
-    def slacks_all(self, qs, margin: float = 0.0) -> np.ndarray:
-        """(S, slots) ``slacks`` of every row of ``qs``."""
-        qs = np.ascontiguousarray(qs, dtype=float)
-        out = np.empty((len(qs), self.model.n_slots))
-        checks.slacks_all(self.model.world, self.model.ws, qs, float(margin), out)
-        return out
-
     def clearances(self, qs) -> np.ndarray:
         """(S,) ``clearance`` of every row of ``qs``."""
         qs = np.ascontiguousarray(qs, dtype=float)

@@ -508,3 +508,39 @@ def test_coal_near_catches_an_obstacle_on_the_motion(robot):
     assert near.n_obstacles < 20 < checker.coal().n_obstacles
     assert quintic_failures(near, traj.executed, 0.0, 0.001)[0]
     assert quintic_failures(checker.coal(), traj.executed, 0.0, 0.001)[0]
+
+
+def test_the_compiled_shortcut_search_keeps_the_same_waypoints(robot, plans):
+    """``smooth_path``'s compiled search against the Python search it replaced (the same
+    kernel calls through ``MotionChecker.certify``): the same waypoints kept."""
+    for name, scene, wp in plans:
+        checker = MotionChecker(robot, scene, influence=0.005)
+        slack = [checker.slacks(q, 0.005) for q in wp]
+
+        def free(i, j):
+            return j == i + 1 or checker.certify(wp[i], wp[j], 0.005, ca=slack[i],
+                                                 cb=slack[j]) is not None
+
+        keep, i, n = [0], 0, len(wp)
+        while i < n - 1:
+            if free(i, n - 1):
+                keep.append(n - 1)
+                break
+            good, step, bad = i + 1, 1, None
+            while True:
+                j = min(i + 2 * step, n - 1)
+                if j == good:
+                    break
+                if not free(i, j):
+                    bad = j
+                    break
+                good, step = j, 2 * step
+            if bad is not None:
+                lo, hi = good, bad
+                while hi - lo > 1:
+                    mid = (lo + hi) // 2
+                    lo, hi = (mid, hi) if free(i, mid) else (lo, mid)
+                good = lo
+            keep.append(good)
+            i = good
+        np.testing.assert_array_equal(smooth_path(robot, checker, wp), wp[keep], err_msg=name)
