@@ -55,7 +55,7 @@ import numpy as np
 from numba import njit
 
 from app.core.collision.geometry import capsule_box, capsule_box_bound, capsule_plane, segment_pair
-from app.core.model.kinematics import forward, to_world
+from app.core.model.robot import REVOLUTE
 
 SCENE, ENVIRONMENT, SELF = 0, 1, 2
 """Kinds of obstacle, the index of ``Workspace.kind_min``."""
@@ -80,7 +80,14 @@ _QUEUE = 512
 free)."""
 
 # Workspace.counts slots
-C_NEAR, C_CONTACTS, C_EVALS = 0, 1, 2
+C_NEAR, C_CONTACTS, C_EVALS, C_NEAR_BOX = 0, 1, 2, 3
+
+SELF_SKIN = 0.02
+"""Metres: in ``NEAR`` mode a self pair whose clearance, by the motion bound from where it was
+last computed, stays above the self-contact distance plus this is not computed again (its
+lower bound stands for it). Twice it exceeds the relative travel of one field step (under
+0.015 m for a 0.01 rad step of the EC63), so a step the exact clearance would certify is
+never refused for it."""
 
 
 class World(NamedTuple):
@@ -128,7 +135,7 @@ class Workspace(NamedTuple):
     cb: np.ndarray
     near: np.ndarray
     counts: np.ndarray
-    """int64: near-list length, contacts recorded, evaluations made."""
+    """int64: near-list length, contacts recorded, evaluations made, box near-list length."""
     contacts: np.ndarray
     """(C, 8) rows ``[d, capsule, px, py, pz, nx, ny, nz]``: a point of a capsule's surface
     within the contact distance and the direction that increases its clearance (a self pair
@@ -154,6 +161,12 @@ class Workspace(NamedTuple):
     orad: np.ndarray
     lbs: np.ndarray
     chalf: np.ndarray
+    near_box: np.ndarray
+    """Box indices on the near list (``NEAR`` mode), ``counts[C_NEAR_BOX]`` of them."""
+    q_ref: np.ndarray
+    """(n,) where the near lists were last built (``evaluate``)."""
+    self_ref: np.ndarray
+    """(p,) each self pair's clearance (m) at ``q_ref`` (-inf: not built yet)."""
 
 
 def workspace(world: World) -> Workspace:
@@ -167,7 +180,7 @@ def workspace(world: World) -> Workspace:
     chalf = 0.5 * np.linalg.norm(world.cap_b - world.cap_a, axis=1)
     return Workspace(
         rot=np.empty((n, 3, 3)), pos=np.empty((n, 3)), ca=np.empty((k, 3)), cb=np.empty((k, 3)),
-        near=np.zeros(max(m, 1), dtype=np.int64), counts=np.zeros(3, dtype=np.int64),
+        near=np.zeros(max(m, 1), dtype=np.int64), counts=np.zeros(4, dtype=np.int64),
         contacts=np.empty((k * (m + b + 1) + 2 * p + 1, 8)), kind_min=np.empty(3),
         cap_min=np.empty(k), closest=np.zeros(4, dtype=np.int64), slot_min=np.empty(slots),
         queue_t=np.empty((_QUEUE, 2)), queue_c=np.empty((_QUEUE, 2, slots)),
@@ -175,6 +188,8 @@ def workspace(world: World) -> Workspace:
         qm=np.empty(n),
         omid=np.ascontiguousarray(omid), orad=np.ascontiguousarray(orad),
         lbs=np.empty(max(m, 1)), chalf=np.ascontiguousarray(chalf),
+        near_box=np.zeros(max(b, 1), dtype=np.int64), q_ref=np.zeros(n),
+        self_ref=np.full(max(p, 1), -np.inf),  # nothing skipped before a rebuild
     )
 
 
@@ -196,13 +211,91 @@ def slot_bound(weight, slot, dq):
     return s
 
 
+@njit(cache=True)
+def _frames(placement, joint_type, axis, q, rot, pos):
+    """``kinematics.forward`` without its per-call buffers: each frame is composed from the
+    previous one as it sits in ``rot``/``pos`` (scalars only, no allocation, no view), so the
+    once-per-evaluation kinematics costs the arithmetic alone. Tested against ``forward``."""
+    for j in range(q.shape[0]):
+        if j == 0:
+            p00, p01, p02, p10, p11, p12, p20, p21, p22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+            t0, t1, t2 = 0.0, 0.0, 0.0
+        else:
+            p00, p01, p02 = rot[j - 1, 0, 0], rot[j - 1, 0, 1], rot[j - 1, 0, 2]
+            p10, p11, p12 = rot[j - 1, 1, 0], rot[j - 1, 1, 1], rot[j - 1, 1, 2]
+            p20, p21, p22 = rot[j - 1, 2, 0], rot[j - 1, 2, 1], rot[j - 1, 2, 2]
+            t0, t1, t2 = pos[j - 1, 0], pos[j - 1, 1], pos[j - 1, 2]
+        mx, my, mz = placement[j, 0, 3], placement[j, 1, 3], placement[j, 2, 3]
+        ox = t0 + p00 * mx + p01 * my + p02 * mz
+        oy = t1 + p10 * mx + p11 * my + p12 * mz
+        oz = t2 + p20 * mx + p21 * my + p22 * mz
+        # m = parent rotation @ placement rotation
+        m00 = p00 * placement[j, 0, 0] + p01 * placement[j, 1, 0] + p02 * placement[j, 2, 0]
+        m01 = p00 * placement[j, 0, 1] + p01 * placement[j, 1, 1] + p02 * placement[j, 2, 1]
+        m02 = p00 * placement[j, 0, 2] + p01 * placement[j, 1, 2] + p02 * placement[j, 2, 2]
+        m10 = p10 * placement[j, 0, 0] + p11 * placement[j, 1, 0] + p12 * placement[j, 2, 0]
+        m11 = p10 * placement[j, 0, 1] + p11 * placement[j, 1, 1] + p12 * placement[j, 2, 1]
+        m12 = p10 * placement[j, 0, 2] + p11 * placement[j, 1, 2] + p12 * placement[j, 2, 2]
+        m20 = p20 * placement[j, 0, 0] + p21 * placement[j, 1, 0] + p22 * placement[j, 2, 0]
+        m21 = p20 * placement[j, 0, 1] + p21 * placement[j, 1, 1] + p22 * placement[j, 2, 1]
+        m22 = p20 * placement[j, 0, 2] + p21 * placement[j, 1, 2] + p22 * placement[j, 2, 2]
+        ux, uy, uz = axis[j, 0], axis[j, 1], axis[j, 2]
+        if joint_type[j] == REVOLUTE:
+            # Rodrigues: m @ (c I + s [u]x + (1 - c) u u^T), as kinematics.forward
+            c = math.cos(q[j])
+            s = math.sin(q[j])
+            t = 1.0 - c
+            r00 = c + t * ux * ux
+            r01 = t * ux * uy - s * uz
+            r02 = t * ux * uz + s * uy
+            r10 = t * ux * uy + s * uz
+            r11 = c + t * uy * uy
+            r12 = t * uy * uz - s * ux
+            r20 = t * ux * uz - s * uy
+            r21 = t * uy * uz + s * ux
+            r22 = c + t * uz * uz
+            rot[j, 0, 0] = m00 * r00 + m01 * r10 + m02 * r20
+            rot[j, 0, 1] = m00 * r01 + m01 * r11 + m02 * r21
+            rot[j, 0, 2] = m00 * r02 + m01 * r12 + m02 * r22
+            rot[j, 1, 0] = m10 * r00 + m11 * r10 + m12 * r20
+            rot[j, 1, 1] = m10 * r01 + m11 * r11 + m12 * r21
+            rot[j, 1, 2] = m10 * r02 + m11 * r12 + m12 * r22
+            rot[j, 2, 0] = m20 * r00 + m21 * r10 + m22 * r20
+            rot[j, 2, 1] = m20 * r01 + m21 * r11 + m22 * r21
+            rot[j, 2, 2] = m20 * r02 + m21 * r12 + m22 * r22
+        else:
+            ox += q[j] * (m00 * ux + m01 * uy + m02 * uz)
+            oy += q[j] * (m10 * ux + m11 * uy + m12 * uz)
+            oz += q[j] * (m20 * ux + m21 * uy + m22 * uz)
+            rot[j, 0, 0], rot[j, 0, 1], rot[j, 0, 2] = m00, m01, m02
+            rot[j, 1, 0], rot[j, 1, 1], rot[j, 1, 2] = m10, m11, m12
+            rot[j, 2, 0], rot[j, 2, 1], rot[j, 2, 2] = m20, m21, m22
+        pos[j, 0], pos[j, 1], pos[j, 2] = ox, oy, oz
+
+
+@njit(cache=True)
+def _capsule_ends(rot, pos, cap_joint, cap_a, cap_b, ca, cb):
+    """Every capsule's world end points from the joint frames (``to_world`` in scalars)."""
+    for k in range(cap_joint.shape[0]):
+        j = cap_joint[k]
+        if j < 0:
+            for a in range(3):
+                ca[k, a] = cap_a[k, a]
+                cb[k, a] = cap_b[k, a]
+            continue
+        ax, ay, az = cap_a[k, 0], cap_a[k, 1], cap_a[k, 2]
+        bx, by, bz = cap_b[k, 0], cap_b[k, 1], cap_b[k, 2]
+        for a in range(3):
+            r0, r1, r2 = rot[j, a, 0], rot[j, a, 1], rot[j, a, 2]
+            ca[k, a] = pos[j, a] + r0 * ax + r1 * ay + r2 * az
+            cb[k, a] = pos[j, a] + r0 * bx + r1 * by + r2 * bz
+
+
 @njit(cache=True, inline="always")
 def place(world, ws, q):
     """Forward kinematics: joint frames and every capsule's world end points at ``q``."""
-    forward(world.placement, world.joint_type, world.axis, q, ws.rot, ws.pos)
-    for k in range(world.cap_joint.shape[0]):
-        to_world(ws.rot, ws.pos, world.cap_joint[k], world.cap_a[k], ws.ca[k])
-        to_world(ws.rot, ws.pos, world.cap_joint[k], world.cap_b[k], ws.cb[k])
+    _frames(world.placement, world.joint_type, world.axis, q, ws.rot, ws.pos)
+    _capsule_ends(ws.rot, ws.pos, world.cap_joint, world.cap_a, world.cap_b, ws.ca, ws.cb)
 
 
 @njit(cache=True, inline="always")
@@ -213,29 +306,31 @@ def _broad_phase(world, ws):
     bounds obstacle o's clearance from below and the gap between axis midpoints minus the two
     radii bounds some clearance from above (``ub``); an obstacle with ``lb_o > ub`` cannot be
     the nearest. Exact: the minimum is unchanged."""
-    obs = world.obstacles
-    ncap = world.cap_radius.shape[0]
+    obs, skips, rad = world.obstacles, world.obstacle_skip, world.cap_radius
+    ca, cb, omid, orad, chalf, lbs, near = ws.ca, ws.cb, ws.omid, ws.orad, ws.chalf, ws.lbs, ws.near
+    ncap = rad.shape[0]
     ub = np.inf
     for i in range(obs.shape[0]):
         lb = np.inf
+        skip = skips[i]
         for k in range(ncap):
-            if (world.obstacle_skip[i] >> k) & 1:
+            if (skip >> k) & 1:
                 continue
-            dx = 0.5 * (ws.ca[k, 0] + ws.cb[k, 0]) - ws.omid[i, 0]
-            dy = 0.5 * (ws.ca[k, 1] + ws.cb[k, 1]) - ws.omid[i, 1]
-            dz = 0.5 * (ws.ca[k, 2] + ws.cb[k, 2]) - ws.omid[i, 2]
+            dx = 0.5 * (ca[k, 0] + cb[k, 0]) - omid[i, 0]
+            dy = 0.5 * (ca[k, 1] + cb[k, 1]) - omid[i, 1]
+            dz = 0.5 * (ca[k, 2] + cb[k, 2]) - omid[i, 2]
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            u = d - world.cap_radius[k] - obs[i, 6]
+            u = d - rad[k] - obs[i, 6]
             if u < ub:
                 ub = u
-            v = d - ws.chalf[k] - world.cap_radius[k] - ws.orad[i]
+            v = d - chalf[k] - rad[k] - orad[i]
             if v < lb:
                 lb = v
-        ws.lbs[i] = lb
+        lbs[i] = lb
     count = 0
     for i in range(obs.shape[0]):
-        if ws.lbs[i] <= ub:
-            ws.near[count] = i
+        if lbs[i] <= ub:
+            near[count] = i
             count += 1
     return count
 
@@ -244,44 +339,60 @@ def _broad_phase(world, ws):
 def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     """Least clearance (m) between the arm and everything it is checked against, at ``q``.
 
-    ``mode``: ``ALL`` visits every capsule obstacle and, with ``d_near >= 0``, rebuilds the
-    near list with those within ``d_near``; ``NEAR`` visits only the near list (the caller
-    guarantees the others are farther than what it needs); ``MIN`` uses the exact broad phase.
-    Boxes, the plane and self pairs are always visited (they are few; a box beyond
-    ``BOX_CAP`` counts as that far). Pairs within ``d_contact`` (self pairs: within
-    ``d_contact_self``; < 0: none) are recorded in ``ws.contacts`` for the repulsion; per-kind and
-    per-capsule minima go to ``ws.kind_min`` and ``ws.cap_min``, the closest pair to
-    ``ws.closest``. ``inf`` when nothing is checked.
+    ``mode``: ``ALL`` visits every capsule obstacle, box and self pair and, with
+    ``d_near >= 0``, rebuilds the near lists: the capsule obstacles and boxes within
+    ``d_near``, and each self pair's clearance with ``q`` as the reference (``ws.q_ref``);
+    ``NEAR`` visits only the near lists (the caller guarantees the others are farther than what
+    it needs: the field loop moves less than ``d_near - d_0`` from the reference before it
+    rebuilds them) and, for each self pair, first bounds its clearance from below by its
+    reference clearance less its travel since (``slot_weight``: the one motion bound); a pair
+    whose bound exceeds ``d_contact_self + SELF_SKIN`` is not computed and counts as that bound
+    (a lower bound, so every certificate made of it stays sound; nor can it repel). ``MIN``
+    computes everything, with the exact broad phase for the capsule obstacles. The plane is
+    always visited; a box beyond ``BOX_CAP`` counts as that far. Pairs within ``d_contact``
+    (self pairs: within ``d_contact_self``; < 0: none) are recorded in ``ws.contacts`` for the
+    repulsion; per-kind and per-capsule minima go to ``ws.kind_min`` and ``ws.cap_min``, the
+    closest pair to ``ws.closest``. ``inf`` when nothing is checked.
     """
-    # Hot loop hygiene: the workspace's arrays are bound to locals once and the per-pair
-    # bookkeeping is written out here, not in helpers: a call that takes the workspace
-    # tuple (or several of its arrays) costs a reference count per array, more than the
-    # distance it records.
-    ws.counts[C_EVALS] += 1
-    place(world, ws, q)
-    ncap = world.cap_radius.shape[0]
-    ca, cb, rad = ws.ca, ws.cb, world.cap_radius
-    obs, boxes = world.obstacles, world.boxes
+    # Hot loop hygiene: every array of the world and the workspace is bound to a local once,
+    # here, never read as ``world.x`` inside a loop, and the per-pair bookkeeping is written
+    # out, not in helpers. Each read of a named tuple's field costs a reference count and a
+    # copy of the tuple (measured with perf: 45% of an iteration in NRT_incref/decref and 20%
+    # in memmove before this was so).
+    placement, joint_type, axis = world.placement, world.joint_type, world.axis
+    cap_joint, cap_a, cap_b, rad = world.cap_joint, world.cap_a, world.cap_b, world.cap_radius
+    obs, obs_kind, obs_skip = world.obstacles, world.obstacle_kind, world.obstacle_skip
+    boxes, box_kind, box_skip = world.boxes, world.box_kind, world.box_skip
+    pairs, weight = world.self_pairs, world.slot_weight
+    height, plane_skip = world.plane[0], world.plane_skip[0]
+    rot, pos, ca, cb = ws.rot, ws.pos, ws.ca, ws.cb
+    counts, near, near_box = ws.counts, ws.near, ws.near_box
     slot_min, cap_min, contacts = ws.slot_min, ws.cap_min, ws.contacts
+    q_ref, self_ref = ws.q_ref, ws.self_ref
+    counts[C_EVALS] += 1
+    _frames(placement, joint_type, axis, q, rot, pos)
+    _capsule_ends(rot, pos, cap_joint, cap_a, cap_b, ca, cb)
+    ncap = rad.shape[0]
+    n = q.shape[0]
     for k in range(slot_min.shape[0]):
         slot_min[k] = np.inf
     kind_scene, kind_env, kind_self = np.inf, np.inf, np.inf
     best, b_kind, b_k, b_other, b_body = np.inf, 0, 0, 0, OBSTACLE
     nc = 0
+    rebuild = mode == ALL and d_near >= 0.0
 
     # capsule obstacles
     if mode == ALL:
         count = obs.shape[0]
     elif mode == NEAR:
-        count = ws.counts[C_NEAR]
+        count = counts[C_NEAR]
     else:
         count = _broad_phase(world, ws)
-    near = ws.near
     n_near = 0
     for ii in range(count):
         i = ii if mode == ALL else near[ii]
-        skip = world.obstacle_skip[i]
-        scene = world.obstacle_kind[i] == SCENE
+        skip = obs_skip[i]
+        scene = obs_kind[i] == SCENE
         omin = np.inf
         for k in range(ncap):
             if (skip >> k) & 1:
@@ -307,16 +418,20 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
                 kind_scene = omin
         elif omin < kind_env:
             kind_env = omin
-        if mode == ALL and d_near >= 0.0 and omin <= d_near:
+        if rebuild and omin <= d_near:
             near[n_near] = i
             n_near += 1
-    if mode == ALL and d_near >= 0.0:
-        ws.counts[C_NEAR] = n_near
+    if rebuild:
+        counts[C_NEAR] = n_near
 
     # boxes
-    for i in range(boxes.shape[0]):
-        skip = world.box_skip[i]
-        scene = world.box_kind[i] == SCENE
+    count = counts[C_NEAR_BOX] if mode == NEAR else boxes.shape[0]
+    n_near = 0
+    for ii in range(count):
+        i = near_box[ii] if mode == NEAR else ii
+        skip = box_skip[i]
+        scene = box_kind[i] == SCENE
+        bmin = np.inf
         for k in range(ncap):
             if (skip >> k) & 1:
                 continue
@@ -333,20 +448,25 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
                     nc += 1
             if d < slot_min[k]:
                 slot_min[k] = d
+            if d < bmin:
+                bmin = d
             if d < best:
                 best, b_kind, b_k, b_other, b_body = d, (SCENE if scene else ENVIRONMENT), k, i, BOX
-            if scene:
-                if d < kind_scene:
-                    kind_scene = d
-            elif d < kind_env:
-                kind_env = d
+        if scene:
+            if bmin < kind_scene:
+                kind_scene = bmin
+        elif bmin < kind_env:
+            kind_env = bmin
+        if rebuild and bmin <= d_near:
+            near_box[n_near] = i
+            n_near += 1
+    if rebuild:
+        counts[C_NEAR_BOX] = n_near
 
     # the mounting plane
-    height = world.plane[0]
     if height > -np.inf:
-        skip = world.plane_skip[0]
         for k in range(ncap):
-            if (skip >> k) & 1:
+            if (plane_skip >> k) & 1:
                 continue
             d, px, py, pz, nx, ny, nz = capsule_plane(
                 ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], rad[k], height)
@@ -367,14 +487,36 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
         cap_min[k] = slot_min[k]
 
     # the arm against itself
-    pairs = world.self_pairs
+    if rebuild:
+        for j in range(n):
+            q_ref[j] = q[j]
+    skip_above = max(d_contact_self, 0.0) + SELF_SKIN
     for p in range(pairs.shape[0]):
         k1, k2 = pairs[p, 0], pairs[p, 1]
+        r1, r2 = rad[k1], rad[k2]
+        if mode == NEAR:
+            lb = self_ref[p]
+            for j in range(n):
+                lb -= weight[ncap + p, j] * abs(q[j] - q_ref[j])
+            if lb > skip_above:
+                # far by the motion bound from where it was computed: its lower bound stands
+                # for it (no contact can be within d_contact_self)
+                slot_min[ncap + p] = lb
+                if lb < best:
+                    best, b_kind, b_k, b_other, b_body = lb, SELF, k1, k2, LINK
+                if lb < kind_self:
+                    kind_self = lb
+                if lb < cap_min[k1]:
+                    cap_min[k1] = lb
+                if lb < cap_min[k2]:
+                    cap_min[k2] = lb
+                continue
         dist, px, py, pz, qx, qy, qz, nx, ny, nz = segment_pair(
             ca[k1, 0], ca[k1, 1], ca[k1, 2], cb[k1, 0], cb[k1, 1], cb[k1, 2],
             ca[k2, 0], ca[k2, 1], ca[k2, 2], cb[k2, 0], cb[k2, 1], cb[k2, 2])
-        r1, r2 = rad[k1], rad[k2]
         d = dist - r1 - r2
+        if rebuild:
+            self_ref[p] = d
         slot_min[ncap + p] = d
         if d < best:
             best, b_kind, b_k, b_other, b_body = d, SELF, k1, k2, LINK
@@ -393,9 +535,10 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
                 qx + r2 * nx, qy + r2 * ny, qz + r2 * nz
             contacts[nc + 1, 5], contacts[nc + 1, 6], contacts[nc + 1, 7] = -nx, -ny, -nz
             nc += 2
-    ws.counts[C_CONTACTS] = nc
-    ws.kind_min[SCENE], ws.kind_min[ENVIRONMENT], ws.kind_min[SELF] = kind_scene, kind_env, kind_self
-    ws.closest[0], ws.closest[1], ws.closest[2], ws.closest[3] = b_kind, b_k, b_other, b_body
+    counts[C_CONTACTS] = nc
+    kind_min, closest = ws.kind_min, ws.closest
+    kind_min[SCENE], kind_min[ENVIRONMENT], kind_min[SELF] = kind_scene, kind_env, kind_self
+    closest[0], closest[1], closest[2], closest[3] = b_kind, b_k, b_other, b_body
     return best
 
 
@@ -412,12 +555,14 @@ def slacks_of(world, ws, margin, cap, out):
     Capsule slots keep ``margin`` from obstacles (their clearance first capped at ``cap``:
     what the caller knows, e.g. d_0 behind a near list), self slots ``world.self_margin``."""
     ncap = world.cap_radius.shape[0]
+    self_margin = world.self_margin[0]
+    slot_min = ws.slot_min
     least = np.inf
     for k in range(out.shape[0]):
         if k < ncap:
-            v = min(ws.slot_min[k], cap) - margin
+            v = min(slot_min[k], cap) - margin
         else:
-            v = ws.slot_min[k] - world.self_margin[0]
+            v = slot_min[k] - self_margin
         out[k] = v
         if v < least:
             least = v
@@ -436,9 +581,10 @@ def slacks(world, ws, q, margin, out):
 def piece_bound(world, sa, sb, dq):
     """The least over slots of ``(s_a + s_b - B_slot) / 2``: a lower bound (m) on every
     pair's slack along the move dq whose ends have slack vectors ``sa``, ``sb``."""
+    weight = world.slot_weight
     low = np.inf
     for k in range(sa.shape[0]):
-        v = 0.5 * (sa[k] + sb[k] - slot_bound(world.slot_weight, k, dq))
+        v = 0.5 * (sa[k] + sb[k] - slot_bound(weight, k, dq))
         if v < low:
             low = v
     return low

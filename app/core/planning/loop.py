@@ -24,6 +24,7 @@ from numba import njit, objmode
 from app.core import clock
 from app.core.collision import certify as K
 from app.core.model.kinematics import add_jacobian_transpose, forward, to_world
+from app.core.model.robot import REVOLUTE
 from app.core.planning.fields import (
     apf_attractive_force,
     apf_repulsive_force,
@@ -108,6 +109,45 @@ def loop_params(settings, budget_s: float) -> LoopParams:
 
 
 @njit(cache=True)
+def perf_counter():
+    """``time.perf_counter()`` (s) from compiled code.
+
+    The object-mode block lives in this small function, never in a large kernel: numba
+    unpickles an object-mode block's closure each time it is entered, and inside ``run`` (its
+    inlined kernels and all) that closure was 1.1 MB: copied on every clock read, it cost more
+    than the iterations between reads (measured with perf and gdb: ~2 us an iteration)."""
+    t = 0.0
+    with objmode(t="float64"):
+        t = time.perf_counter()
+    return t
+
+
+@njit(cache=True)
+def job_clock():
+    """``app.core.clock.now()`` from compiled code: ``time.perf_counter()``, or +inf once the
+    job is cancelled. Kept small for the reason ``perf_counter`` gives."""
+    t = 0.0
+    with objmode(t="float64"):
+        t = clock.now()
+    return t
+
+
+@njit(cache=True, inline="always")
+def _add_jt(rot, pos, joint_type, axis, joint, px, py, pz, fx, fy, fz, tau):
+    """``tau += J_P^T F`` at world point p (``kinematics.add_jacobian_transpose`` on scalars)."""
+    for j in range(joint + 1):
+        zx = rot[j, 0, 0] * axis[j, 0] + rot[j, 0, 1] * axis[j, 1] + rot[j, 0, 2] * axis[j, 2]
+        zy = rot[j, 1, 0] * axis[j, 0] + rot[j, 1, 1] * axis[j, 1] + rot[j, 1, 2] * axis[j, 2]
+        zz = rot[j, 2, 0] * axis[j, 0] + rot[j, 2, 1] * axis[j, 1] + rot[j, 2, 2] * axis[j, 2]
+        if joint_type[j] == REVOLUTE:
+            rx, ry, rz = px - pos[j, 0], py - pos[j, 1], pz - pos[j, 2]
+            tau[j] += (zx * (ry * fz - rz * fy) + zy * (rz * fx - rx * fz)
+                       + zz * (rx * fy - ry * fx))
+        else:
+            tau[j] += zx * fx + zy * fy + zz * fz
+
+
+@njit(cache=True, inline="always")
 def _repulsion(prm, d):
     if prm.method == 0:
         return apf_repulsive_force(d if d > 1e-4 else 1e-4, prm.apf_k_r, prm.d_0)
@@ -128,19 +168,20 @@ def _field(world, ws, prm, q, full, d_infl, tau_r, cap_min, slack):
                    d_infl if full else -1.0)
     for j in range(tau_r.shape[0]):
         tau_r[j] = 0.0
+    # scalars read from the contact rows, no views of them: a view costs two reference counts
+    # and a call, more than the product it feeds (measured: ~150 ns a contact)
+    contacts, rot, pos, joint_type, axis = ws.contacts, ws.rot, ws.pos, world.joint_type, world.axis
+    cap_joint, ws_cap_min = world.cap_joint, ws.cap_min
     for e in range(ws.counts[K.C_CONTACTS]):
-        row = ws.contacts[e]
-        k = int(row[1])
-        joint = world.cap_joint[k]
+        k = int(contacts[e, 1])
+        joint = cap_joint[k]
         if joint < 0:
             continue
-        f = _repulsion(prm, row[0])
-        # the contact row's direction scaled in place: [d, k, p (3), f n (3)]
-        row[5], row[6], row[7] = f * row[5], f * row[6], f * row[7]
-        add_jacobian_transpose(ws.rot, ws.pos, world.joint_type, world.axis, joint, row[2:5],
-                               row[5:8], tau_r)
+        f = _repulsion(prm, contacts[e, 0])
+        _add_jt(rot, pos, joint_type, axis, joint, contacts[e, 2], contacts[e, 3], contacts[e, 4],
+                f * contacts[e, 5], f * contacts[e, 6], f * contacts[e, 7], tau_r)
     for k in range(cap_min.shape[0]):
-        cap_min[k] = ws.cap_min[k]
+        cap_min[k] = ws_cap_min[k]
     return c, K.slacks_of(world, ws, prm.safety_margin, prm.d_0, slack)
 
 
@@ -217,6 +258,10 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
     window = prm.stall_window
     progress = prm.stall_progress
     d_infl = d0 + SKIN
+    # the arrays the iterations read, bound once (a named tuple's field read in a loop costs
+    # a reference count and a copy of the tuple: see certify.evaluate)
+    placement, joint_type, axis, reach = world.placement, world.joint_type, world.axis, world.reach
+    rot, pos = ws.rot, ws.pos
 
     tau_r = np.zeros(n)
     tau_r_try = np.zeros(n)
@@ -242,14 +287,12 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
     # APF's attraction targets: every attraction point where it sits at the goal.
     npts = point_joint.shape[0]
     goal_pts = np.empty((npts, 3))
-    forward(world.placement, world.joint_type, world.axis, q_goal, ws.rot, ws.pos)
+    forward(placement, joint_type, axis, q_goal, rot, pos)
     for p in range(npts):
-        to_world(ws.rot, ws.pos, point_joint[p], point_local[p], goal_pts[p])
+        to_world(rot, pos, point_joint[p], point_local[p], goal_pts[p])
     xp = np.empty(3)
 
-    t_start = 0.0
-    with objmode(t_start="float64"):
-        t_start = time.perf_counter()
+    t_start = perf_counter()
 
     c, _least = _field(world, ws, prm, q, True, d_infl, tau_r, cap_min, s_cur)
     path[0] = q
@@ -274,9 +317,7 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
             status, reason = REACHED, R_NONE
             break
         if it % 32 == 31:
-            now = 0.0
-            with objmode(now="float64"):
-                now = clock.now()  # +inf once the job is cancelled (app.core.clock)
+            now = job_clock()  # +inf once the job is cancelled (app.core.clock)
             if now - t_start > prm.budget_s:
                 reason = R_TIME_BUDGET
                 break
@@ -287,9 +328,9 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
         for j in range(n):
             tau_a[j] = 0.0
         if method == 0 or prm.iapf_cartesian:
-            forward(world.placement, world.joint_type, world.axis, q, ws.rot, ws.pos)
+            forward(placement, joint_type, axis, q, rot, pos)
             for p in range(npts):
-                to_world(ws.rot, ws.pos, point_joint[p], point_local[p], xp)
+                to_world(rot, pos, point_joint[p], point_local[p], xp)
                 ex, ey, ez = goal_pts[p, 0] - xp[0], goal_pts[p, 1] - xp[1], goal_pts[p, 2] - xp[2]
                 dist = math.sqrt(ex * ex + ey * ey + ez * ez)
                 if dist <= 0.0:
@@ -300,7 +341,7 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
                     f = iapf_attractive_force(dist, prm.iapf_k_a, prm.iapf_u_a_max,
                                               prm.iapf_k_a1, prm.iapf_k_a2, prm.iapf_blend)
                 force[0], force[1], force[2] = f * ex / dist, f * ey / dist, f * ez / dist
-                add_jacobian_transpose(ws.rot, ws.pos, world.joint_type, world.axis,
+                add_jacobian_transpose(rot, pos, joint_type, axis,
                                        point_joint[p], xp, force, tau_a)
         else:
             f = iapf_attractive_force(err, prm.iapf_k_a, prm.iapf_u_a_max, prm.iapf_k_a1,
@@ -337,12 +378,12 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
                 v = q[j] + step[j]
                 q_try[j] = lower[j] if v < lower[j] else (upper[j] if v > upper[j] else v)
                 dq[j] = q_try[j] - q[j]
-            dmove = K.motion_bound(world.reach, dq)
+            dmove = K.motion_bound(reach, dq)
             if dmove <= 1e-15:
                 break
             for j in range(n):
                 dq[j] = q_try[j] - q_ref[j]
-            full = full_trace or K.motion_bound(world.reach, dq) > SKIN
+            full = full_trace or K.motion_bound(reach, dq) > SKIN
             c_try, least = _field(world, ws, prm, q_try, full, d_infl, tau_r_try, cap_min_try,
                                   s_try)
             if full:
