@@ -27,6 +27,7 @@ known (see ``_thin``), so no returned segment goes unchecked.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import coal
@@ -131,6 +132,16 @@ def _piece_bound(weight, sa, sb, dq):
     return low
 
 
+@njit(cache=True)
+def _path_piece_bounds(weight, slack, path, out):
+    """``_piece_bound`` of every segment of ``path`` (W, n) from its vertices' slack rows."""
+    dq = np.empty(path.shape[1])
+    for k in range(path.shape[0] - 1):
+        for j in range(path.shape[1]):
+            dq[j] = path[k + 1, j] - path[k, j]
+        out[k] = _piece_bound(weight, slack[k], slack[k + 1], dq)
+
+
 def _obstacle_object(name: str, row: np.ndarray) -> pin.GeometryObject:
     a, b, r = row[0:3], row[3:6], float(row[6])
     axis = b - a
@@ -146,6 +157,57 @@ def _obstacle_object(name: str, row: np.ndarray) -> pin.GeometryObject:
 def _box_object(name: str, row: np.ndarray) -> pin.GeometryObject:
     rot = row[3:12].reshape(3, 3)
     return pin.GeometryObject(name, 0, pin.SE3(rot, row[0:3].copy()), coal.Box(2.0 * row[12:15]))
+
+
+_ARM_SIDE: dict = {}
+"""Per robot, held fruit and self pairs: the arm's geometry objects and its self-collision
+GeometryModel (read-only once built; every checker makes its own data)."""
+
+
+def _arm_side(robot: RobotModel, held_radius: float | None, self_pairs: np.ndarray) -> tuple:
+    """``(arm objects, self GeometryModel)`` for ``robot`` holding a fruit of ``held_radius``
+    (None: none) with ``self_pairs`` checked, built once: copying the robot's geometry and
+    adding its pairs cost a fifth of a Table 6 validation when done for every request."""
+    key = (id(robot), held_radius, self_pairs.tobytes())
+    cached = _ARM_SIDE.get(key)
+    if cached is not None and cached[0] is robot:
+        return cached[1]
+    n_arm = robot.geom.ngeoms
+    arm_objects = list(robot.geom.geometryObjects)
+    if held_radius is not None:  # the held fruit, a sphere at the tool point
+        tool = robot.model.frames[robot.tool_frame_id]
+        arm_objects.append(pin.GeometryObject(
+            "held_fruit", tool.parentJoint, tool.placement, coal.Sphere(float(held_radius))))
+    geom_self = robot.geom.copy()
+    if len(arm_objects) > n_arm:
+        geom_self.addGeometryObject(arm_objects[n_arm].copy())
+    for k1, k2 in self_pairs:
+        geom_self.addCollisionPair(pin.CollisionPair(int(k1), int(k2)))
+    if len(_ARM_SIDE) > 64:
+        _ARM_SIDE.clear()
+    _ARM_SIDE[key] = (robot, (arm_objects, geom_self))
+    return arm_objects, geom_self
+
+
+_THREAD = threading.local()
+
+
+def _thread_buffers(robot: RobotModel, geom_self: pin.GeometryModel) -> tuple:
+    """This thread's ``(Data, self GeometryData, its result proxies)`` for ``robot`` and its
+    self model (``_arm_side``), created once per thread: creating them cost ~60 us a check."""
+    cache = getattr(_THREAD, "buffers", None)
+    if cache is None:
+        cache = _THREAD.buffers = {}
+    key = (id(robot), id(geom_self))
+    hit = cache.get(key)
+    if hit is not None and hit[0] is robot and hit[1] is geom_self:
+        return hit[2]
+    gdata = geom_self.createData()
+    buffers = (robot.model.createData(), gdata, list(gdata.distanceResults))
+    if len(cache) > 64:
+        cache.clear()
+    cache[key] = (robot, geom_self, buffers)
+    return buffers
 
 
 class CollisionChecker:
@@ -179,11 +241,8 @@ class CollisionChecker:
         self.model = model
         self.reach = w.reach
         n_arm = robot.geom.ngeoms
-        arm_objects = list(robot.geom.geometryObjects)
-        if len(w.cap_radius) > n_arm:  # the held fruit, a sphere at the tool point
-            tool = robot.model.frames[robot.tool_frame_id]
-            arm_objects.append(pin.GeometryObject(
-                "held_fruit", tool.parentJoint, tool.placement, coal.Sphere(float(w.cap_radius[-1]))))
+        held = float(w.cap_radius[-1]) if len(w.cap_radius) > n_arm else None
+        arm_objects, self.geom_self = _arm_side(robot, held, w.self_pairs)
         arm = list(range(len(arm_objects)))
         rows = (np.arange(len(w.obstacles)) if obstacle_mask is None
                 else np.flatnonzero(obstacle_mask))
@@ -210,7 +269,7 @@ class CollisionChecker:
         # spheres: 2.2-4.2 s, issue 15; in chunks of 128: 0.03 s). One computeDistances per
         # chunk reports its least pair (its index); the obstacle slot is the least of them.
         self._chunks: list[tuple[pin.GeometryModel, pin.GeometryData, list]] = []
-        pairs, kinds = [], []
+        pair_lists = []
         for lo in range(0, len(others), _CHUNK):
             geom = pin.GeometryModel()
             for obj in arm_objects:
@@ -229,9 +288,7 @@ class CollisionChecker:
             for a, b in kind_of:
                 active[a, b] = True
             geom.setCollisionPairs(active)
-            chunk_pairs = [(cp.first, cp.second) for cp in geom.collisionPairs]  # its order
-            pairs += [(a, b + lo) for a, b in chunk_pairs]  # numbered as in one model
-            kinds += [kind_of[p] for p in chunk_pairs]
+            pair_lists.append((geom, lo, kind_of))
             gdata = geom.createData()
             # the results vector is updated in place: proxies taken once read it without
             # building a Python list of wrappers per evaluation
@@ -241,31 +298,49 @@ class CollisionChecker:
         # one (each pair has its own motion bound), while of the hundreds of obstacle pairs only
         # the least is read (computeDistances returns its index; reading them all back into
         # Python would cost three times the distances themselves)
-        self.geom_self = robot.geom.copy()
-        if len(arm) > n_arm:
-            self.geom_self.addGeometryObject(arm_objects[n_arm].copy())
-        for k1, k2 in w.self_pairs:
-            self.geom_self.addCollisionPair(pin.CollisionPair(int(k1), int(k2)))
-        self.kinds = np.array(kinds + [K.SELF] * len(w.self_pairs), dtype=np.int64)
-        self.n_obstacle_pairs = len(pairs)
+        self._pair_lists = pair_lists
+        self._self_pairs = w.self_pairs
+        self._pairs = self._kinds = None
+        self.n_obstacle_pairs = sum(len(kind_of) for _g, _lo, kind_of in pair_lists)
         self.n_self_pairs = len(w.self_pairs)
-        self.pairs = pairs + [(int(k1), int(k2)) for k1, k2 in w.self_pairs]
-        """Every checked pair, ``(arm geometry, other)``: the others numbered after the arm's
-        geometries in the order they were added (obstacles, boxes, covered boxes, plane), then
-        the self pairs; the order of ``distances``."""
         self.n_obstacles = len(rows)
-        self.n_pairs = len(self.pairs)
+        self.n_pairs = self.n_obstacle_pairs + self.n_self_pairs
         self.n_slots = 1 + self.n_self_pairs
         """Coal's slots: every obstacle pair in one (the global motion bound), then each self
         pair in its own (its relative bound, the kernel's)."""
         self.weight = np.vstack([w.reach[None, :], w.slot_weight[ncap:]])
-        self.data = robot.model.createData()
-        self.data_self = robot.model.createData()
-        self.gdata_self = self.geom_self.createData()
-        self._results_self = list(self.gdata_self.distanceResults)
+        # this thread's buffers for the arm's side (a checker lives in one thread; each
+        # evaluation reads what it computed before returning, so checkers may share them)
+        self.data, self.gdata_self, self._results_self = _thread_buffers(robot, self.geom_self)
         self.evaluations = 0
         self.last_clearance = np.inf
         """The least clearance (m) of the last ``slacks`` evaluation, all kinds."""
+
+    def _list_pairs(self) -> None:
+        pairs, kinds = [], []
+        for geom, lo, kind_of in self._pair_lists:
+            chunk_pairs = [(cp.first, cp.second) for cp in geom.collisionPairs]  # its order
+            pairs += [(a, b + lo) for a, b in chunk_pairs]  # numbered as in one model
+            kinds += [kind_of[p] for p in chunk_pairs]
+        self._pairs = pairs + [(int(k1), int(k2)) for k1, k2 in self._self_pairs]
+        self._kinds = np.array(kinds + [K.SELF] * self.n_self_pairs, dtype=np.int64)
+
+    @property
+    def pairs(self) -> list[tuple[int, int]]:
+        """Every checked pair, ``(arm geometry, other)``: the others numbered after the arm's
+        geometries in the order they were added (obstacles, boxes, covered boxes, plane), then
+        the self pairs; the order of ``distances`` (listed on first use: reading the pair
+        proxies costs as much as a tenth of a validation)."""
+        if self._pairs is None:
+            self._list_pairs()
+        return self._pairs
+
+    @property
+    def kinds(self) -> np.ndarray:
+        """The kind (``certify.SCENE``, ``ENVIRONMENT``, ``SELF``) of each of ``pairs``."""
+        if self._kinds is None:
+            self._list_pairs()
+        return self._kinds
 
     def _obstacle_distance(self, q: np.ndarray) -> float:
         """The least distance (m) of the arm to anything but itself at ``q`` (inf: none)."""
@@ -290,7 +365,7 @@ class CollisionChecker:
         obstacle = self._obstacle_distance(q)
         own = np.empty(self.n_self_pairs)
         if self.n_self_pairs:
-            pin.computeDistances(self.robot.model, self.data_self, self.geom_self,
+            pin.computeDistances(self.robot.model, self.data, self.geom_self,
                                  self.gdata_self, q)
             for i, r in enumerate(self._results_self):
                 own[i] = r.min_distance
@@ -315,20 +390,39 @@ class CollisionChecker:
                 for i, name in enumerate(K.KIND_NAMES)}
 
     def slacks(self, q: np.ndarray, margin: float = 0.0, *,
-               self_margin: float = 0.0) -> np.ndarray:
+               self_margin: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
         """Per slot, the least clearance less its margin (m): ``margin`` for the scene and the
         surroundings, ``self_margin`` (default none: coal checks that the arm's own links do not
-        touch) for self pairs. Sets ``last_clearance``."""
-        # the validator's inner loop: plain floats and one array, no numpy call per value
+        touch) for self pairs; into ``out`` (a row of ``n_slots``) when given. Sets
+        ``last_clearance``."""
+        # the validator's inner loop: plain floats, one list and one array write
         self.evaluations += 1
-        obstacle = self._obstacle_distance(q)
-        own = []
+        model = self.robot.model
+        chunks = self._chunks
+        if len(chunks) == 1:
+            geom, gdata, results = chunks[0]
+            obstacle = results[pin.computeDistances(model, self.data, geom, gdata, q)].min_distance
+            fk = True  # self.data holds q's frames
+        else:
+            obstacle = self._obstacle_distance(q)
+            fk = len(chunks) > 1
+        row = np.empty(self.n_slots) if out is None else out
+        row[0] = obstacle - margin
+        least = obstacle
         if self.n_self_pairs:
-            pin.computeDistances(self.robot.model, self.data_self, self.geom_self,
-                                 self.gdata_self, q)
+            # the frames the obstacle check computed serve the self pairs too
+            if fk:
+                pin.updateGeometryPlacements(model, self.data, self.geom_self, self.gdata_self)
+                pin.computeDistances(self.geom_self, self.gdata_self)
+            else:
+                pin.computeDistances(model, self.data, self.geom_self, self.gdata_self, q)
             own = [r.min_distance for r in self._results_self]
-        self.last_clearance = min(obstacle, min(own, default=np.inf))
-        return np.array([obstacle - margin] + [d - self_margin for d in own])
+            row[1:] = own
+            if self_margin:
+                row[1:] -= self_margin
+            least = min(least, min(own))
+        self.last_clearance = least
+        return row
 
     def slack(self, q: np.ndarray, margin: float = 0.0, *, self_margin: float = 0.0) -> float:
         """The least of ``slacks`` (m): positive when every pair keeps its margin."""
@@ -532,8 +626,9 @@ def validate_path(
     slack = np.empty((len(path), checker.n_slots))
     least = np.inf
     for i, q in enumerate(path):
-        slack[i] = checker.slacks(q, min_clearance)
-        least = min(least, checker.last_clearance)
+        checker.slacks(q, min_clearance, out=slack[i])
+        if checker.last_clearance < least:
+            least = checker.last_clearance
     clear = slack.min(axis=1, initial=np.inf)
 
     def report(failure: str | None, waypoints=None) -> ValidationReport:
@@ -550,8 +645,8 @@ def validate_path(
         return report(f"configuration {bad[0]} is in collision (coal slack {clear[bad[0]]:.4f} m)")
     if len(path) < 2:
         return report(None, path.copy())
-    lower = np.array([checker._piece(slack[k], slack[k + 1], path[k + 1] - path[k])
-                      for k in range(len(path) - 1)])
+    lower = np.empty(len(path) - 1)
+    _path_piece_bounds(checker.weight, slack, path, lower)  # one compiled call, not W
     for k in np.flatnonzero(lower <= 0.0):
         lb = checker.certify(path[k], path[k + 1], min_clearance, ca=slack[k], cb=slack[k + 1],
                              max_depth=max_depth)
