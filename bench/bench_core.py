@@ -41,6 +41,11 @@ from app.core.model.robot import load_robot  # noqa: E402
 from app.core.scenarios import large_canopy, paper_table6, random_canopy  # noqa: E402
 from app.core.settings import apf_defaults, iapf_defaults  # noqa: E402
 
+BASELINE = "c9e8c3d"
+"""The commit before issue 11's whole-robot kernel: issue 12's "its time before the change"."""
+TARGET_VS_BASELINE = 1.3
+"""Issue 12: Table 6's core plan within 1.3x of its time before the change."""
+
 TARGET_T6_MS = 2.0
 TARGET_T6_US_PER_IT = 10.0
 TARGET_CANOPY_MS = 5.0
@@ -258,6 +263,106 @@ def part_world(robot, reps: int) -> None:
     print("  (issue 12's target: Table 6's plan within 1.3x of its time before the change)")
 
 
+# -- (v) against the code before the change, side by side --------------------------------------
+
+_BASELINE_WORKER = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from app.core.model.robot import load_robot
+from app.core.planning.planner import plan
+from app.core.scenarios import paper_table6
+from app.core.settings import iapf_defaults
+robot, sc, s = load_robot(), paper_table6(), iapf_defaults()
+plan(robot, sc.scene, sc.start, sc.goal, s)
+print("BENCH ready", flush=True)
+for line in sys.stdin:
+    rs = [plan(robot, sc.scene, sc.start, sc.goal, s) for _ in range(int(line))]
+    print("BENCH " + json.dumps([[r.metrics.planning_time_ms, r.metrics.iterations,
+                                  r.status.value] for r in rs]), flush=True)
+"""
+"""Runs in the baseline's tree (its own ``app``, numba cache and all): plans Table 6 with IAPF
+as that code did (the scene only) in batches the benchmark asks for on stdin."""
+
+
+def baseline_tree(rev: str) -> Path:
+    """A clean checkout of ``rev`` (a clone of this repository) in the temporary directory,
+    kept between runs so that its numba cache is too."""
+    import tempfile
+
+    full = subprocess.run(["git", "rev-parse", "--verify", f"{rev}^{{commit}}"], cwd=ROOT,
+                          capture_output=True, text=True, check=True).stdout.strip()
+    tree = Path(tempfile.gettempdir()) / f"citrus-bench-{full[:12]}"
+    if not (tree / "app").is_dir():
+        subprocess.run(["git", "clone", "-q", "--no-checkout", str(ROOT), str(tree)], check=True)
+        subprocess.run(["git", "checkout", "-q", full], cwd=tree, check=True)
+    return tree
+
+
+class BaselineWorker:
+    """The baseline's planner in a subprocess, driven batch by batch."""
+
+    def __init__(self, rev: str):
+        tree = baseline_tree(rev)
+        self.proc = subprocess.Popen([sys.executable, "-c", _BASELINE_WORKER, str(tree)],
+                                     cwd=tree, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.DEVNULL, text=True)
+        self._read()  # "ready": compiled (the first run in a fresh tree: ~20-60 s) and warm
+
+    def _read(self) -> str:
+        for line in self.proc.stdout:
+            if line.startswith("BENCH "):
+                return line[6:]
+        raise RuntimeError("the baseline worker stopped")
+
+    def plans(self, n: int) -> list:
+        import json
+
+        self.proc.stdin.write(f"{n}\n")
+        self.proc.stdin.flush()
+        return json.loads(self._read())
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait(timeout=30)
+
+
+def part_baseline(robot, reps: int, rev: str = BASELINE, batch: int = 5) -> None:
+    """Issue 12's target: Table 6's IAPF plan as part (a) measures it (in the world it is posed
+    in), against the same plan by the code at ``rev`` (the scene only, as it was), run in a
+    subprocess from a clean checkout of ``rev``, in alternating batches of ``batch`` so that
+    both see the same load."""
+    sc = paper_table6()
+    env = sc.environment(robot)
+    settings = iapf_defaults()
+    print(f"\n(v) Table 6, IAPF, this code against {rev} (before the whole-robot kernel),"
+          f" {reps} runs each in alternating batches of {batch} ({load()})")
+    try:
+        worker = BaselineWorker(rev)
+    except (OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+        print(f"  baseline not available: {exc}")
+        return
+    plan(robot, sc.scene, sc.start, sc.goal, settings, environment=env)
+    new, old = [], []
+    try:
+        while len(new) < reps:
+            n = min(batch, reps - len(new))
+            old += worker.plans(n)
+            new += [plan(robot, sc.scene, sc.start, sc.goal, settings, environment=env)
+                    for _ in range(n)]
+    finally:
+        worker.close()
+    t_new = [r.metrics.planning_time_ms for r in new]
+    t_old = [r[0] for r in old]
+    print(f"  {'code':34s}{'status':>10s}{'iterations':>11s}{'plan ms':>16s}")
+    print(f"  {rev + ' (scene only, as it was)':34s}{old[0][2]:>10s}{old[0][1]:>11d}"
+          f"{mp(t_old):>16s}")
+    print(f"  {'this code (Table 6 world)':34s}{new[0].status.value:>10s}"
+          f"{new[0].metrics.iterations:>11d}{mp(t_new):>16s}")
+    ratio = q(t_new, 50) / q(t_old, 50)
+    print(f"  ratio of medians x{ratio:.2f}   issue 12's target <= x{TARGET_VS_BASELINE:g}:"
+          f" {verdict(ratio, TARGET_VS_BASELINE)} ({load()})")
+
+
 def part_canopies(robot, label: str, scenarios, reps: int, target_ms: float) -> None:
     settings = iapf_defaults()
     print(f"\n({label}) IAPF on {len(scenarios)} seeds of {scenarios[0].name.split('(')[0]}"
@@ -318,6 +423,11 @@ def main(argv=None) -> int:
     ap.add_argument("--canopy-reps", type=int, default=50, help="runs per canopy seed")
     ap.add_argument("--large-seeds", type=int, default=10)
     ap.add_argument("--large-reps", type=int, default=50, help="runs per large-canopy seed")
+    ap.add_argument("--baseline", default=BASELINE, metavar="REV",
+                    help=f"commit to compare Table 6 with in part (v) (default {BASELINE},"
+                    " before the whole-robot kernel; '' to skip)")
+    ap.add_argument("--only-table6", action="store_true",
+                    help="parts (w), (v) and (a) only, no canopies")
     args = ap.parse_args(argv)
 
     t_start = time.perf_counter()
@@ -335,7 +445,12 @@ def main(argv=None) -> int:
           f" {time.perf_counter() - t:.1f} s")
 
     part_world(robot, args.reps)
+    if args.baseline:
+        part_baseline(robot, args.reps, args.baseline)
     part_table6(robot, args.reps)
+    if args.only_table6:
+        print(f"\ntotal benchmark time {time.perf_counter() - t_start:.0f} s ({load()})")
+        return 0
 
     t = time.perf_counter()
     canopies = [random_canopy(seed) for seed in range(args.canopy_seeds)]

@@ -115,6 +115,65 @@ def swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
 
 
 @njit(cache=True)
+def swept_pairs(ch, cap_radius, reach, path, rows, margin, keep):
+    """``swept_filter`` per pair: ``keep[i, k]`` when row i's box comes within reach of capsule
+    k's inflated box at some waypoint (rows as ``swept_filter`` reads them).
+
+    The arm's coal geometry is these very capsules (the URDF's), so a pair left out is farther
+    than ``margin`` plus the travel to the neighbouring waypoints at every waypoint: it cannot
+    touch anywhere along the path, and coal still decides on every pair that can. One pass for
+    capsule obstacles and boxes alike; a base column far from the foliage no longer brings every
+    sphere's pair with it."""
+    n = path.shape[1]
+    ncap = cap_radius.shape[0]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    ca = np.empty((ncap, 3))
+    cb = np.empty((ncap, 3))
+    lo = np.empty((ncap, 3))
+    hi = np.empty((ncap, 3))
+    olo = np.empty((rows.shape[0], 3))
+    ohi = np.empty((rows.shape[0], 3))
+    for i in range(rows.shape[0]):
+        for a in range(3):
+            olo[i, a] = min(rows[i, a], rows[i, 3 + a]) - rows[i, 6]
+            ohi[i, a] = max(rows[i, a], rows[i, 3 + a]) + rows[i, 6]
+    for w in range(path.shape[0]):
+        link_capsules(ch, path[w], rot, pos, ca, cb)
+        travel = 0.0
+        for side in (w - 1, w + 1):
+            if 0 <= side < path.shape[0]:
+                t = 0.0
+                for j in range(n):
+                    t += reach[j] * abs(path[side, j] - path[w, j])
+                travel = max(travel, t)
+        for k in range(ncap):
+            r = cap_radius[k] + travel + margin
+            for a in range(3):
+                lo[k, a] = min(ca[k, a], cb[k, a]) - r
+                hi[k, a] = max(ca[k, a], cb[k, a]) + r
+        for i in range(rows.shape[0]):
+            for k in range(ncap):
+                if keep[i, k]:
+                    continue
+                inside = True
+                for a in range(3):
+                    if ohi[i, a] < lo[k, a] or olo[i, a] > hi[k, a]:
+                        inside = False
+                        break
+                if inside:
+                    keep[i, k] = True
+
+
+def _box_rows(boxes: np.ndarray) -> np.ndarray:
+    """Box rows as the swept filters read a row: ends at the world bounding box's corners,
+    radius 0."""
+    rot = boxes[:, 3:12].reshape(-1, 3, 3)
+    ext = np.einsum("bij,bj->bi", np.abs(rot), boxes[:, 12:15])  # world half-extents
+    return np.hstack([boxes[:, 0:3] - ext, boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
+
+
+@njit(cache=True)
 def _piece_bound(weight, sa, sb, dq):
     """The kernel's rule on coal's slacks: the least over slots of ``(s_a + s_b - B_slot) / 2``
     (slots with nothing to check, infinite slack, do not count). One compiled call: in numpy
@@ -189,6 +248,13 @@ def _arm_side(robot: RobotModel, held_radius: float | None, self_pairs: np.ndarr
     return arm_objects, geom_self
 
 
+def _bits(indices) -> int:
+    out = 0
+    for k in indices:
+        out |= 1 << int(k)
+    return out
+
+
 _THREAD = threading.local()
 
 
@@ -218,7 +284,9 @@ class CollisionChecker:
     default surroundings (``environment``: pass ``Environment()`` for none; ``self_collision``
     False leaves the arm's own pairs out). ``obstacle_mask`` (over the model's capsule
     obstacles, or the scene's rows when a scene is given) restricts the capsule obstacles that
-    are checked, ``box_mask`` the boxes (a pre-filter's verdict: these cannot come near). The
+    are checked, ``box_mask`` the boxes (a pre-filter's verdict: these cannot come near);
+    ``pair_mask`` (rows: the model's capsule obstacles, boxes, covered boxes; columns: the
+    arm's capsules) leaves out single pairs that cannot come near (``swept_pairs``). The
     robot's shared ``GeometryModel`` is copied, never mutated. ``allowed``:
     scene indices (the fruit being picked, its stem) that may touch the gripper and nothing
     else.
@@ -227,7 +295,8 @@ class CollisionChecker:
     def __init__(self, robot: RobotModel, scene: Scene | CollisionModel,
                  obstacle_mask: np.ndarray | None = None, *, allowed=(),
                  environment: Environment | None = None, self_collision: bool = True,
-                 box_mask: np.ndarray | None = None, covered_mask: np.ndarray | None = None):
+                 box_mask: np.ndarray | None = None, covered_mask: np.ndarray | None = None,
+                 pair_mask: np.ndarray | None = None):
         if isinstance(scene, CollisionModel):
             model = scene
         else:
@@ -246,19 +315,28 @@ class CollisionChecker:
         arm = list(range(len(arm_objects)))
         rows = (np.arange(len(w.obstacles)) if obstacle_mask is None
                 else np.flatnonzero(obstacle_mask))
-        # what the arm is checked against: (object, exempt arm capsules as bits, kind)
+        # what the arm is checked against: (object, exempt arm capsules as bits, kind); a
+        # pair_mask row (obstacles, boxes, covered boxes in turn, one column per arm capsule)
+        # exempts the capsules it says cannot come near too
+        def unmasked(r: int) -> int:
+            if pair_mask is None:
+                return 0
+            return _bits(k for k in range(pair_mask.shape[1]) if not pair_mask[r, k])
+
+        m, nb = len(w.obstacles), len(w.boxes)
         others: list[tuple[pin.GeometryObject, int, int]] = []
         for i in rows:
             others.append((_obstacle_object(model.obstacle_names[i], w.obstacles[i]),
-                           int(w.obstacle_skip[i]), int(w.obstacle_kind[i])))
-        for i in range(len(w.boxes)):
+                           int(w.obstacle_skip[i]) | unmasked(i), int(w.obstacle_kind[i])))
+        for i in range(nb):
             if box_mask is None or box_mask[i]:
-                others.append((_box_object(model.box_names[i], w.boxes[i]), int(w.box_skip[i]),
-                               int(w.box_kind[i])))
+                others.append((_box_object(model.box_names[i], w.boxes[i]),
+                               int(w.box_skip[i]) | unmasked(m + i), int(w.box_kind[i])))
         # boxes the kernel leaves to the plane (wholly below it): coal checks them still
         for c, (name, row, skip) in enumerate(model.covered):
             if covered_mask is None or covered_mask[c]:
-                others.append((_box_object(name, row), int(skip), K.ENVIRONMENT))
+                others.append((_box_object(name, row), int(skip) | unmasked(m + nb + c),
+                               K.ENVIRONMENT))
         if np.isfinite(w.plane[0]):
             plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), float(w.plane[0]))
             others.append((pin.GeometryObject(model.plane_name or "plane", 0, pin.SE3.Identity(),
@@ -560,20 +638,6 @@ def _thin(path, lower_bound, reach_norm, tolerance, min_clearance, kept):
     return count
 
 
-def _boxes_near(w, reach, path, boxes, margin) -> np.ndarray:
-    """Mask of the box rows the swept pre-filter keeps along ``path``. A box enters it as its
-    world bounding box: the filter reads a row's extent as min/max of its two ends grown by its
-    radius, so ends at the box's corners and radius 0 are exactly that box."""
-    keep = np.zeros(len(boxes), dtype=bool)
-    if len(boxes):
-        rot = boxes[:, 3:12].reshape(-1, 3, 3)
-        ext = np.einsum("bij,bj->bi", np.abs(rot), boxes[:, 12:15])  # world half-extents
-        rows = np.hstack([boxes[:, 0:3] - ext, boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
-        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        swept_filter(arm, w.cap_radius, reach, path, np.ascontiguousarray(rows), margin, keep)
-    return keep
-
-
 def validate_path(
     robot: RobotModel,
     scene: Scene | CollisionModel,
@@ -614,15 +678,16 @@ def validate_path(
     # iterates (up to |reach|_2 * tolerance m of arm motion, see _thin); a fixed skin alone let
     # a chord through an obstacle beyond it, or a too-close one pass.
     margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
-    obstacles = w.obstacles
-    keep = np.zeros(len(obstacles), dtype=bool)
-    if len(obstacles):
-        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        swept_filter(arm, w.cap_radius, reach, path, obstacles, margin, keep)
-    keep_boxes = _boxes_near(w, reach, path, w.boxes, margin)
+    # one swept pass over the capsule obstacles, the boxes and the covered boxes, per pair
     covered = np.array([row for _name, row, _skip in model.covered]).reshape(-1, 15)
-    keep_covered = _boxes_near(w, reach, path, covered, margin)
-    checker = CollisionChecker(robot, model, keep, box_mask=keep_boxes, covered_mask=keep_covered)
+    m, nb = len(w.obstacles), len(w.boxes)
+    rows = np.ascontiguousarray(np.vstack([w.obstacles, _box_rows(w.boxes), _box_rows(covered)]))
+    near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
+    if len(rows):
+        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+        swept_pairs(arm, w.cap_radius, reach, path, rows, margin, near)
+    checker = CollisionChecker(robot, model, near[:m].any(axis=1), box_mask=near[m:m + nb].any(axis=1),
+                               covered_mask=near[m + nb:].any(axis=1), pair_mask=near)
     slack = np.empty((len(path), checker.n_slots))
     least = np.inf
     for i, q in enumerate(path):
