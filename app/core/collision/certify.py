@@ -161,6 +161,9 @@ class Workspace(NamedTuple):
     orad: np.ndarray
     lbs: np.ndarray
     chalf: np.ndarray
+    near_min: np.ndarray
+    """Capsule obstacles ``MIN`` mode's broad phase keeps (apart from ``near``, so an exact
+    evaluation between two of the loop's never spoils its near list)."""
     near_box: np.ndarray
     """Box indices on the near list (``NEAR`` mode), ``counts[C_NEAR_BOX]`` of them."""
     q_ref: np.ndarray
@@ -188,6 +191,7 @@ def workspace(world: World) -> Workspace:
         qm=np.empty(n),
         omid=np.ascontiguousarray(omid), orad=np.ascontiguousarray(orad),
         lbs=np.empty(max(m, 1)), chalf=np.ascontiguousarray(chalf),
+        near_min=np.zeros(max(m, 1), dtype=np.int64),
         near_box=np.zeros(max(b, 1), dtype=np.int64), q_ref=np.zeros(n),
         self_ref=np.full(max(p, 1), -np.inf),  # nothing skipped before a rebuild
     )
@@ -307,7 +311,8 @@ def _broad_phase(world, ws):
     radii bounds some clearance from above (``ub``); an obstacle with ``lb_o > ub`` cannot be
     the nearest. Exact: the minimum is unchanged."""
     obs, skips, rad = world.obstacles, world.obstacle_skip, world.cap_radius
-    ca, cb, omid, orad, chalf, lbs, near = ws.ca, ws.cb, ws.omid, ws.orad, ws.chalf, ws.lbs, ws.near
+    ca, cb, omid, orad, chalf, lbs = ws.ca, ws.cb, ws.omid, ws.orad, ws.chalf, ws.lbs
+    near = ws.near_min  # never the loop's near list, which NEAR mode relies on
     ncap = rad.shape[0]
     ub = np.inf
     for i in range(obs.shape[0]):
@@ -366,7 +371,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     pairs, weight = world.self_pairs, world.slot_weight
     height, plane_skip = world.plane[0], world.plane_skip[0]
     rot, pos, ca, cb = ws.rot, ws.pos, ws.ca, ws.cb
-    counts, near, near_box = ws.counts, ws.near, ws.near_box
+    counts, near, near_box, near_min = ws.counts, ws.near, ws.near_box, ws.near_min
     slot_min, cap_min, contacts = ws.slot_min, ws.cap_min, ws.contacts
     q_ref, self_ref = ws.q_ref, ws.self_ref
     counts[C_EVALS] += 1
@@ -390,7 +395,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
         count = _broad_phase(world, ws)
     n_near = 0
     for ii in range(count):
-        i = ii if mode == ALL else near[ii]
+        i = ii if mode == ALL else (near[ii] if mode == NEAR else near_min[ii])
         skip = obs_skip[i]
         scene = obs_kind[i] == SCENE
         omin = np.inf

@@ -165,6 +165,43 @@ def swept_pairs(ch, cap_radius, reach, path, rows, margin, keep):
                     keep[i, k] = True
 
 
+@njit(cache=True)
+def swept_self(ch, cap_radius, reach, path, pairs, margin, keep):
+    """``swept_pairs`` for the arm's own pairs: ``keep[p]`` when the boxes of pair p's two
+    capsules, each grown by its radius and the travel to the neighbouring waypoints (and one by
+    ``margin``), overlap at some waypoint. A pair left out keeps more than ``margin`` apart
+    everywhere along the path (each end moves at most that travel), so coal need not read it."""
+    n = path.shape[1]
+    ncap = cap_radius.shape[0]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    ca = np.empty((ncap, 3))
+    cb = np.empty((ncap, 3))
+    for w in range(path.shape[0]):
+        link_capsules(ch, path[w], rot, pos, ca, cb)
+        travel = 0.0
+        for side in (w - 1, w + 1):
+            if 0 <= side < path.shape[0]:
+                t = 0.0
+                for j in range(n):
+                    t += reach[j] * abs(path[side, j] - path[w, j])
+                travel = max(travel, t)
+        for p in range(pairs.shape[0]):
+            if keep[p]:
+                continue
+            k1, k2 = pairs[p, 0], pairs[p, 1]
+            grow = cap_radius[k1] + cap_radius[k2] + 2.0 * travel + margin
+            inside = True
+            for a in range(3):
+                lo1, hi1 = min(ca[k1, a], cb[k1, a]), max(ca[k1, a], cb[k1, a])
+                lo2, hi2 = min(ca[k2, a], cb[k2, a]), max(ca[k2, a], cb[k2, a])
+                if lo2 - hi1 > grow or lo1 - hi2 > grow:
+                    inside = False
+                    break
+            if inside:
+                keep[p] = True
+
+
 def _box_rows(boxes: np.ndarray) -> np.ndarray:
     """Box rows as the swept filters read a row: ends at the world bounding box's corners,
     radius 0."""
@@ -286,7 +323,8 @@ class CollisionChecker:
     obstacles, or the scene's rows when a scene is given) restricts the capsule obstacles that
     are checked, ``box_mask`` the boxes (a pre-filter's verdict: these cannot come near);
     ``pair_mask`` (rows: the model's capsule obstacles, boxes, covered boxes; columns: the
-    arm's capsules) leaves out single pairs that cannot come near (``swept_pairs``). The
+    arm's capsules) leaves out single pairs that cannot come near (``swept_pairs``),
+    ``self_mask`` (over ``world.self_pairs``) the arm's own (``swept_self``). The
     robot's shared ``GeometryModel`` is copied, never mutated. ``allowed``:
     scene indices (the fruit being picked, its stem) that may touch the gripper and nothing
     else.
@@ -296,7 +334,7 @@ class CollisionChecker:
                  obstacle_mask: np.ndarray | None = None, *, allowed=(),
                  environment: Environment | None = None, self_collision: bool = True,
                  box_mask: np.ndarray | None = None, covered_mask: np.ndarray | None = None,
-                 pair_mask: np.ndarray | None = None):
+                 pair_mask: np.ndarray | None = None, self_mask: np.ndarray | None = None):
         if isinstance(scene, CollisionModel):
             model = scene
         else:
@@ -311,7 +349,11 @@ class CollisionChecker:
         self.reach = w.reach
         n_arm = robot.geom.ngeoms
         held = float(w.cap_radius[-1]) if len(w.cap_radius) > n_arm else None
-        arm_objects, self.geom_self = _arm_side(robot, held, w.self_pairs)
+        self_pairs = w.self_pairs if self_mask is None else w.self_pairs[np.asarray(self_mask)]
+        self_slots = w.slot_weight[len(w.cap_radius):]
+        if self_mask is not None:
+            self_slots = self_slots[np.asarray(self_mask)]
+        arm_objects, self.geom_self = _arm_side(robot, held, np.ascontiguousarray(self_pairs))
         arm = list(range(len(arm_objects)))
         rows = (np.arange(len(w.obstacles)) if obstacle_mask is None
                 else np.flatnonzero(obstacle_mask))
@@ -377,16 +419,16 @@ class CollisionChecker:
         # the least is read (computeDistances returns its index; reading them all back into
         # Python would cost three times the distances themselves)
         self._pair_lists = pair_lists
-        self._self_pairs = w.self_pairs
+        self._self_pairs = self_pairs
         self._pairs = self._kinds = None
         self.n_obstacle_pairs = sum(len(kind_of) for _g, _lo, kind_of in pair_lists)
-        self.n_self_pairs = len(w.self_pairs)
+        self.n_self_pairs = len(self_pairs)
         self.n_obstacles = len(rows)
         self.n_pairs = self.n_obstacle_pairs + self.n_self_pairs
         self.n_slots = 1 + self.n_self_pairs
         """Coal's slots: every obstacle pair in one (the global motion bound), then each self
         pair in its own (its relative bound, the kernel's)."""
-        self.weight = np.vstack([w.reach[None, :], w.slot_weight[ncap:]])
+        self.weight = np.vstack([w.reach[None, :], self_slots])
         # this thread's buffers for the arm's side (a checker lives in one thread; each
         # evaluation reads what it computed before returning, so checkers may share them)
         self.data, self.gdata_self, self._results_self = _thread_buffers(robot, self.geom_self)
@@ -683,11 +725,15 @@ def validate_path(
     m, nb = len(w.obstacles), len(w.boxes)
     rows = np.ascontiguousarray(np.vstack([w.obstacles, _box_rows(w.boxes), _box_rows(covered)]))
     near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
+    arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
     if len(rows):
-        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
         swept_pairs(arm, w.cap_radius, reach, path, rows, margin, near)
+    near_self = np.zeros(len(w.self_pairs), dtype=bool)
+    if len(w.self_pairs):
+        swept_self(arm, w.cap_radius, reach, path, w.self_pairs, margin, near_self)
     checker = CollisionChecker(robot, model, near[:m].any(axis=1), box_mask=near[m:m + nb].any(axis=1),
-                               covered_mask=near[m + nb:].any(axis=1), pair_mask=near)
+                               covered_mask=near[m + nb:].any(axis=1), pair_mask=near,
+                               self_mask=near_self)
     slack = np.empty((len(path), checker.n_slots))
     least = np.inf
     for i, q in enumerate(path):

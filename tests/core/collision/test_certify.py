@@ -218,3 +218,93 @@ def test_a_margin_does_not_apply_between_the_links(robot):
     assert model.clearance_by_kind(q)["self"] == pytest.approx(0.008, abs=1e-6)
     assert model.slack(q, 0.01) > 0.0
     assert model.slack(q, 0.02) < 0.0  # the plane is 17 mm below the wrist
+
+
+# -- the field loop's cheap evaluations ------------------------------------------------------
+
+
+def test_the_kernels_kinematics_agree_with_forward(robot):
+    """``certify``'s allocation-free frames and capsule ends are ``kinematics.forward`` and
+    ``geometry.link_segments`` (the ones tested against Pinocchio)."""
+    from app.core.model.kinematics import frames
+
+    model = collision_model(robot, Scene.empty(), influence=np.inf)
+    w, ws = model.world, model.ws
+    rng = np.random.default_rng(4)
+    for q in rng.uniform(robot.lower, robot.upper, (50, robot.nq)):
+        K._frames(w.placement, w.joint_type, w.axis, q, ws.rot, ws.pos)
+        rot, pos = frames(robot.chain, q)
+        assert np.allclose(ws.rot, rot, atol=1e-12) and np.allclose(ws.pos, pos, atol=1e-12)
+        K._capsule_ends(ws.rot, ws.pos, w.cap_joint, w.cap_a, w.cap_b, ws.ca, ws.cb)
+        ca, cb = link_segments(robot.chain, q)
+        assert np.allclose(ws.ca, ca, atol=1e-12) and np.allclose(ws.cb, cb, atol=1e-12)
+
+
+def test_near_mode_bounds_every_slot_from_below(robot, canopy):
+    """Between near-list rebuilds (``ALL`` with ``d_near``) the loop's ``NEAR`` evaluations
+    skip far obstacles and boxes and stand a far self pair's motion-bound lower bound in for
+    it: every slot they report is at most its exact clearance (capped where the loop caps
+    it, at d_0), the self pairs within the self-contact distance are computed, and some pair
+    was in fact skipped."""
+    model = collision_model(robot, canopy.scene, influence=np.inf)
+    w, ws = model.world, model.ws
+    ncap = len(w.cap_radius)
+    d0, d_self, d_near = 0.04, 0.005, 0.09
+    rng = np.random.default_rng(8)
+    skipped = 0
+    for _ in range(30):
+        q_ref = rng.uniform(robot.lower, robot.upper)
+        K.evaluate(w, ws, q_ref, K.ALL, d0, d_self, d_near)
+        for _ in range(10):
+            dq = rng.normal(0.0, 1.0, robot.nq)
+            dq *= 0.99 * 0.05 / K.motion_bound(w.reach, np.abs(dq))  # within the skin
+            q = q_ref + dq
+            K.evaluate(w, ws, q, K.NEAR, d0, d_self, -1.0)
+            near = ws.slot_min.copy()
+            contacts = ws.counts[K.C_CONTACTS]
+            K.evaluate(w, ws, q, K.MIN, -1.0, -1.0, -1.0)
+            exact = ws.slot_min.copy()
+            assert np.all(np.minimum(near[:ncap], d0) <= np.minimum(exact[:ncap], d0) + 1e-12)
+            assert np.all(near[ncap:] <= exact[ncap:] + 1e-12)
+            close = exact[ncap:] <= d_self
+            assert np.all(near[ncap:][close] == exact[ncap:][close])
+            skipped += int(np.sum(near[ncap:] < exact[ncap:] - 1e-9))
+            assert contacts >= 2 * int(close.sum())
+    assert skipped > 0, "no self pair was ever bounded instead of computed"
+
+
+def test_validation_leaves_out_only_pairs_that_stay_far(robot, canopy):
+    """The validator's per-pair pre-filter (``swept_pairs``, ``swept_self``): every pair it
+    leaves out keeps more than its margin along the whole path, by coal sampled densely."""
+    from app.core.collision import validate as V
+
+    model = collision_model(robot, canopy.scene, influence=np.inf)
+    w = model.world
+    rng = np.random.default_rng(2)
+    path = np.cumsum(rng.normal(0.0, 0.02, (40, robot.nq)), axis=0) + canopy.start
+    path = np.clip(path, robot.lower, robot.upper)
+    arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+    margin = 0.05
+    rows = np.ascontiguousarray(np.vstack([w.obstacles, V._box_rows(w.boxes)]))
+    near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
+    V.swept_pairs(arm, w.cap_radius, w.reach, path, rows, margin, near)
+    near_self = np.zeros(len(w.self_pairs), dtype=bool)
+    V.swept_self(arm, w.cap_radius, w.reach, path, w.self_pairs, margin, near_self)
+    assert 0 < near.sum() < near.size and 0 < near_self.sum() < near_self.size
+    full = CollisionChecker(robot, model)
+    full_pairs = full.pairs
+    m = len(w.obstacles)
+    left_out = []
+    for p, (a, b) in enumerate(full_pairs):
+        other = b - full.geom_self.ngeoms if p < full.n_obstacle_pairs else None
+        if p < full.n_obstacle_pairs:
+            if other < len(rows) and not near[other, a]:
+                left_out.append(p)
+        elif not near_self[p - full.n_obstacle_pairs]:
+            left_out.append(p)
+    assert left_out
+    for k in range(len(path) - 1):
+        for t in np.linspace(0.0, 1.0, 8):
+            d = full.distances(path[k] + t * (path[k + 1] - path[k]))
+            assert np.all(d[left_out] > margin - 1e-9)
+    assert m == full.n_obstacles
