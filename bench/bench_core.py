@@ -361,6 +361,10 @@ def part_baseline(robot, reps: int, rev: str = BASELINE, batch: int = 5) -> None
     ratio = q(t_new, 50) / q(t_old, 50)
     print(f"  ratio of medians x{ratio:.2f}   issue 12's target <= x{TARGET_VS_BASELINE:g}:"
           f" {verdict(ratio, TARGET_VS_BASELINE)} ({load()})")
+    # under load a median moves with the bursts; the fastest quarter moves least
+    print(f"  ratio of lower quartiles x{q(t_new, 25) / q(t_old, 25):.2f}, of minima"
+          f" x{min(t_new) / min(t_old):.2f} ({q(t_old, 25):.2f} -> {q(t_new, 25):.2f} ms,"
+          f" {min(t_old):.2f} -> {min(t_new):.2f} ms)")
 
 
 def part_canopies(robot, label: str, scenarios, reps: int, target_ms: float) -> None:
