@@ -27,6 +27,7 @@ known (see ``_thin``), so no returned segment goes unchecked.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import coal
@@ -114,6 +115,102 @@ def swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
 
 
 @njit(cache=True)
+def swept_pairs(ch, cap_radius, reach, path, rows, margin, keep):
+    """``swept_filter`` per pair: ``keep[i, k]`` when row i's box comes within reach of capsule
+    k's inflated box at some waypoint (rows as ``swept_filter`` reads them).
+
+    The arm's coal geometry is these very capsules (the URDF's), so a pair left out is farther
+    than ``margin`` plus the travel to the neighbouring waypoints at every waypoint: it cannot
+    touch anywhere along the path, and coal still decides on every pair that can. One pass for
+    capsule obstacles and boxes alike; a base column far from the foliage no longer brings every
+    sphere's pair with it."""
+    n = path.shape[1]
+    ncap = cap_radius.shape[0]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    ca = np.empty((ncap, 3))
+    cb = np.empty((ncap, 3))
+    lo = np.empty((ncap, 3))
+    hi = np.empty((ncap, 3))
+    olo = np.empty((rows.shape[0], 3))
+    ohi = np.empty((rows.shape[0], 3))
+    for i in range(rows.shape[0]):
+        for a in range(3):
+            olo[i, a] = min(rows[i, a], rows[i, 3 + a]) - rows[i, 6]
+            ohi[i, a] = max(rows[i, a], rows[i, 3 + a]) + rows[i, 6]
+    for w in range(path.shape[0]):
+        link_capsules(ch, path[w], rot, pos, ca, cb)
+        travel = 0.0
+        for side in (w - 1, w + 1):
+            if 0 <= side < path.shape[0]:
+                t = 0.0
+                for j in range(n):
+                    t += reach[j] * abs(path[side, j] - path[w, j])
+                travel = max(travel, t)
+        for k in range(ncap):
+            r = cap_radius[k] + travel + margin
+            for a in range(3):
+                lo[k, a] = min(ca[k, a], cb[k, a]) - r
+                hi[k, a] = max(ca[k, a], cb[k, a]) + r
+        for i in range(rows.shape[0]):
+            for k in range(ncap):
+                if keep[i, k]:
+                    continue
+                inside = True
+                for a in range(3):
+                    if ohi[i, a] < lo[k, a] or olo[i, a] > hi[k, a]:
+                        inside = False
+                        break
+                if inside:
+                    keep[i, k] = True
+
+
+@njit(cache=True)
+def swept_self(ch, cap_radius, reach, path, pairs, margin, keep):
+    """``swept_pairs`` for the arm's own pairs: ``keep[p]`` when the boxes of pair p's two
+    capsules, each grown by its radius and the travel to the neighbouring waypoints (and one by
+    ``margin``), overlap at some waypoint. A pair left out keeps more than ``margin`` apart
+    everywhere along the path (each end moves at most that travel), so coal need not read it."""
+    n = path.shape[1]
+    ncap = cap_radius.shape[0]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    ca = np.empty((ncap, 3))
+    cb = np.empty((ncap, 3))
+    for w in range(path.shape[0]):
+        link_capsules(ch, path[w], rot, pos, ca, cb)
+        travel = 0.0
+        for side in (w - 1, w + 1):
+            if 0 <= side < path.shape[0]:
+                t = 0.0
+                for j in range(n):
+                    t += reach[j] * abs(path[side, j] - path[w, j])
+                travel = max(travel, t)
+        for p in range(pairs.shape[0]):
+            if keep[p]:
+                continue
+            k1, k2 = pairs[p, 0], pairs[p, 1]
+            grow = cap_radius[k1] + cap_radius[k2] + 2.0 * travel + margin
+            inside = True
+            for a in range(3):
+                lo1, hi1 = min(ca[k1, a], cb[k1, a]), max(ca[k1, a], cb[k1, a])
+                lo2, hi2 = min(ca[k2, a], cb[k2, a]), max(ca[k2, a], cb[k2, a])
+                if lo2 - hi1 > grow or lo1 - hi2 > grow:
+                    inside = False
+                    break
+            if inside:
+                keep[p] = True
+
+
+def _box_rows(boxes: np.ndarray) -> np.ndarray:
+    """Box rows as the swept filters read a row: ends at the world bounding box's corners,
+    radius 0."""
+    rot = boxes[:, 3:12].reshape(-1, 3, 3)
+    ext = np.einsum("bij,bj->bi", np.abs(rot), boxes[:, 12:15])  # world half-extents
+    return np.hstack([boxes[:, 0:3] - ext, boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
+
+
+@njit(cache=True)
 def _piece_bound(weight, sa, sb, dq):
     """The kernel's rule on coal's slacks: the least over slots of ``(s_a + s_b - B_slot) / 2``
     (slots with nothing to check, infinite slack, do not count). One compiled call: in numpy
@@ -129,6 +226,16 @@ def _piece_bound(weight, sa, sb, dq):
         if v < low:
             low = v
     return low
+
+
+@njit(cache=True)
+def _path_piece_bounds(weight, slack, path, out):
+    """``_piece_bound`` of every segment of ``path`` (W, n) from its vertices' slack rows."""
+    dq = np.empty(path.shape[1])
+    for k in range(path.shape[0] - 1):
+        for j in range(path.shape[1]):
+            dq[j] = path[k + 1, j] - path[k, j]
+        out[k] = _piece_bound(weight, slack[k], slack[k + 1], dq)
 
 
 def _obstacle_object(name: str, row: np.ndarray) -> pin.GeometryObject:
@@ -148,6 +255,64 @@ def _box_object(name: str, row: np.ndarray) -> pin.GeometryObject:
     return pin.GeometryObject(name, 0, pin.SE3(rot, row[0:3].copy()), coal.Box(2.0 * row[12:15]))
 
 
+_ARM_SIDE: dict = {}
+"""Per robot, held fruit and self pairs: the arm's geometry objects and its self-collision
+GeometryModel (read-only once built; every checker makes its own data)."""
+
+
+def _arm_side(robot: RobotModel, held_radius: float | None, self_pairs: np.ndarray) -> tuple:
+    """``(arm objects, self GeometryModel)`` for ``robot`` holding a fruit of ``held_radius``
+    (None: none) with ``self_pairs`` checked, built once: copying the robot's geometry and
+    adding its pairs cost a fifth of a Table 6 validation when done for every request."""
+    key = (id(robot), held_radius, self_pairs.tobytes())
+    cached = _ARM_SIDE.get(key)
+    if cached is not None and cached[0] is robot:
+        return cached[1]
+    n_arm = robot.geom.ngeoms
+    arm_objects = list(robot.geom.geometryObjects)
+    if held_radius is not None:  # the held fruit, a sphere at the tool point
+        tool = robot.model.frames[robot.tool_frame_id]
+        arm_objects.append(pin.GeometryObject(
+            "held_fruit", tool.parentJoint, tool.placement, coal.Sphere(float(held_radius))))
+    geom_self = robot.geom.copy()
+    if len(arm_objects) > n_arm:
+        geom_self.addGeometryObject(arm_objects[n_arm].copy())
+    for k1, k2 in self_pairs:
+        geom_self.addCollisionPair(pin.CollisionPair(int(k1), int(k2)))
+    if len(_ARM_SIDE) > 64:
+        _ARM_SIDE.clear()
+    _ARM_SIDE[key] = (robot, (arm_objects, geom_self))
+    return arm_objects, geom_self
+
+
+def _bits(indices) -> int:
+    out = 0
+    for k in indices:
+        out |= 1 << int(k)
+    return out
+
+
+_THREAD = threading.local()
+
+
+def _thread_buffers(robot: RobotModel, geom_self: pin.GeometryModel) -> tuple:
+    """This thread's ``(Data, self GeometryData, its result proxies)`` for ``robot`` and its
+    self model (``_arm_side``), created once per thread: creating them cost ~60 us a check."""
+    cache = getattr(_THREAD, "buffers", None)
+    if cache is None:
+        cache = _THREAD.buffers = {}
+    key = (id(robot), id(geom_self))
+    hit = cache.get(key)
+    if hit is not None and hit[0] is robot and hit[1] is geom_self:
+        return hit[2]
+    gdata = geom_self.createData()
+    buffers = (robot.model.createData(), gdata, list(gdata.distanceResults))
+    if len(cache) > 64:
+        cache.clear()
+    cache[key] = (robot, geom_self, buffers)
+    return buffers
+
+
 class CollisionChecker:
     """Coal distances over the full collision model of one request.
 
@@ -156,7 +321,10 @@ class CollisionChecker:
     default surroundings (``environment``: pass ``Environment()`` for none; ``self_collision``
     False leaves the arm's own pairs out). ``obstacle_mask`` (over the model's capsule
     obstacles, or the scene's rows when a scene is given) restricts the capsule obstacles that
-    are checked, ``box_mask`` the boxes (a pre-filter's verdict: these cannot come near). The
+    are checked, ``box_mask`` the boxes (a pre-filter's verdict: these cannot come near);
+    ``pair_mask`` (rows: the model's capsule obstacles, boxes, covered boxes; columns: the
+    arm's capsules) leaves out single pairs that cannot come near (``swept_pairs``),
+    ``self_mask`` (over ``world.self_pairs``) the arm's own (``swept_self``). The
     robot's shared ``GeometryModel`` is copied, never mutated. ``allowed``:
     scene indices (the fruit being picked, its stem) that may touch the gripper and nothing
     else.
@@ -165,7 +333,8 @@ class CollisionChecker:
     def __init__(self, robot: RobotModel, scene: Scene | CollisionModel,
                  obstacle_mask: np.ndarray | None = None, *, allowed=(),
                  environment: Environment | None = None, self_collision: bool = True,
-                 box_mask: np.ndarray | None = None, covered_mask: np.ndarray | None = None):
+                 box_mask: np.ndarray | None = None, covered_mask: np.ndarray | None = None,
+                 pair_mask: np.ndarray | None = None, self_mask: np.ndarray | None = None):
         if isinstance(scene, CollisionModel):
             model = scene
         else:
@@ -179,27 +348,37 @@ class CollisionChecker:
         self.model = model
         self.reach = w.reach
         n_arm = robot.geom.ngeoms
-        arm_objects = list(robot.geom.geometryObjects)
-        if len(w.cap_radius) > n_arm:  # the held fruit, a sphere at the tool point
-            tool = robot.model.frames[robot.tool_frame_id]
-            arm_objects.append(pin.GeometryObject(
-                "held_fruit", tool.parentJoint, tool.placement, coal.Sphere(float(w.cap_radius[-1]))))
+        held = float(w.cap_radius[-1]) if len(w.cap_radius) > n_arm else None
+        self_pairs = w.self_pairs if self_mask is None else w.self_pairs[np.asarray(self_mask)]
+        self_slots = w.slot_weight[len(w.cap_radius):]
+        if self_mask is not None:
+            self_slots = self_slots[np.asarray(self_mask)]
+        arm_objects, self.geom_self = _arm_side(robot, held, np.ascontiguousarray(self_pairs))
         arm = list(range(len(arm_objects)))
         rows = (np.arange(len(w.obstacles)) if obstacle_mask is None
                 else np.flatnonzero(obstacle_mask))
-        # what the arm is checked against: (object, exempt arm capsules as bits, kind)
+        # what the arm is checked against: (object, exempt arm capsules as bits, kind); a
+        # pair_mask row (obstacles, boxes, covered boxes in turn, one column per arm capsule)
+        # exempts the capsules it says cannot come near too
+        def unmasked(r: int) -> int:
+            if pair_mask is None:
+                return 0
+            return _bits(k for k in range(pair_mask.shape[1]) if not pair_mask[r, k])
+
+        m, nb = len(w.obstacles), len(w.boxes)
         others: list[tuple[pin.GeometryObject, int, int]] = []
         for i in rows:
             others.append((_obstacle_object(model.obstacle_names[i], w.obstacles[i]),
-                           int(w.obstacle_skip[i]), int(w.obstacle_kind[i])))
-        for i in range(len(w.boxes)):
+                           int(w.obstacle_skip[i]) | unmasked(i), int(w.obstacle_kind[i])))
+        for i in range(nb):
             if box_mask is None or box_mask[i]:
-                others.append((_box_object(model.box_names[i], w.boxes[i]), int(w.box_skip[i]),
-                               int(w.box_kind[i])))
+                others.append((_box_object(model.box_names[i], w.boxes[i]),
+                               int(w.box_skip[i]) | unmasked(m + i), int(w.box_kind[i])))
         # boxes the kernel leaves to the plane (wholly below it): coal checks them still
         for c, (name, row, skip) in enumerate(model.covered):
             if covered_mask is None or covered_mask[c]:
-                others.append((_box_object(name, row), int(skip), K.ENVIRONMENT))
+                others.append((_box_object(name, row), int(skip) | unmasked(m + nb + c),
+                               K.ENVIRONMENT))
         if np.isfinite(w.plane[0]):
             plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), float(w.plane[0]))
             others.append((pin.GeometryObject(model.plane_name or "plane", 0, pin.SE3.Identity(),
@@ -210,7 +389,7 @@ class CollisionChecker:
         # spheres: 2.2-4.2 s, issue 15; in chunks of 128: 0.03 s). One computeDistances per
         # chunk reports its least pair (its index); the obstacle slot is the least of them.
         self._chunks: list[tuple[pin.GeometryModel, pin.GeometryData, list]] = []
-        pairs, kinds = [], []
+        pair_lists = []
         for lo in range(0, len(others), _CHUNK):
             geom = pin.GeometryModel()
             for obj in arm_objects:
@@ -229,9 +408,7 @@ class CollisionChecker:
             for a, b in kind_of:
                 active[a, b] = True
             geom.setCollisionPairs(active)
-            chunk_pairs = [(cp.first, cp.second) for cp in geom.collisionPairs]  # its order
-            pairs += [(a, b + lo) for a, b in chunk_pairs]  # numbered as in one model
-            kinds += [kind_of[p] for p in chunk_pairs]
+            pair_lists.append((geom, lo, kind_of))
             gdata = geom.createData()
             # the results vector is updated in place: proxies taken once read it without
             # building a Python list of wrappers per evaluation
@@ -241,35 +418,51 @@ class CollisionChecker:
         # one (each pair has its own motion bound), while of the hundreds of obstacle pairs only
         # the least is read (computeDistances returns its index; reading them all back into
         # Python would cost three times the distances themselves)
-        self.geom_self = robot.geom.copy()
-        if len(arm) > n_arm:
-            self.geom_self.addGeometryObject(arm_objects[n_arm].copy())
-        for k1, k2 in w.self_pairs:
-            self.geom_self.addCollisionPair(pin.CollisionPair(int(k1), int(k2)))
-        self.kinds = np.array(kinds + [K.SELF] * len(w.self_pairs), dtype=np.int64)
-        self.n_obstacle_pairs = len(pairs)
-        self.n_self_pairs = len(w.self_pairs)
-        self.pairs = pairs + [(int(k1), int(k2)) for k1, k2 in w.self_pairs]
-        """Every checked pair, ``(arm geometry, other)``: the others numbered after the arm's
-        geometries in the order they were added (obstacles, boxes, covered boxes, plane), then
-        the self pairs; the order of ``distances``."""
+        self._pair_lists = pair_lists
+        self._self_pairs = self_pairs
         self.names = [o.name for o in arm_objects] + [o.name for o, _s, _k in others]
         """The name of each geometry as ``pairs`` number them (the arm's, then the others')."""
+        self._pairs = self._kinds = None
+        self.n_obstacle_pairs = sum(len(kind_of) for _g, _lo, kind_of in pair_lists)
+        self.n_self_pairs = len(self_pairs)
         self.n_obstacles = len(rows)
-        self.n_pairs = len(self.pairs)
+        self.n_pairs = self.n_obstacle_pairs + self.n_self_pairs
         self.n_slots = 1 + self.n_self_pairs
         """Coal's slots: every obstacle pair in one (the global motion bound), then each self
         pair in its own (its relative bound, the kernel's)."""
-        self.weight = np.vstack([w.reach[None, :], w.slot_weight[ncap:]])
-        self.data = robot.model.createData()
-        self.data_self = robot.model.createData()
-        self.gdata_self = self.geom_self.createData()
-        self._results_self = list(self.gdata_self.distanceResults)
-        self._results = ([r for _g, _d, results in self._chunks for r in results]
-                         + self._results_self)
+        self.weight = np.vstack([w.reach[None, :], self_slots])
+        # this thread's buffers for the arm's side (a checker lives in one thread; each
+        # evaluation reads what it computed before returning, so checkers may share them)
+        self.data, self.gdata_self, self._results_self = _thread_buffers(robot, self.geom_self)
         self.evaluations = 0
         self.last_clearance = np.inf
         """The least clearance (m) of the last ``slacks`` evaluation, all kinds."""
+
+    def _list_pairs(self) -> None:
+        pairs, kinds = [], []
+        for geom, lo, kind_of in self._pair_lists:
+            chunk_pairs = [(cp.first, cp.second) for cp in geom.collisionPairs]  # its order
+            pairs += [(a, b + lo) for a, b in chunk_pairs]  # numbered as in one model
+            kinds += [kind_of[p] for p in chunk_pairs]
+        self._pairs = pairs + [(int(k1), int(k2)) for k1, k2 in self._self_pairs]
+        self._kinds = np.array(kinds + [K.SELF] * self.n_self_pairs, dtype=np.int64)
+
+    @property
+    def pairs(self) -> list[tuple[int, int]]:
+        """Every checked pair, ``(arm geometry, other)``: the others numbered after the arm's
+        geometries in the order they were added (obstacles, boxes, covered boxes, plane), then
+        the self pairs; the order of ``distances`` (listed on first use: reading the pair
+        proxies costs as much as a tenth of a validation)."""
+        if self._pairs is None:
+            self._list_pairs()
+        return self._pairs
+
+    @property
+    def kinds(self) -> np.ndarray:
+        """The kind (``certify.SCENE``, ``ENVIRONMENT``, ``SELF``) of each of ``pairs``."""
+        if self._kinds is None:
+            self._list_pairs()
+        return self._kinds
 
     def _obstacle_distance(self, q: np.ndarray) -> float:
         """The least distance (m) of the arm to anything but itself at ``q`` (inf: none)."""
@@ -294,7 +487,7 @@ class CollisionChecker:
         obstacle = self._obstacle_distance(q)
         own = np.empty(self.n_self_pairs)
         if self.n_self_pairs:
-            pin.computeDistances(self.robot.model, self.data_self, self.geom_self,
+            pin.computeDistances(self.robot.model, self.data, self.geom_self,
                                  self.gdata_self, q)
             for i, r in enumerate(self._results_self):
                 own[i] = r.min_distance
@@ -308,8 +501,14 @@ class CollisionChecker:
 
     def result(self, k: int):
         """Coal's ``DistanceResult`` of pair ``k`` (order of ``pairs``) at the configuration
-        evaluated last: its witness points, in the world frame."""
-        return self._results[k]
+        evaluated last (read it before the next evaluation: the arm's buffers are shared per
+        thread): its witness points, in the world frame."""
+        if k < self.n_obstacle_pairs:
+            for _g, _d, results in self._chunks:
+                if k < len(results):
+                    return results[k]
+                k -= len(results)
+        return self._results_self[k - self.n_obstacle_pairs]
 
     def clearance(self, q: np.ndarray) -> float:
         """Smallest signed distance (m) over the checked pairs at ``q`` (inf when there are
@@ -324,20 +523,39 @@ class CollisionChecker:
                 for i, name in enumerate(K.KIND_NAMES)}
 
     def slacks(self, q: np.ndarray, margin: float = 0.0, *,
-               self_margin: float = 0.0) -> np.ndarray:
+               self_margin: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
         """Per slot, the least clearance less its margin (m): ``margin`` for the scene and the
         surroundings, ``self_margin`` (default none: coal checks that the arm's own links do not
-        touch) for self pairs. Sets ``last_clearance``."""
-        # the validator's inner loop: plain floats and one array, no numpy call per value
+        touch) for self pairs; into ``out`` (a row of ``n_slots``) when given. Sets
+        ``last_clearance``."""
+        # the validator's inner loop: plain floats, one list and one array write
         self.evaluations += 1
-        obstacle = self._obstacle_distance(q)
-        own = []
+        model = self.robot.model
+        chunks = self._chunks
+        if len(chunks) == 1:
+            geom, gdata, results = chunks[0]
+            obstacle = results[pin.computeDistances(model, self.data, geom, gdata, q)].min_distance
+            fk = True  # self.data holds q's frames
+        else:
+            obstacle = self._obstacle_distance(q)
+            fk = len(chunks) > 1
+        row = np.empty(self.n_slots) if out is None else out
+        row[0] = obstacle - margin
+        least = obstacle
         if self.n_self_pairs:
-            pin.computeDistances(self.robot.model, self.data_self, self.geom_self,
-                                 self.gdata_self, q)
+            # the frames the obstacle check computed serve the self pairs too
+            if fk:
+                pin.updateGeometryPlacements(model, self.data, self.geom_self, self.gdata_self)
+                pin.computeDistances(self.geom_self, self.gdata_self)
+            else:
+                pin.computeDistances(model, self.data, self.geom_self, self.gdata_self, q)
             own = [r.min_distance for r in self._results_self]
-        self.last_clearance = min(obstacle, min(own, default=np.inf))
-        return np.array([obstacle - margin] + [d - self_margin for d in own])
+            row[1:] = own
+            if self_margin:
+                row[1:] -= self_margin
+            least = min(least, min(own))
+        self.last_clearance = least
+        return row
 
     def slack(self, q: np.ndarray, margin: float = 0.0, *, self_margin: float = 0.0) -> float:
         """The least of ``slacks`` (m): positive when every pair keeps its margin."""
@@ -475,20 +693,6 @@ def _thin(path, lower_bound, reach_norm, tolerance, min_clearance, kept):
     return count
 
 
-def _boxes_near(w, reach, path, boxes, margin) -> np.ndarray:
-    """Mask of the box rows the swept pre-filter keeps along ``path``. A box enters it as its
-    world bounding box: the filter reads a row's extent as min/max of its two ends grown by its
-    radius, so ends at the box's corners and radius 0 are exactly that box."""
-    keep = np.zeros(len(boxes), dtype=bool)
-    if len(boxes):
-        rot = boxes[:, 3:12].reshape(-1, 3, 3)
-        ext = np.einsum("bij,bj->bi", np.abs(rot), boxes[:, 12:15])  # world half-extents
-        rows = np.hstack([boxes[:, 0:3] - ext, boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
-        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        swept_filter(arm, w.cap_radius, reach, path, np.ascontiguousarray(rows), margin, keep)
-    return keep
-
-
 def validate_path(
     robot: RobotModel,
     scene: Scene | CollisionModel,
@@ -529,20 +733,26 @@ def validate_path(
     # iterates (up to |reach|_2 * tolerance m of arm motion, see _thin); a fixed skin alone let
     # a chord through an obstacle beyond it, or a too-close one pass.
     margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
-    obstacles = w.obstacles
-    keep = np.zeros(len(obstacles), dtype=bool)
-    if len(obstacles):
-        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        swept_filter(arm, w.cap_radius, reach, path, obstacles, margin, keep)
-    keep_boxes = _boxes_near(w, reach, path, w.boxes, margin)
+    # one swept pass over the capsule obstacles, the boxes and the covered boxes, per pair
     covered = np.array([row for _name, row, _skip in model.covered]).reshape(-1, 15)
-    keep_covered = _boxes_near(w, reach, path, covered, margin)
-    checker = CollisionChecker(robot, model, keep, box_mask=keep_boxes, covered_mask=keep_covered)
+    m, nb = len(w.obstacles), len(w.boxes)
+    rows = np.ascontiguousarray(np.vstack([w.obstacles, _box_rows(w.boxes), _box_rows(covered)]))
+    near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
+    arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+    if len(rows):
+        swept_pairs(arm, w.cap_radius, reach, path, rows, margin, near)
+    near_self = np.zeros(len(w.self_pairs), dtype=bool)
+    if len(w.self_pairs):
+        swept_self(arm, w.cap_radius, reach, path, w.self_pairs, margin, near_self)
+    checker = CollisionChecker(robot, model, near[:m].any(axis=1), box_mask=near[m:m + nb].any(axis=1),
+                               covered_mask=near[m + nb:].any(axis=1), pair_mask=near,
+                               self_mask=near_self)
     slack = np.empty((len(path), checker.n_slots))
     least = np.inf
     for i, q in enumerate(path):
-        slack[i] = checker.slacks(q, min_clearance)
-        least = min(least, checker.last_clearance)
+        checker.slacks(q, min_clearance, out=slack[i])
+        if checker.last_clearance < least:
+            least = checker.last_clearance
     clear = slack.min(axis=1, initial=np.inf)
 
     def report(failure: str | None, waypoints=None) -> ValidationReport:
@@ -559,8 +769,8 @@ def validate_path(
         return report(f"configuration {bad[0]} is in collision (coal slack {clear[bad[0]]:.4f} m)")
     if len(path) < 2:
         return report(None, path.copy())
-    lower = np.array([checker._piece(slack[k], slack[k + 1], path[k + 1] - path[k])
-                      for k in range(len(path) - 1)])
+    lower = np.empty(len(path) - 1)
+    _path_piece_bounds(checker.weight, slack, path, lower)  # one compiled call, not W
     for k in np.flatnonzero(lower <= 0.0):
         lb = checker.certify(path[k], path[k + 1], min_clearance, ca=slack[k], cb=slack[k + 1],
                              max_depth=max_depth)
