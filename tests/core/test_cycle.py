@@ -670,3 +670,21 @@ def test_ranked_releases_are_cheapest_first_and_beat_the_preset(robot, direct):
         np.testing.assert_array_equal(best, configs[0])
         preset = robot.presets["release"]
         assert cost <= line_time(p, preset, v, a) + line_time(preset, q, v, a)
+
+
+def test_a_budget_spent_while_a_motion_is_timed_skips_its_fruit_as_time_budget(
+        robot, request_, monkeypatch):
+    """The request's clock ran out during the timing (``TimeBudgetSpent``, issue 15): the fruit
+    is skipped with the planner's own reason, ``time_budget``, not as a failed validation, and
+    no motion is executed."""
+    from app.core.cycle import run
+    from app.core.motion.timing import TimeBudgetSpent
+
+    def spent(*args, **kwargs):
+        raise TimeBudgetSpent("the time budget was spent during timing", field="time_budget")
+
+    monkeypatch.setattr(run, "time_path", spent)
+    res = plan_cycle(robot, request_.scene, request_.start, request_.fruits[:1], mode="paper")
+    assert res.picked == ()
+    assert res.fruits[0].reason == "time_budget"
+    assert res.motions == ()

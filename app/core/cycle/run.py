@@ -108,7 +108,7 @@ from app.core.result import PlanMetrics, PlanResult, Reason, Status
 from app.core.model.robot import RobotModel
 from app.core.collision.scene import Scene
 from app.core.settings import PlannerSettings, iapf_defaults
-from app.core.motion.timing import Trajectory
+from app.core.motion.timing import TimeBudgetSpent, Trajectory
 
 ORDERS = ("given", "shortest", "fastest")
 """The picking orders ``plan_cycle`` accepts (see the module docstring)."""
@@ -860,6 +860,10 @@ def _plan_legs(robot, sc, q_from, legs, f: Fruit | None, index, settings, option
                                      environment=environment, held_radius=held)[0]
         except (StartInCollisionError, GoalInCollisionError) as exc:
             return motions, (exc.reason, f"{kind.value}: {exc.message}", kind)
+        except TimeBudgetSpent:
+            # the budget ran out while the motion was timed: no motion, as a spent planner
+            res = replace(res, status=Status.NOT_REACHED, reason=Reason.TIME_BUDGET,
+                          waypoints=np.zeros((0, robot.nq)))
         except PlannerInputError as exc:
             if isinstance(exc, SettingsError):
                 raise
@@ -917,7 +921,7 @@ def _straight_if_free(robot, sc, waypoints, options: MotionOptions, environment,
         return time_path(robot, sc, ends, replace(options, smooth=False),
                          environment=environment, held_radius=held)[0]
     except PlannerInputError as exc:
-        if isinstance(exc, SettingsError):
+        if isinstance(exc, (SettingsError, TimeBudgetSpent)):
             raise
         return None
 
