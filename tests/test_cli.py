@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 import app.cli as cli
-from app.api.settings import get_settings
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -92,7 +91,7 @@ def test_serve_runs_one_uvicorn_with_the_pool_sized_by_workers(monkeypatch):
     (server,) = calls
     assert (server.config.host, server.config.port) == ("0.0.0.0", 9001)
     assert server.config.workers in (None, 1)  # never several uvicorn processes over the pool
-    settings = server.config.app.dependency_overrides[get_settings]()
+    settings = server.config.app.state.settings
     assert settings.workers == 3 and settings.port == 9001
 
 
@@ -104,7 +103,7 @@ def test_serve_takes_what_no_flag_says_from_the_environment(monkeypatch):
     assert cli.main(["serve"]) == 0  # the image's command: no flags
     (server,) = calls
     assert server.config.port == 9123
-    assert server.config.app.dependency_overrides[get_settings]().workers == 1
+    assert server.config.app.state.settings.workers == 1
 
 
 def test_serve_refuses_a_bad_setting(monkeypatch, capsys):

@@ -1,7 +1,7 @@
 """Every FastAPI dependency of the routes, as an ``Annotated`` alias a handler names as a type.
 
-- ``Settings``: the service's ``ServiceSettings`` (``get_settings``; ``create_app(settings)``
-  and tests override it);
+- ``Settings``: the app's ``ServiceSettings`` (``app.state.settings``: ``create_app(settings)``,
+  else ``get_settings`` from the environment);
 - ``Pool``: the app's ``WorkerPool`` (started in the lifespan);
 - ``PlanJobFn`` / ``CycleJobFn``: the function a worker runs for ``/plan`` and ``/plan/cycle``
   (tests override ``get_plan_job`` with a slow or failing one);
@@ -9,7 +9,17 @@
   and gives up (``ClientDisconnected``) when the client leaves first.
 
 A route is then: validate (FastAPI, strict models), make the job (``app.api.jobs``), ``await
-runner(job_fn, job)``, validate the response.
+runner(job_fn, job)``, send the answer.
+
+Every dependency is ``async def`` (issue 14): none blocks, and FastAPI runs a plain ``def``
+dependency in its thread pool, a round trip through another thread per dependency and request
+(four of them per ``/plan``, each a wake-up and a GIL hand-over: on a loaded 2-core machine
+they cost more than the request's own validation). A test's override may still be a plain
+function (it then runs in the thread pool, as any sync dependency).
+
+The settings are the app's, not a ``dependency_overrides`` entry: while that dictionary is not
+empty FastAPI rebuilds every dependency of a route from its signature (``inspect``) on every
+request; it stays empty in service.
 """
 
 from __future__ import annotations
@@ -28,17 +38,28 @@ from app.api.tasks import run_cycle_job, run_plan_job
 T = TypeVar("T")
 
 
-def get_pool(request: Request) -> WorkerPool:
+def app_settings(app: Any) -> ServiceSettings:
+    """The settings of ``app`` (a FastAPI app): ``create_app``'s, else the environment's."""
+    settings = getattr(app.state, "settings", None)
+    return get_settings() if settings is None else settings
+
+
+async def get_app_settings(request: Request) -> ServiceSettings:
+    """The settings of the app serving the request (``app_settings``)."""
+    return app_settings(request.app)
+
+
+async def get_pool(request: Request) -> WorkerPool:
     """The app's worker pool (created in the lifespan)."""
     return request.app.state.pool
 
 
-def get_plan_job() -> Callable[..., Any]:
+async def get_plan_job() -> Callable[..., Any]:
     """The function a worker runs for ``POST /plan`` (tests override it with a slow one)."""
     return run_plan_job
 
 
-def get_cycle_job() -> Callable[..., Any]:
+async def get_cycle_job() -> Callable[..., Any]:
     """The function a worker runs for ``POST /plan/cycle``."""
     return run_cycle_job
 
@@ -91,18 +112,20 @@ class JobRunner:
             fn, job, timeout_s=job.timeout_s, queue_timeout_s=job.queue_timeout_s))
 
 
-def get_runner(request: Request, pool: Annotated[WorkerPool, Depends(get_pool)]) -> JobRunner:
+async def get_runner(request: Request,
+                     pool: Annotated[WorkerPool, Depends(get_pool)]) -> JobRunner:
     """A ``JobRunner`` for the request being handled."""
     return JobRunner(request, pool)
 
 
-Settings = Annotated[ServiceSettings, Depends(get_settings)]
+Settings = Annotated[ServiceSettings, Depends(get_app_settings)]
 Pool = Annotated[WorkerPool, Depends(get_pool)]
 PlanJobFn = Annotated[Callable[..., Any], Depends(get_plan_job)]
 CycleJobFn = Annotated[Callable[..., Any], Depends(get_cycle_job)]
 Runner = Annotated[JobRunner, Depends(get_runner)]
 
 __all__ = [
-    "CycleJobFn", "JobRunner", "PlanJobFn", "Pool", "Runner", "Settings", "get_cycle_job",
-    "get_plan_job", "get_pool", "get_runner", "unless_disconnected",
+    "CycleJobFn", "JobRunner", "PlanJobFn", "Pool", "Runner", "Settings", "app_settings",
+    "get_app_settings", "get_cycle_job", "get_plan_job", "get_pool", "get_runner",
+    "unless_disconnected",
 ]

@@ -29,6 +29,7 @@ from app.api.pool import WorkerPool
 from app.api.probes import PROBE_PATHS
 from app.api.probes import router as probes_router
 from app.api.routes import API_PREFIX, health_router, router
+from app.api.deps import app_settings
 from app.api.settings import ServiceSettings, get_settings
 from app.api.static_docs import asset_paths, install_offline_docs
 from app.api.viewer import open_paths as viewer_paths
@@ -46,10 +47,6 @@ docs/integration.md.
 """
 
 
-def _settings_of(app: FastAPI) -> ServiceSettings:
-    return app.dependency_overrides.get(get_settings, get_settings)()
-
-
 def open_paths(settings: ServiceSettings) -> frozenset[str]:
     """Routes that never need the API key: the docs and their assets, the viewer's page and
     assets, the probes, and ``/metrics`` unless ``metrics_require_key``."""
@@ -65,7 +62,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     The server listens at once; ``/readyz`` and ``/health`` say 200 only once every worker is
     warm, so a ready service still means the first request pays no compilation.
     """
-    settings = _settings_of(app)
+    settings = app_settings(app)
     # again here: a server's logging setup (uvicorn's dictConfig) runs after create_app and
     # strips the handlers of every logger below the ones it configures
     install_access_log(settings.access_log)
@@ -97,8 +94,9 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
 
 
 def create_app(settings: ServiceSettings | None = None) -> FastAPI:
-    """The service. ``settings`` (default: ``CITRUS_*`` environment) override the
-    ``get_settings`` dependency for this app.
+    """The service. ``settings`` (default: ``CITRUS_*`` environment, ``get_settings``) are the
+    app's (``app.state.settings``, read by the ``Settings`` dependency; not a
+    ``dependency_overrides`` entry, which would slow every request: ``app.api.deps``).
 
     Middleware, outermost first: ``MetricsMiddleware`` (counts and times every request),
     ``RequestLog`` (request id, one JSON line per request), ``ShutdownGuard`` (the JSON 503 of a
@@ -116,9 +114,8 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         docs_url=None,  # served from the package instead of a CDN (app.api.static_docs)
         redoc_url=None,
     )
-    if settings is not None:
-        app.dependency_overrides[get_settings] = lambda: settings
-    settings = _settings_of(app)
+    settings = get_settings() if settings is None else settings
+    app.state.settings = settings
     app.state.max_error_items = settings.max_error_items  # read by the 422 handler
     install_handlers(app)
     app.include_router(router, prefix=API_PREFIX)

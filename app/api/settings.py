@@ -1,7 +1,7 @@
 """The service's settings, from ``CITRUS_*`` environment variables (pydantic-settings).
 
-Read once per process through ``get_settings`` (cached); tests and ``create_app(settings)``
-override the dependency instead of touching the environment.
+Read once per process through ``get_settings`` (cached); tests pass their own to
+``create_app(settings)`` (the app's ``app.state.settings``) instead of touching the environment.
 """
 
 from __future__ import annotations
