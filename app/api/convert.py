@@ -518,6 +518,15 @@ def json_safe(value):
     if isinstance(value, dict):
         return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
+        # most of an answer is short lists of finite floats (trajectory points, waypoints):
+        # one C-level sum tells them apart (issue 14: the walk took ~1 ms of a 77 kB answer).
+        # fsum is finite only when every term is; it raises on anything but numbers (then, or
+        # on an overflow of huge finite terms, the element-wise walk below decides)
+        try:
+            if math.isfinite(math.fsum(value)):
+                return list(value)
+        except (TypeError, OverflowError, ValueError):
+            pass
         return [json_safe(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
         return None

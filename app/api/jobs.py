@@ -13,6 +13,7 @@ numerical core.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 from app.api.settings import ServiceSettings
 from app.core.errors import SettingsError, ShapeError
@@ -67,6 +68,29 @@ class CycleJob(_Job):
     @property
     def seed(self) -> int | None:
         return self.request.planner.seed
+
+
+@dataclass(frozen=True, slots=True)
+class Answer:
+    """A job's answer as its worker sends it back: validated against the route's response model
+    and serialised there (``app.api.worker.plan_answer``), so the web process only forwards
+    bytes.
+
+    Why in the worker (issue 14): the answer as plain JSON types (tens of thousands of floats
+    for a timed motion) was pickled by the worker, unpickled on the event loop, validated and
+    serialised again in a thread: ~0.7 ms of the web process's CPU and a thread hop per
+    request for the paper scene, a large answer's unpickling held the event loop. Bytes cross
+    the pipe as one copy, and the worker has no event loop to hold.
+    """
+
+    content: bytes
+    """The JSON body, as the response model serialises it (``model_dump_json``); a plan's
+    ``diagnostics`` only when the request asked for them."""
+    summary: SimpleNamespace
+    """What the route logs and counts (``app.api.logs.note``, ``app.api.metrics.observe``),
+    under the response model's names: a plan's ``status``, ``reason``, ``metrics``
+    (``planning_time_ms``, ``worker_time_ms``) and ``diagnostics`` (its stage times, also when
+    they are not sent); a cycle's ``picked``, ``skipped`` and times."""
 
 
 def _time_budget_s(budget_ms: float | None, settings: ServiceSettings, *,

@@ -3,7 +3,8 @@
 Validation is the request models' own (strict by configuration, ``app.models.plan``); the
 job and its timeouts come from ``app.api.jobs``; the dependencies are the aliases of
 ``app.api.deps``. Handlers are ``async`` only to await the pool; no planning ever runs on the
-event loop.
+event loop. Answers arrive validated and serialised by the worker (``app.api.jobs.Answer``):
+the route forwards the bytes.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from fastapi import APIRouter, Body, Request, Response
 from app import __version__
 from app.api import openapi_examples
 from app.api.deps import CycleJobFn, PlanJobFn, Pool, Runner, Settings
-from app.api.jobs import cycle_job_from_request, job_from_request
+from app.api.jobs import Answer, cycle_job_from_request, job_from_request
 from app.api.logs import note
 from app.api.metrics import observe
 from app.models import ErrorResponse, HealthResponse, PlanRequest, PlanResponse
@@ -81,8 +82,8 @@ async def post_plan(
     the `retreat`) or `not_reached` (with `reason`); bad input is a 422 whose `reason` names
     the problem. Every outcome carries its `moveit_error_code`."""
     result = await run(job_fn, job_from_request(body, settings))
-    response, content = await _typed(PlanResponse, result,
-                                     keep_diagnostics=body.wants_diagnostics)
+    response, content = await _answer(PlanResponse, result,
+                                      keep_diagnostics=body.wants_diagnostics)
     note(request, plan_status=response.status, plan_reason=response.reason,
          planning_time_ms=round(response.metrics.planning_time_ms, 3),
          worker_time_ms=round(response.metrics.worker_time_ms, 3))
@@ -111,12 +112,22 @@ async def post_plan_cycle(
     metrics of `/plan`. Fruits that cannot be reached are reported and skipped. The time
     budget (`planner.time_budget_ms`) applies to each motion."""
     result = await run(job_fn, cycle_job_from_request(body, settings))
-    response, content = await _typed(CycleResponse, result)
+    response, content = await _answer(CycleResponse, result)
     note(request, cycle_picked=len(response.picked), cycle_skipped=len(response.skipped),
          planning_time_ms=round(response.planning_time_ms, 3),
          worker_time_ms=round(response.worker_time_ms, 3))
     observe(request, response)
     return Response(content, media_type="application/json")
+
+
+async def _answer(model, result: Answer | dict, *, keep_diagnostics: bool = True):
+    """``(what to log and count, JSON bytes)`` of a job's result: an ``Answer`` (the service's
+    job functions: validated and serialised in the worker) as it is, no thread, no copy; plain
+    JSON types (a job function that returns them, as the service's did before issue 14)
+    through ``_typed``."""
+    if isinstance(result, Answer):
+        return result.summary, result.content
+    return await _typed(model, result, keep_diagnostics=keep_diagnostics)
 
 
 async def _typed(model, result: dict, *, keep_diagnostics: bool = True):

@@ -8,18 +8,18 @@ job types and the worker do not import each other: ``tasks -> worker -> jobs``, 
 
 from __future__ import annotations
 
-from app.api.jobs import CycleJob, PlanJob
+from app.api.jobs import Answer, CycleJob, PlanJob
 
 
-def run_plan_job(job: PlanJob) -> dict:
-    """``app.api.worker.plan_job``, for the pool."""
-    from app.api.worker import plan_job
+def run_plan_job(job: PlanJob) -> Answer:
+    """``app.api.worker.plan_answer``, for the pool: the answer validated and serialised."""
+    from app.api.worker import plan_answer
 
-    return plan_job(job)
+    return plan_answer(job)
 
 
-def run_cycle_job(job: CycleJob) -> dict:
-    """``app.api.worker.cycle_job``, for the pool."""
-    from app.api.worker import cycle_job
+def run_cycle_job(job: CycleJob) -> Answer:
+    """``app.api.worker.cycle_answer``, for the pool."""
+    from app.api.worker import cycle_answer
 
-    return cycle_job(job)
+    return cycle_answer(job)

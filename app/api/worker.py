@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import os
 import time
+from types import SimpleNamespace
 
 from app.api import convert
-from app.api.jobs import CycleJob, PlanJob
+from app.api.jobs import Answer, CycleJob, PlanJob
 from app.core import clock
 from app.core.collision.scene import Scene
 from app.core.fruit import Fruit
@@ -24,6 +25,8 @@ from app.core.motion.pipeline import plan_motion
 from app.core.planning.planner import plan
 from app.core.scenarios import paper_table6
 from app.core.settings import apf_defaults, iapf_defaults
+from app.models import PlanResponse
+from app.models.cycle import CycleResponse
 
 
 _WARMUP_FRUIT = (0.5, 0.02, 0.4)
@@ -78,15 +81,42 @@ def plan_job(job: PlanJob) -> dict:
     """
     _ready(job.robot)
     t0 = time.perf_counter()
+    out = _plan_out(job)
+    out["metrics"]["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
+    return out
+
+
+def plan_answer(job: PlanJob) -> Answer:
+    """``plan_job`` as the service sends it: validated as a ``PlanResponse`` and serialised
+    here, in the worker (``app.api.jobs.Answer`` says why). ``worker_time_ms`` includes the
+    validation; the serialisation that follows it (~0.2 ms for the paper scene) is not in it."""
+    _ready(job.robot)
+    t0 = time.perf_counter()
+    response = PlanResponse.model_validate(_plan_out(job))
+    response.metrics.worker_time_ms = (time.perf_counter() - t0) * 1e3
+    sent = response if job.request.wants_diagnostics else \
+        response.model_copy(update={"diagnostics": None})
+    d = response.diagnostics
+    summary = SimpleNamespace(
+        status=response.status, reason=response.reason,
+        metrics=SimpleNamespace(planning_time_ms=response.metrics.planning_time_ms,
+                                worker_time_ms=response.metrics.worker_time_ms),
+        # every stage time the metrics may read, also when the answer leaves them out
+        diagnostics=None if d is None else SimpleNamespace(**{
+            k: v for k, v in d if isinstance(v, (int, float)) and not isinstance(v, bool)}),
+    )
+    return Answer(sent.model_dump_json().encode(), summary)
+
+
+def _plan_out(job: PlanJob) -> dict:
+    """The job planned, its ``PlanResponse`` as plain JSON types without ``worker_time_ms``."""
     with clock.job(job.time_budget_s):
         robot = load_robot(job.robot)
         motion = convert.plan_request(robot, job.request, time_budget_s=job.time_budget_s,
                                       clamp_tol=job.clamp_tol, max_motion_s=job.max_motion_s)
     clock.check()  # a job cancelled meanwhile is not serialised for nobody
-    out = convert.plan_response(robot, motion, job.request, max_samples=job.max_samples,
-                                max_bytes=job.max_response_bytes)
-    out["metrics"]["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
-    return out
+    return convert.plan_response(robot, motion, job.request, max_samples=job.max_samples,
+                                 max_bytes=job.max_response_bytes)
 
 
 def cycle_job(job: CycleJob) -> dict:
@@ -98,12 +128,32 @@ def cycle_job(job: CycleJob) -> dict:
     """
     _ready(job.robot)
     t0 = time.perf_counter()
+    out = _cycle_out(job)
+    out["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
+    return out
+
+
+def cycle_answer(job: CycleJob) -> Answer:
+    """``cycle_job`` validated as a ``CycleResponse`` and serialised (as ``plan_answer``)."""
+    _ready(job.robot)
+    t0 = time.perf_counter()
+    out = _cycle_out(job)
+    out["worker_time_ms"] = 0.0  # a required field: the real figure is set once validated
+    response = CycleResponse.model_validate(out)
+    response.worker_time_ms = (time.perf_counter() - t0) * 1e3
+    summary = SimpleNamespace(
+        picked=list(response.picked), skipped=list(response.skipped),
+        planning_time_ms=response.planning_time_ms, ik_time_ms=response.ik_time_ms,
+        worker_time_ms=response.worker_time_ms)
+    return Answer(response.model_dump_json().encode(), summary)
+
+
+def _cycle_out(job: CycleJob) -> dict:
+    """The cycle planned, its ``CycleResponse`` as plain JSON types without ``worker_time_ms``."""
     with clock.job(job.cycle_budget_s):
         robot = load_robot(job.robot)
         res = convert.plan_cycle_request(robot, job.request, time_budget_s=job.time_budget_s,
                                          clamp_tol=job.clamp_tol, max_motion_s=job.max_motion_s)
     clock.check()
-    out = convert.cycle_response(robot, res, job.request, max_samples=job.max_samples,
-                                 max_bytes=job.max_response_bytes)
-    out["worker_time_ms"] = (time.perf_counter() - t0) * 1e3
-    return out
+    return convert.cycle_response(robot, res, job.request, max_samples=job.max_samples,
+                                  max_bytes=job.max_response_bytes)

@@ -35,3 +35,11 @@ def sleep_and_return(seconds: float) -> float:
     """Any job: sleeps, then returns its argument (for the pool's own tests)."""
     time.sleep(seconds)
     return seconds
+
+
+def plain_plan_job(job: PlanJob) -> dict:
+    """The answer as plain JSON types (``app.api.worker.plan_job``), as the service's job
+    functions returned it before issue 14: the route validates and serialises it itself."""
+    from app.api.worker import plan_job
+
+    return plan_job(job)
