@@ -8,6 +8,7 @@ the pool: each would start its own pool and oversubscribe the cores.
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import time
 from collections.abc import AsyncIterator
@@ -80,7 +81,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         retry_after_s=settings.retry_after_s,
     )
     app.state.pool = pool  # not running yet: planning routes answer 503 unavailable
-    warmup = asyncio.create_task(start_pool(app, pool, settings.startup_timeout_s))
+    warmup = asyncio.create_task(_start(app, pool, settings.startup_timeout_s))
     try:
         yield
     finally:
@@ -91,6 +92,17 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         await asyncio.gather(warmup, return_exceptions=True)
         await pool.close()
         log.info("stopped", extra=fields(event="stopped"))
+
+
+async def _start(app: FastAPI, pool: WorkerPool, timeout_s: float) -> None:
+    """``start_pool``; once ready, the process's start-up objects are put out of the garbage
+    collector's sight (``gc.freeze``, as each worker does after its warm-up): a full
+    collection during a request then scans what requests made, not the ~60 000 objects of
+    the imports and the app (20-70 ms, once, before the first request instead of during one)."""
+    await start_pool(app, pool, timeout_s)
+    if lifecycle_of(app).phase == "ready":
+        gc.collect()
+        gc.freeze()
 
 
 def create_app(settings: ServiceSettings | None = None) -> FastAPI:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import contextvars
+import gc
 import logging
 import multiprocessing
 import os
@@ -118,6 +119,11 @@ def _worker_main(conn: Connection, robot: str, warmup: bool, cancel=None) -> Non
         from app.api.worker import initialize
 
         info = initialize(robot, warmup=warmup)
+        # what the start-up built lives as long as the process: out of the collector's sight,
+        # so a full collection during a request scans the request's objects only (measured:
+        # a full collection of a warm worker's ~270 000 objects took 100-200 ms)
+        gc.collect()
+        gc.freeze()
     except BaseException:  # report any start-up failure to the parent, then exit
         conn.send(("startup_failed", traceback.format_exc()))
         return

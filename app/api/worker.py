@@ -25,8 +25,10 @@ from app.core.motion.pipeline import plan_motion
 from app.core.planning.planner import plan
 from app.core.scenarios import paper_table6
 from app.core.settings import apf_defaults, iapf_defaults
-from app.models import PlanResponse
+from app.core.defaults import CLAMP_TOL
+from app.models import PlanRequest, PlanResponse
 from app.models.cycle import CycleResponse
+from app.models.examples import PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 
 
 _WARMUP_FRUIT = (0.5, 0.02, 0.4)
@@ -34,7 +36,8 @@ _WARMUP_FRUIT = (0.5, 0.02, 0.4)
 
 
 def initialize(robot_name: str, *, warmup: bool = True) -> dict:
-    """Load the robot and (``warmup``) plan the paper's example and one fruit once.
+    """Load the robot and (``warmup``) plan the paper's example and one fruit once, then the
+    service's two examples (``examples/``) as requests.
 
     The compiled kernels load (or, on a fresh machine, compile: ~8 s) on their first call;
     doing it here means no request pays for it. Returns what the worker reports as ready.
@@ -51,6 +54,14 @@ def initialize(robot_name: str, *, warmup: bool = True) -> dict:
         picking_configuration(robot, Scene.empty(), _WARMUP_FRUIT, start=case.start)
         # the approach line, the smoothing and TOPP-RA: their first call costs ~0.5 s
         plan_motion(robot, Scene.empty(), case.start, fruit=Fruit(_WARMUP_FRUIT))
+        # a request's whole path once, as the service runs it (issue 14: the first request
+        # after ready paid for what only a request reaches): the conversion of a scene, the
+        # timed motion among obstacles, a fruit's IK and approach, the answer's validation
+        # and JSON
+        for example in (PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE):
+            plan_answer(PlanJob(robot=robot_name, request=PlanRequest.model_validate(example),
+                                time_budget_s=10.0, clamp_tol=CLAMP_TOL, max_samples=10_000,
+                                timeout_s=60.0, queue_timeout_s=1.0))
     return {
         "pid": os.getpid(),
         "robot": robot.name,
