@@ -310,10 +310,13 @@ def main() -> int:
           f"{pct([r['ours']['ms'] for r in runs], 90):.1f} ms; planners "
           + ", ".join(f"{p} {sum(r['ours']['planner'] == p for r in runs)}"
                       for p in sorted({str(r['ours']['planner']) for r in runs})))
+    colliding = [f"{1e3 * r['ompl']['clearance']:.1f}" for r in solved
+                 if r["ompl"]["clearance"] <= 0.0]
     print(f"  OMPL: solved {len(solved)}/{len(runs)}, of which {len(valid)} pass the dense check"
-          f" ({len(solved) - len(valid)} collide: min clearance "
-          + ", ".join(f"{1e3 * r['ompl']['clearance']:.1f}" for r in solved
-                      if r['ompl']['clearance'] <= 0.0) + " mm)")
+          + (f" ({len(colliding)} collide: min clearance {', '.join(colliding)} mm)"
+             if colliding else "")
+          + f"; least dense clearance of the valid ones "
+          f"{1e3 * min((r['ompl']['clearance'] for r in valid), default=math.nan):.2f} mm")
     if solved:
         print(f"  OMPL solve+simplify median {pct([r['ompl']['ms'] for r in solved], 50):.1f} ms"
               f" (solve {pct([r['ompl']['solve_ms'] for r in solved], 50):.1f} ms, simplify "
