@@ -264,14 +264,15 @@ def throughput(url: str, body: bytes, n: int, clients: int) -> tuple[float, int,
     return n / (end - start), sum(r[1] for r in results), [x for r in results for x in r[2]]
 
 
-def cold_request(service: Service, body: bytes) -> float:
-    """ms of the first plan request a fresh service answers after ``/readyz`` said 200."""
+def cold_request(service: Service, body: bytes) -> tuple[float, float]:
+    """(round trip, worker_time_ms) of the first plan request a fresh service answers after
+    ``/readyz`` said 200, ms."""
     client = Client(service.url)
     status, data, ms = client.post(PLAN_PATH, body)
     client.close()
     if status != 200:
         raise SystemExit(f"cold request failed: {status} {data[:300]!r}")
-    return ms
+    return ms, json.loads(data)["metrics"]["worker_time_ms"]
 
 
 # -- reporting ------------------------------------------------------------------------------------
@@ -335,7 +336,7 @@ def main() -> int:
 
     roots = [("new", ROOT)] + ([("baseline", args.baseline.resolve())] if args.baseline else [])
     services: list[Service] = []
-    cold: dict[str, list[float]] = {label: [] for label, _ in roots}
+    cold: dict[str, list[tuple[float, float]]] = {label: [] for label, _ in roots}
     try:
         if args.url is not None:
             services = [Service(args.url)]
@@ -397,11 +398,13 @@ def main() -> int:
         steady = {label: pct(s.latency, 50) for label, s in zip(labels, results["paper"])}
         if cold:
             print(f"\ncold start: the first paper request after /readyz 200 ({load()})")
-            for label in labels:
-                print(f"  {label:<9}first requests " + ", ".join(f"{x:.1f}" for x in cold[label])
-                      + f" ms; median {pct(cold[label], 50):.1f} ms = "
-                      f"{pct(cold[label], 50) / steady[label]:.2f} x the steady p50 "
-                      f"{steady[label]:.2f} ms")
+            for label, s in zip(labels, results["paper"]):
+                firsts = [ms for ms, _ in cold[label]]
+                print(f"  {label:<9}first requests " + ", ".join(
+                    f"{ms:.1f} (worker {w:.1f})" for ms, w in cold[label])
+                    + f" ms; median {pct(firsts, 50):.1f} ms = "
+                    f"{pct(firsts, 50) / steady[label]:.2f} x the steady p50 {steady[label]:.2f}"
+                    f" ms (worker {pct(s.worker, 50):.2f})")
 
         print(f"\ntargets (issue 14; {labels[0]}; {load()}):")
         ok_all = True
@@ -417,7 +420,7 @@ def main() -> int:
         ok_all &= rate >= TARGET_RATE
         print(f"  throughput: {rate:.0f} plans/s >= {TARGET_RATE:g}: {verdict(rate >= TARGET_RATE)}")
         if cold:
-            ratio = pct(cold[labels[0]], 50) / steady[labels[0]]
+            ratio = pct([ms for ms, _ in cold[labels[0]]], 50) / steady[labels[0]]
             ok_all &= ratio <= TARGET_COLD_RATIO
             print(f"  cold start: {ratio:.2f} x the steady p50 <= {TARGET_COLD_RATIO:g}: "
                   f"{verdict(ratio <= TARGET_COLD_RATIO)}")
