@@ -19,6 +19,7 @@ from fastapi import FastAPI
 
 from app import __version__
 from app.api.access import OPEN_PATHS, BearerAuth, document_security, install_cors
+from app.api.deps import app_settings
 from app.api.errors import install_handlers
 from app.api.inspect_routes import router as inspect_router
 from app.api.lifecycle import fields, lifecycle_of, start_pool
@@ -30,7 +31,6 @@ from app.api.pool import WorkerPool
 from app.api.probes import PROBE_PATHS
 from app.api.probes import router as probes_router
 from app.api.routes import API_PREFIX, health_router, router
-from app.api.deps import app_settings
 from app.api.settings import ServiceSettings, get_settings
 from app.api.static_docs import asset_paths, install_offline_docs
 from app.api.viewer import open_paths as viewer_paths
