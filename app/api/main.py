@@ -8,6 +8,7 @@ the pool: each would start its own pool and oversubscribe the cores.
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import time
 from collections.abc import AsyncIterator
@@ -18,6 +19,7 @@ from fastapi import FastAPI
 
 from app import __version__
 from app.api.access import OPEN_PATHS, BearerAuth, document_security, install_cors
+from app.api.deps import app_settings
 from app.api.errors import install_handlers
 from app.api.inspect_routes import router as inspect_router
 from app.api.lifecycle import fields, lifecycle_of, start_pool
@@ -46,10 +48,6 @@ docs/integration.md.
 """
 
 
-def _settings_of(app: FastAPI) -> ServiceSettings:
-    return app.dependency_overrides.get(get_settings, get_settings)()
-
-
 def open_paths(settings: ServiceSettings) -> frozenset[str]:
     """Routes that never need the API key: the docs and their assets, the viewer's page and
     assets, the probes, and ``/metrics`` unless ``metrics_require_key``."""
@@ -65,7 +63,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     The server listens at once; ``/readyz`` and ``/health`` say 200 only once every worker is
     warm, so a ready service still means the first request pays no compilation.
     """
-    settings = _settings_of(app)
+    settings = app_settings(app)
     # again here: a server's logging setup (uvicorn's dictConfig) runs after create_app and
     # strips the handlers of every logger below the ones it configures
     install_access_log(settings.access_log)
@@ -83,7 +81,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         retry_after_s=settings.retry_after_s,
     )
     app.state.pool = pool  # not running yet: planning routes answer 503 unavailable
-    warmup = asyncio.create_task(start_pool(app, pool, settings.startup_timeout_s))
+    warmup = asyncio.create_task(_start(app, pool, settings.startup_timeout_s))
     try:
         yield
     finally:
@@ -96,9 +94,21 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         log.info("stopped", extra=fields(event="stopped"))
 
 
+async def _start(app: FastAPI, pool: WorkerPool, timeout_s: float) -> None:
+    """``start_pool``; once ready, the process's start-up objects are put out of the garbage
+    collector's sight (``gc.freeze``, as each worker does after its warm-up): a full
+    collection during a request then scans what requests made, not the ~60 000 objects of
+    the imports and the app (20-70 ms, once, before the first request instead of during one)."""
+    await start_pool(app, pool, timeout_s)
+    if lifecycle_of(app).phase == "ready":
+        gc.collect()
+        gc.freeze()
+
+
 def create_app(settings: ServiceSettings | None = None) -> FastAPI:
-    """The service. ``settings`` (default: ``CITRUS_*`` environment) override the
-    ``get_settings`` dependency for this app.
+    """The service. ``settings`` (default: ``CITRUS_*`` environment, ``get_settings``) are the
+    app's (``app.state.settings``, read by the ``Settings`` dependency; not a
+    ``dependency_overrides`` entry, which would slow every request: ``app.api.deps``).
 
     Middleware, outermost first: ``MetricsMiddleware`` (counts and times every request),
     ``RequestLog`` (request id, one JSON line per request), ``ShutdownGuard`` (the JSON 503 of a
@@ -116,9 +126,8 @@ def create_app(settings: ServiceSettings | None = None) -> FastAPI:
         docs_url=None,  # served from the package instead of a CDN (app.api.static_docs)
         redoc_url=None,
     )
-    if settings is not None:
-        app.dependency_overrides[get_settings] = lambda: settings
-    settings = _settings_of(app)
+    settings = get_settings() if settings is None else settings
+    app.state.settings = settings
     app.state.max_error_items = settings.max_error_items  # read by the 422 handler
     install_handlers(app)
     app.include_router(router, prefix=API_PREFIX)
