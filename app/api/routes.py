@@ -105,12 +105,15 @@ async def post_plan_cycle(
     run: Runner,
     job_fn: CycleJobFn,
 ) -> Response:
-    """For each fruit, in the given or the shortest order, its `steps` in execution order:
-    the picking motion (to the pre-grasp pose and straight into the fruit, one trajectory),
-    the gripper closing, the retreat, the releasing motion to the release preset, the gripper
-    opening and the initialization motion back to the initial preset, each motion with the
-    metrics of `/plan`. Fruits that cannot be reached are reported and skipped. The time
-    budget (`planner.time_budget_ms`) applies to each motion."""
+    """For each fruit, in the `order` asked (`given`, `shortest`, `fastest`), its `steps` in
+    execution order: the picking motion (to the pre-grasp pose and straight into the fruit,
+    one trajectory), the gripper closing, the retreat, the releasing motion over the box, the
+    gripper opening and, in `mode: "paper"` after every fruit (the default `direct` mode: once,
+    after the last), the initialization motion to the waiting pose; each motion with the
+    metrics of `/plan`, each fruit and the cycle with the joint limits' floor beside the
+    executed seconds. Fruits that cannot be picked are reported and skipped; an `initial`
+    preset inside the tree is replaced by the nearest clear pose (`waiting`). The time budget
+    (`planner.time_budget_ms`) applies to each motion, `total_time_budget_ms` to the cycle."""
     result = await run(job_fn, cycle_job_from_request(body, settings))
     response, content = await _answer(CycleResponse, result)
     note(request, cycle_picked=len(response.picked), cycle_skipped=len(response.skipped),
