@@ -204,7 +204,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as exc:
         print(f"citrus-planner plan: cannot read {args.request}: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except ImportError as exc:  # planning here needs the core, whose toppra imports matplotlib
+    except ImportError as exc:  # planning here needs the core; --plot needs matplotlib
         from app.extras import missing_extra
 
         missing = missing_extra(exc, "citrus-planner plan without --url")

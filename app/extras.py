@@ -1,9 +1,9 @@
 """Optional parts of the installation and the message when one is missing.
 
 ``citrus-planner[plot]`` brings matplotlib for ``citrus-planner plan --plot`` and
-``citrus-planner reproduce``; the serving image does not ask for it. (toppra, the core's time
-parameterisation, still imports matplotlib itself today, so it is usually there anyway: this
-keeps our own code honest about what it needs.)
+``citrus-planner reproduce``; the serving image does not have it (the core's time
+parameterisation is our own compiled TOPP-RA since issue 14: nothing the core imports pulls
+matplotlib in any more).
 """
 
 from __future__ import annotations
