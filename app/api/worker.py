@@ -27,8 +27,8 @@ from app.core.scenarios import paper_table6
 from app.core.settings import apf_defaults, iapf_defaults
 from app.core.defaults import CLAMP_TOL
 from app.models import PlanRequest, PlanResponse
-from app.models.cycle import CycleResponse
-from app.models.examples import PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
+from app.models.cycle import CycleRequest, CycleResponse
+from app.models.examples import CYCLE_EXAMPLE, PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 
 
 _WARMUP_FRUIT = (0.5, 0.02, 0.4)
@@ -37,7 +37,7 @@ _WARMUP_FRUIT = (0.5, 0.02, 0.4)
 
 def initialize(robot_name: str, *, warmup: bool = True) -> dict:
     """Load the robot and (``warmup``) plan the paper's example and one fruit once, then the
-    service's two examples (``examples/``) as requests.
+    service's two examples (``examples/``) and its cycle example as requests.
 
     The compiled kernels load (or, on a fresh machine, compile: ~8 s) on their first call;
     doing it here means no request pays for it. Returns what the worker reports as ready.
@@ -62,6 +62,13 @@ def initialize(robot_name: str, *, warmup: bool = True) -> dict:
             plan_answer(PlanJob(robot=robot_name, request=PlanRequest.model_validate(example),
                                 time_budget_s=10.0, clamp_tol=CLAMP_TOL, max_samples=10_000,
                                 timeout_s=60.0, queue_timeout_s=1.0))
+        # and a cycle's (issue 19): the release poses over the box (IK of the candidates per
+        # fruit radius, cached), the waiting pose, the order by cost and the floors compile
+        # or fill their caches on a cycle's first call, seconds on a fresh machine, which a
+        # first cycle request would otherwise pay inside its budget
+        cycle_answer(CycleJob(robot=robot_name, request=CycleRequest.model_validate(CYCLE_EXAMPLE),
+                              time_budget_s=10.0, cycle_budget_s=60.0, clamp_tol=CLAMP_TOL,
+                              max_samples=10_000, timeout_s=120.0, queue_timeout_s=1.0))
     return {
         "pid": os.getpid(),
         "robot": robot.name,
