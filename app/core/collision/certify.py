@@ -53,6 +53,8 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+from numba.core import types
+from numba.extending import intrinsic
 
 from app.core.collision.geometry import capsule_box, capsule_box_bound, capsule_plane, segment_pair
 from app.core.model.robot import REVOLUTE
@@ -197,6 +199,30 @@ def workspace(world: World) -> Workspace:
     )
 
 
+@intrinsic
+def borrowed(typingctx, arr):
+    """``arr`` without its reference count: the same data, shape and strides, no owner.
+
+    For the compiled loops that evaluate thousands of times (``loop.run``): numba counts a
+    reference (an atomic add, later its subtraction) for every array argument of every
+    compiled call, which for ``evaluate_arrays``' 37 arrays was a third of a field-loop
+    iteration (perf: NRT_incref/decref). A borrowed array's count is skipped (its owner is
+    null). Only for arrays the caller keeps alive for as long as the borrowed view is used,
+    and never returned: ``run`` borrows the world's and the workspace's arrays, which its
+    arguments own until it returns."""
+    if not isinstance(arr, types.Array):
+        return None
+
+    def codegen(context, builder, sig, args):
+        src = context.make_array(sig.args[0])(context, builder, args[0])
+        out = context.make_array(sig.return_type)(context, builder)
+        context.populate_array(out, data=src.data, shape=src.shape, strides=src.strides,
+                               itemsize=src.itemsize, meminfo=None, parent=None)
+        return out._getvalue()
+
+    return arr(arr), codegen
+
+
 @njit(cache=True)
 def motion_bound(reach, dq):
     """Upper bound (m) on how far any robot point moves along the straight joint move dq."""
@@ -303,16 +329,14 @@ def place(world, ws, q):
 
 
 @njit(cache=True, inline="always")
-def _broad_phase(world, ws):
-    """Near list for ``MIN`` mode: the capsule obstacles that can hold the least clearance.
+def _broad_phase(ca, cb, rad, obs, skips, omid, orad, chalf, lbs, near):
+    """Near list for ``MIN`` mode into ``near`` (``Workspace.near_min``, never the loop's near
+    list, which NEAR mode relies on): the capsule obstacles that can hold the least clearance.
 
     With bounding spheres about each link axis and each obstacle, ``lb_o`` (the sphere gap)
     bounds obstacle o's clearance from below and the gap between axis midpoints minus the two
     radii bounds some clearance from above (``ub``); an obstacle with ``lb_o > ub`` cannot be
     the nearest. Exact: the minimum is unchanged."""
-    obs, skips, rad = world.obstacles, world.obstacle_skip, world.cap_radius
-    ca, cb, omid, orad, chalf, lbs = ws.ca, ws.cb, ws.omid, ws.orad, ws.chalf, ws.lbs
-    near = ws.near_min  # never the loop's near list, which NEAR mode relies on
     ncap = rad.shape[0]
     ub = np.inf
     for i in range(obs.shape[0]):
@@ -359,21 +383,37 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     repulsion; per-kind and per-capsule minima go to ``ws.kind_min`` and ``ws.cap_min``, the
     closest pair to ``ws.closest``. ``inf`` when nothing is checked.
     """
-    # Hot loop hygiene: every array of the world and the workspace is bound to a local once,
-    # here, never read as ``world.x`` inside a loop, and the per-pair bookkeeping is written
-    # out, not in helpers. Each read of a named tuple's field costs a reference count and a
-    # copy of the tuple (measured with perf: 45% of an iteration in NRT_incref/decref and 20%
-    # in memmove before this was so).
-    placement, joint_type, axis = world.placement, world.joint_type, world.axis
-    cap_joint, cap_a, cap_b, rad = world.cap_joint, world.cap_a, world.cap_b, world.cap_radius
-    obs, obs_kind, obs_skip = world.obstacles, world.obstacle_kind, world.obstacle_skip
-    boxes, box_kind, box_skip = world.boxes, world.box_kind, world.box_skip
-    pairs, weight = world.self_pairs, world.slot_weight
-    height, plane_skip = world.plane[0], world.plane_skip[0]
-    rot, pos, ca, cb = ws.rot, ws.pos, ws.ca, ws.cb
-    counts, near, near_box, near_min = ws.counts, ws.near, ws.near_box, ws.near_min
-    slot_min, cap_min, contacts = ws.slot_min, ws.cap_min, ws.contacts
-    q_ref, self_ref = ws.q_ref, ws.self_ref
+    # borrowed (no reference counts: see ``borrowed``): the caller holds world and ws
+    b = borrowed
+    return evaluate_arrays(
+        b(world.placement), b(world.joint_type), b(world.axis), b(world.cap_joint),
+        b(world.cap_a), b(world.cap_b), b(world.cap_radius), b(world.obstacles),
+        b(world.obstacle_kind), b(world.obstacle_skip), b(world.boxes), b(world.box_kind),
+        b(world.box_skip), b(world.plane), b(world.plane_skip), b(world.self_pairs),
+        b(world.slot_weight),
+        b(ws.rot), b(ws.pos), b(ws.ca), b(ws.cb), b(ws.counts), b(ws.near), b(ws.near_box),
+        b(ws.near_min), b(ws.slot_min), b(ws.cap_min), b(ws.contacts), b(ws.q_ref),
+        b(ws.self_ref), b(ws.kind_min), b(ws.closest), b(ws.omid), b(ws.orad), b(ws.lbs),
+        b(ws.chalf),
+        q, mode, d_contact, d_contact_self, d_near)
+
+
+@njit(cache=True)
+def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, obs, obs_kind,
+                    obs_skip, boxes, box_kind, box_skip, plane, plane_skip, pairs, weight,
+                    rot, pos, ca, cb, counts, near, near_box, near_min, slot_min, cap_min,
+                    contacts, q_ref, self_ref, kind_min, closest, omid, orad, lbs, chalf,
+                    q, mode, d_contact, d_contact_self, d_near):
+    """``evaluate`` on the world's and the workspace's arrays, passed one by one (in the
+    order ``evaluate`` passes them).
+
+    Why positional: every read of a named tuple's field inside compiled code costs a
+    reference count (an atomic add and, later, its subtraction), and handing a named tuple to
+    an inlined helper counts every one of its arrays again. With World and Workspace read at
+    each evaluation that was half of a field-loop iteration (perf: NRT_incref/decref). Array
+    arguments of a compiled call cost nothing per use, so the loops that evaluate many times
+    (``loop.run``, ``certify``) unpack the tuples once and call this."""
+    height, plane_skip0 = plane[0], plane_skip[0]
     counts[C_EVALS] += 1
     _frames(placement, joint_type, axis, q, rot, pos)
     _capsule_ends(rot, pos, cap_joint, cap_a, cap_b, ca, cb)
@@ -392,7 +432,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     elif mode == NEAR:
         count = counts[C_NEAR]
     else:
-        count = _broad_phase(world, ws)
+        count = _broad_phase(ca, cb, rad, obs, obs_skip, omid, orad, chalf, lbs, near_min)
     n_near = 0
     for ii in range(count):
         i = ii if mode == ALL else (near[ii] if mode == NEAR else near_min[ii])
@@ -471,7 +511,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     # the mounting plane
     if height > -np.inf:
         for k in range(ncap):
-            if (plane_skip >> k) & 1:
+            if (plane_skip0 >> k) & 1:
                 continue
             d, px, py, pz, nx, ny, nz = capsule_plane(
                 ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], rad[k], height)
@@ -541,7 +581,6 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
             contacts[nc + 1, 5], contacts[nc + 1, 6], contacts[nc + 1, 7] = -nx, -ny, -nz
             nc += 2
     counts[C_CONTACTS] = nc
-    kind_min, closest = ws.kind_min, ws.closest
     kind_min[SCENE], kind_min[ENVIRONMENT], kind_min[SELF] = kind_scene, kind_env, kind_self
     closest[0], closest[1], closest[2], closest[3] = b_kind, b_k, b_other, b_body
     return best
@@ -559,9 +598,13 @@ def slacks_of(world, ws, margin, cap, out):
 
     Capsule slots keep ``margin`` from obstacles (their clearance first capped at ``cap``:
     what the caller knows, e.g. d_0 behind a near list), self slots ``world.self_margin``."""
-    ncap = world.cap_radius.shape[0]
-    self_margin = world.self_margin[0]
-    slot_min = ws.slot_min
+    return slacks_of_arrays(ws.slot_min, world.cap_radius.shape[0], world.self_margin[0], margin,
+                            cap, out)
+
+
+@njit(cache=True, inline="always")
+def slacks_of_arrays(slot_min, ncap, self_margin, margin, cap, out):
+    """``slacks_of`` on ``Workspace.slot_min``, the number of capsules and the self margin."""
     least = np.inf
     for k in range(out.shape[0]):
         if k < ncap:
@@ -586,7 +629,12 @@ def slacks(world, ws, q, margin, out):
 def piece_bound(world, sa, sb, dq):
     """The least over slots of ``(s_a + s_b - B_slot) / 2``: a lower bound (m) on every
     pair's slack along the move dq whose ends have slack vectors ``sa``, ``sb``."""
-    weight = world.slot_weight
+    return piece_bound_arrays(world.slot_weight, sa, sb, dq)
+
+
+@njit(cache=True, inline="always")
+def piece_bound_arrays(weight, sa, sb, dq):
+    """``piece_bound`` on ``World.slot_weight``."""
     low = np.inf
     for k in range(sa.shape[0]):
         v = 0.5 * (sa[k] + sb[k] - slot_bound(weight, k, dq))

@@ -155,24 +155,19 @@ def _repulsion(prm, d):
 
 
 @njit(cache=True, inline="always")
-def _field(world, ws, prm, q, full, d_infl, tau_r, cap_min, slack):
-    """Clearance and repulsive torque at ``q`` (``tau_r``; per-capsule minima to ``cap_min``,
-    per-slot slacks to ``slack``).
+def _repulse(prm, counts, contacts, cap_joint, rot, pos, joint_type, axis, tau_r, cap_min,
+             ws_cap_min, slot_min, ncap, self_margin, slack):
+    """After an evaluation (``certify.evaluate_arrays``): the repulsive torque of its contacts
+    to ``tau_r``, the per-capsule minima to ``cap_min``, the per-slot slacks to ``slack``; the
+    least slack.
 
-    With ``full`` every scene obstacle is visited and the near list rebuilt (those within
-    ``d_infl``); otherwise only the near list is. Returns the least clearance over the
-    visited pairs and the least slack. Obstacle slacks are capped at d_0 less the margin:
-    exact as far as the step's certification needs, because an obstacle off the near list is
-    farther than d_0."""
-    c = K.evaluate(world, ws, q, K.ALL if full else K.NEAR, prm.d_0, prm.self_influence,
-                   d_infl if full else -1.0)
+    Obstacle slacks are capped at d_0 less the margin: exact as far as the step's
+    certification needs, because an obstacle off the near list is farther than d_0."""
     for j in range(tau_r.shape[0]):
         tau_r[j] = 0.0
     # scalars read from the contact rows, no views of them: a view costs two reference counts
     # and a call, more than the product it feeds (measured: ~150 ns a contact)
-    contacts, rot, pos, joint_type, axis = ws.contacts, ws.rot, ws.pos, world.joint_type, world.axis
-    cap_joint, ws_cap_min = world.cap_joint, ws.cap_min
-    for e in range(ws.counts[K.C_CONTACTS]):
+    for e in range(counts[K.C_CONTACTS]):
         k = int(contacts[e, 1])
         joint = cap_joint[k]
         if joint < 0:
@@ -182,7 +177,7 @@ def _field(world, ws, prm, q, full, d_infl, tau_r, cap_min, slack):
                 f * contacts[e, 5], f * contacts[e, 6], f * contacts[e, 7], tau_r)
     for k in range(cap_min.shape[0]):
         cap_min[k] = ws_cap_min[k]
-    return c, K.slacks_of(world, ws, prm.safety_margin, prm.d_0, slack)
+    return K.slacks_of_arrays(slot_min, ncap, self_margin, prm.safety_margin, prm.d_0, slack)
 
 
 @njit(cache=True)
@@ -251,17 +246,30 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
     d_0: the near list only knows that much). ``point_joint``/``point_local``: the points classic APF pulls.
     """
     n = q_start.shape[0]
-    ncap = world.cap_radius.shape[0]
     method = prm.method
     d0 = prm.d_0
     max_step, tol = prm.max_step, prm.goal_tolerance
     window = prm.stall_window
     progress = prm.stall_progress
     d_infl = d0 + SKIN
-    # the arrays the iterations read, bound once (a named tuple's field read in a loop costs
-    # a reference count and a copy of the tuple: see certify.evaluate)
-    placement, joint_type, axis, reach = world.placement, world.joint_type, world.axis, world.reach
-    rot, pos = ws.rot, ws.pos
+    # every array the iterations read, bound once and passed on one by one, borrowed: their
+    # reference counts cost a third of an iteration (certify.borrowed; world and ws own them
+    # until run returns)
+    B = K.borrowed
+    placement, joint_type, axis = B(world.placement), B(world.joint_type), B(world.axis)
+    reach, cap_joint, cap_a = B(world.reach), B(world.cap_joint), B(world.cap_a)
+    cap_b, rad, obs = B(world.cap_b), B(world.cap_radius), B(world.obstacles)
+    obs_kind, obs_skip, boxes = B(world.obstacle_kind), B(world.obstacle_skip), B(world.boxes)
+    box_kind, box_skip, plane = B(world.box_kind), B(world.box_skip), B(world.plane)
+    plane_skip, pairs, weight = B(world.plane_skip), B(world.self_pairs), B(world.slot_weight)
+    self_margin = world.self_margin[0]
+    rot, pos, ca, cb, counts = B(ws.rot), B(ws.pos), B(ws.ca), B(ws.cb), B(ws.counts)
+    near, near_box, near_min = B(ws.near), B(ws.near_box), B(ws.near_min)
+    slot_min, ws_cap_min, contacts = B(ws.slot_min), B(ws.cap_min), B(ws.contacts)
+    q_ref_k, self_ref, kind_min = B(ws.q_ref), B(ws.self_ref), B(ws.kind_min)
+    closest, omid, orad = B(ws.closest), B(ws.omid), B(ws.orad)
+    lbs, chalf = B(ws.lbs), B(ws.chalf)
+    ncap = rad.shape[0]
 
     tau_r = np.zeros(n)
     tau_r_try = np.zeros(n)
@@ -270,7 +278,7 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
     u = np.zeros(n)
     cap_min = np.empty(ncap)
     cap_min_try = np.empty(ncap)
-    slots = world.slot_weight.shape[0]
+    slots = weight.shape[0]
     s_cur = np.empty(slots)
     s_try = np.empty(slots)
     q = q_start.copy()
@@ -294,7 +302,15 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
 
     t_start = perf_counter()
 
-    c, _least = _field(world, ws, prm, q, True, d_infl, tau_r, cap_min, s_cur)
+    # the field at q: clearance and repulsion (certify.evaluate_arrays), then the torque
+    c = K.evaluate_arrays(
+        placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, obs, obs_kind, obs_skip, boxes,
+        box_kind, box_skip, plane, plane_skip, pairs, weight, rot, pos, ca, cb, counts, near,
+        near_box, near_min, slot_min, ws_cap_min, contacts, q_ref_k, self_ref, kind_min, closest,
+        omid, orad, lbs, chalf,
+        q, K.ALL, d0, prm.self_influence, d_infl)
+    _least = _repulse(prm, counts, contacts, cap_joint, rot, pos, joint_type, axis, tau_r, cap_min,
+                      ws_cap_min, slot_min, ncap, self_margin, s_cur)
     path[0] = q
     clear[0] = c
     for k in range(ncap):
@@ -384,8 +400,19 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
             for j in range(n):
                 dq[j] = q_try[j] - q_ref[j]
             full = full_trace or K.motion_bound(reach, dq) > SKIN
-            c_try, least = _field(world, ws, prm, q_try, full, d_infl, tau_r_try, cap_min_try,
-                                  s_try)
+            # (no conditional expressions among a long call's arguments: numba cannot
+            # compile the bytecode Python makes of them)
+            mode = K.ALL if full else K.NEAR
+            d_near = d_infl if full else -1.0
+            c_try = K.evaluate_arrays(
+                placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, obs, obs_kind,
+                obs_skip, boxes, box_kind, box_skip, plane, plane_skip, pairs, weight, rot, pos,
+                ca, cb, counts, near, near_box, near_min, slot_min, ws_cap_min, contacts,
+                q_ref_k, self_ref, kind_min, closest, omid, orad, lbs, chalf,
+                q_try, mode, d0, prm.self_influence, d_near)
+            least = _repulse(prm, counts, contacts, cap_joint, rot, pos, joint_type, axis,
+                             tau_r_try, cap_min_try, ws_cap_min, slot_min, ncap, self_margin,
+                             s_try)
             if full:
                 for j in range(n):
                     q_ref[j] = q_try[j]
@@ -393,7 +420,7 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
             # margin) at both ends outweighs that slot's travel
             for j in range(n):
                 dq[j] = q_try[j] - q[j]
-            if least > 0.0 and K.piece_bound(world, s_cur, s_try, dq) > 0.0:
+            if least > 0.0 and K.piece_bound_arrays(weight, s_cur, s_try, dq) > 0.0:
                 accepted = True
                 break
             for j in range(n):

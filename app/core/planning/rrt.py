@@ -31,9 +31,8 @@ from enum import Enum
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, objmode
+from numba import njit
 
-from app.core import clock
 from app.core.collision import certify as K
 from app.core.collision.scene import Scene
 from app.core.collision.validate import validate_path
@@ -45,6 +44,7 @@ from app.core.errors import (
     ShapeError,
 )
 from app.core.model.robot import RobotModel
+from app.core.planning.loop import job_clock
 from app.core.result import Status
 from app.core.settings import RRTSettings
 
@@ -222,9 +222,10 @@ def _grow(world, ws, trees, prm, lo, span, samples):
     for i in range(samples.shape[0]):
         it = trees.iterations[0]
         if it % prm.check_every == 0 and it > 0:
-            now = 0.0
-            with objmode(now="float64"):
-                now = clock.now()  # +inf once the job is cancelled (app.core.clock)
+            # +inf once the job is cancelled (app.core.clock); a small compiled helper, not an
+            # object-mode block here, whose closure numba would unpickle at every read
+            # (loop.perf_counter says why)
+            now = job_clock()
             if now > prm.deadline:
                 return _TIME_BUDGET
         trees.iterations[0] = it + 1
@@ -290,9 +291,7 @@ def _shortcut_kernel(world, ws, path, path_clear, draws, margin, max_depth, dead
         if w < 3:
             break
         if it % check_every == 0 and it > 0:
-            now = 0.0
-            with objmode(now="float64"):
-                now = clock.now()  # +inf once the job is cancelled (app.core.clock)
+            now = job_clock()  # +inf once cancelled; a small helper (see _grow)
             if now > deadline:
                 break
         cum[0] = 0.0
