@@ -308,3 +308,30 @@ def test_validation_leaves_out_only_pairs_that_stay_far(robot, canopy):
             d = full.distances(path[k] + t * (path[k + 1] - path[k]))
             assert np.all(d[left_out] > margin - 1e-9)
     assert m == full.n_obstacles
+
+
+def test_a_borrowed_array_is_the_same_array_without_its_count():
+    """``certify.borrowed`` (what the field loop passes its kernels): the same data, shape and
+    strides, so reads and writes go to the owner's memory, strided views included; many calls
+    leave the owner's Python reference count as it was."""
+    import sys
+
+    from numba import njit
+
+    @njit
+    def write_through(a, i, j, v):
+        b = K.borrowed(a)
+        b[i, j] = v
+        return b.shape[0], b.shape[1], b.strides[0], b.strides[1], b[i, j], b[:, j].sum()
+
+    base = np.arange(24.0).reshape(4, 6)
+    view = base[::2, 1::2]  # not contiguous
+    for a in (base, view):
+        before = sys.getrefcount(a)
+        for _ in range(1000):
+            out = write_through(a, 1, 2, -5.0)
+        assert sys.getrefcount(a) == before
+        assert out[:4] == (a.shape[0], a.shape[1], a.strides[0], a.strides[1])
+        assert out[4] == -5.0 == a[1, 2]
+        assert out[5] == a[:, 2].sum()
+    assert base[2, 5] == -5.0  # the view's write landed in its base

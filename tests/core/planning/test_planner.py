@@ -273,3 +273,50 @@ def test_apf_never_falls_back(robot, hard_case):
     case, _ = hard_case
     res = plan(robot, case.scene, case.start, case.goal, apf_defaults())
     assert res.planner == "apf" and set(res.stages) == {"apf"}
+
+
+_NRT_PROBE = r"""
+import numpy as np
+from numba.core.runtime import rtsys
+from app.core.collision.world import collision_model
+from app.core.model.robot import load_robot
+from app.core.planning import loop as L
+from app.core.planning.planner import _probes
+from app.core.scenarios import paper_table6
+from app.core.settings import iapf_defaults
+robot, sc, s = load_robot(), paper_table6(), iapf_defaults()
+m = collision_model(robot, sc.scene, sc.environment(robot), influence=0.1)
+n_buf = s.loop.max_iterations + 2
+path, clear = np.empty((n_buf, 6)), np.empty(n_buf)
+tr = np.full((n_buf, L.TRACE_FIXED + len(m.world.cap_radius)), np.nan)
+probes = _probes(s.loop.seed, s.loop.max_escapes, 6)
+def plan(max_iterations):
+    prm = L.loop_params(s, 10.0)._replace(max_iterations=max_iterations)
+    return L.run(m.world, m.ws, prm, robot.chain.point_joint, robot.chain.point_local,
+                 robot.lower, robot.upper, sc.start, sc.goal, probes, False, path, tr, clear)
+def counted(max_iterations):
+    a = rtsys.get_allocation_stats()  # (numba's runtime is up once a kernel has run)
+    out = plan(max_iterations)
+    b = rtsys.get_allocation_stats()
+    return out[3], b.alloc - a.alloc, b.free - a.free
+plan(5)
+print(counted(20), counted(10000))
+"""
+
+
+def test_the_field_loop_allocates_nothing_per_iteration():
+    """numba's allocation counts (``NUMBA_NRT_STATS``, in a fresh process): a run of 20
+    iterations and Table 6's whole run of 245 allocate the same buffers, and free all of
+    them (the kernels borrow the world's arrays: ``certify.borrowed``)."""
+    import ast
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_NRT_STATS="1")
+    out = subprocess.run([sys.executable, "-c", _NRT_PROBE], env=env, capture_output=True,
+                         text=True, timeout=600, check=True).stdout.strip().splitlines()[-1]
+    (it_short, alloc_short, free_short), (it_long, alloc_long, free_long) = ast.literal_eval(
+        out.replace(") (", "), ("))
+    assert it_short == 20 and it_long == 245
+    assert alloc_short == alloc_long and free_long == alloc_long and free_short == alloc_short
