@@ -704,6 +704,16 @@ def certify(world, ws, qa, sa, qb, sb, margin, max_depth):
 
 
 @njit(cache=True)
+def certify_ends(world, ws, qa, qb, margin, max_depth, sa, sb):
+    """``certify`` of ``qa -> qb`` with the end slack vectors computed here (``slacks`` with
+    ``margin``, into ``sa`` and ``sb``): one compiled call instead of three, each of which
+    unboxes the world's and the workspace's 43 arrays (Table 6's exact finish: 23 -> 16 us)."""
+    slacks(world, ws, qa, margin, sa)
+    slacks(world, ws, qb, margin, sb)
+    return certify(world, ws, qa, sa, qb, sb, margin, max_depth)
+
+
+@njit(cache=True)
 def certify_path(world, ws, path, margin, max_depth, out):
     """Slot slacks of every vertex of ``path`` into ``out`` (W, slots); the index of the first
     vertex or segment that is not free with ``margin`` (vertex k: 2k, segment k-k+1: 2k+1),

@@ -82,6 +82,10 @@ class CollisionModel:
         the end slack vectors (``slacks``) with the same margin, when known."""
         qa = np.asarray(qa, dtype=float)
         qb = np.asarray(qb, dtype=float)
+        if sa is None and sb is None:
+            sa, sb = np.empty(self.n_slots), np.empty(self.n_slots)
+            lb = K.certify_ends(self.world, self.ws, qa, qb, margin, max_depth, sa, sb)
+            return None if lb == -np.inf else float(lb)
         sa = self.slacks(qa, margin) if sa is None else np.asarray(sa, dtype=float)
         sb = self.slacks(qb, margin) if sb is None else np.asarray(sb, dtype=float)
         lb = K.certify(self.world, self.ws, qa, sa, qb, sb, margin, max_depth)
