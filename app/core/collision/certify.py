@@ -208,8 +208,9 @@ def borrowed(typingctx, arr):
     compiled call, which for ``evaluate_arrays``' 37 arrays was a third of a field-loop
     iteration (perf: NRT_incref/decref). A borrowed array's count is skipped (its owner is
     null). Only for arrays the caller keeps alive for as long as the borrowed view is used,
-    and never returned: ``run`` borrows the world's and the workspace's arrays, which its
-    arguments own until it returns."""
+    and never returned or stored: ``loop.run`` and ``evaluate`` borrow the world's and the
+    workspace's arrays, which arrive from Python as arguments and so are owned by the Python
+    objects until the compiled call returns (never build a World inside compiled code)."""
     if not isinstance(arr, types.Array):
         return None
 
@@ -383,7 +384,9 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     repulsion; per-kind and per-capsule minima go to ``ws.kind_min`` and ``ws.cap_min``, the
     closest pair to ``ws.closest``. ``inf`` when nothing is checked.
     """
-    # borrowed (no reference counts: see ``borrowed``): the caller holds world and ws
+    # borrowed (no reference counts: see ``borrowed``). Sound because a World and a Workspace
+    # are only ever made in Python (``collision_model``, ``workspace``) and reach compiled code
+    # as arguments, so their Python objects own the arrays for the whole call
     b = borrowed
     return evaluate_arrays(
         b(world.placement), b(world.joint_type), b(world.axis), b(world.cap_joint),
