@@ -420,8 +420,7 @@ class CollisionChecker:
         # Python would cost three times the distances themselves)
         self._pair_lists = pair_lists
         self._self_pairs = self_pairs
-        self.names = [o.name for o in arm_objects] + [o.name for o, _s, _k in others]
-        """The name of each geometry as ``pairs`` number them (the arm's, then the others')."""
+        self._objects = (arm_objects, [o for o, _s, _k in others])
         self._pairs = self._kinds = None
         self.n_obstacle_pairs = sum(len(kind_of) for _g, _lo, kind_of in pair_lists)
         self.n_self_pairs = len(self_pairs)
@@ -498,6 +497,13 @@ class CollisionChecker:
         self._evaluate(q)
         obstacles = [r.min_distance for _g, _d, results in self._chunks for r in results]
         return np.array(obstacles + [r.min_distance for r in self._results_self], dtype=float)
+
+    @property
+    def names(self) -> list[str]:
+        """The name of each geometry as ``pairs`` number them (the arm's, then the others';
+        read on use: a name is a call into pinocchio, and validation needs none)."""
+        arm, others = self._objects
+        return [o.name for o in arm] + [o.name for o in others]
 
     def result(self, k: int):
         """Coal's ``DistanceResult`` of pair ``k`` (order of ``pairs``) at the configuration
