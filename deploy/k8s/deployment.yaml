@@ -64,10 +64,12 @@ spec:
           resources:
             requests:
               cpu: "2"
-              memory: 768Mi     # ~240 MB a worker (numba, Pinocchio, coal) + the web process
+              memory: 768Mi     # ~300 MB a worker (numba, Pinocchio, coal) + the web process
             limits:
               cpu: "2"
-              memory: 1Gi
+              # a worker compiling the kernels at its start (a node whose CPU is unlike the
+              # image builder's: numba's baked cache does not apply) peaks at ~600 MB
+              memory: 1536Mi
           securityContext:
             allowPrivilegeEscalation: false
             capabilities:
