@@ -150,8 +150,10 @@ def test_the_fallback_takes_over_where_the_field_stops(client, paper):
 
 
 def test_time_budget_is_passed_to_the_core(client, paper):
-    # steps so small that 5 ms cannot reach the goal, even on an idle machine
-    paper["planner"] = {"max_step": 0.0001, "max_iterations": 100_000, "time_budget_ms": 5,
+    # steps so small that 5 ms cannot reach the goal, nor travel far enough to stall where
+    # the field stops (at 1e-4 rad a step, a loop of 1.5 us an iteration got there and said
+    # local_minimum), even on an idle machine
+    paper["planner"] = {"max_step": 1e-6, "max_iterations": 100_000, "time_budget_ms": 5,
                         "fallback": False}
     body = client.post("/plan", json=paper).json()
     assert (body["status"], body["reason"]) == ("not_reached", "time_budget")

@@ -215,9 +215,10 @@ def test_plan_past_its_budget_and_job_past_its_hard_timeout(faulty):
     restarts = faulty.health()["worker_restarts"]
     with Background(faulty.url) as load:
         # the core's budget: a normal answer, on time
-        # (28 000 steps of 0.1 mrad cannot be taken in 5 ms; no fallback to finish for it)
+        # (steps of 1 urad: 5 ms goes neither to the goal nor as far as where the field would
+        # stall; no fallback to finish for it)
         spent = httpx.post(f"{faulty.url}/plan", timeout=30, json=plan_body(
-            max_step=0.0001, max_iterations=100_000, time_budget_ms=5, fallback=False))
+            max_step=1e-6, max_iterations=100_000, time_budget_ms=5, fallback=False))
         assert spent.status_code == 200
         body = spent.json()
         assert (body["status"], body["reason"]) == ("not_reached", "time_budget")
