@@ -438,17 +438,6 @@ class IKReport:
         return any(b.within_limits for b in self.branches)
 
 
-def _inside(scene: Scene, centre: np.ndarray, radius: float) -> list[int]:
-    """Scene primitives lying wholly inside the fruit's sphere (its calyx): not obstacles, as
-    in ``ik.picking_configuration`` and the approach line."""
-    if len(scene) == 0:
-        return []
-    caps = scene.capsules
-    far = np.maximum(np.linalg.norm(caps[:, 0:3] - centre, axis=1),
-                     np.linalg.norm(caps[:, 3:6] - centre, axis=1))
-    return np.flatnonzero(far + caps[:, 6] <= radius + 1e-9).tolist()
-
-
 def tool_target(position, quaternion, field: str = "tool_pose") -> pin.SE3:
     """A tool pose from ``position`` (m) and a unit quaternion ``[x, y, z, w]`` (normalised
     within ``QUATERNION_TOLERANCE``, else refused), errors naming ``field.position`` etc."""
@@ -482,7 +471,9 @@ def ik_branches(robot: RobotModel, scene: Scene, environment: Environment | None
         if f.stem is not None:
             scene = scene.with_segment(f.stem)
             allowed = (len(scene) - 1,)  # segments come after the spheres: the stem is last
-        ignored = [i for i in _inside(scene, f.position, f.radius) if i not in allowed]
+        # primitives inside its sphere (its calyx) are no obstacles, as on the approach line
+        inside = np.flatnonzero(scene.inside_sphere(f.position, f.radius)).tolist()
+        ignored = [i for i in inside if i not in allowed]
     else:
         target = tool_pose
     start = (np.zeros(robot.nq) if start is None

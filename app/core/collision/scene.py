@@ -87,6 +87,16 @@ class Scene:
         return Scene(np.ascontiguousarray(np.vstack([self.capsules, extra.capsules])),
                      self.n_spheres, self.boxes)
 
+    def inside_sphere(self, centre, radius: float, tol: float = 1e-9) -> np.ndarray:
+        """(P,) bool: which capsule primitives (spheres and segments, not boxes) lie wholly
+        inside the sphere of ``centre`` and ``radius`` (m), ``tol`` m of slack: a fruit's calyx
+        and the twigs inside it, which are not obstacles to the gripper that takes it."""
+        caps = self.capsules
+        centre = np.asarray(centre, dtype=float)
+        far = np.maximum(np.linalg.norm(caps[:, 0:3] - centre, axis=1),
+                         np.linalg.norm(caps[:, 3:6] - centre, axis=1))
+        return far + caps[:, 6] <= radius + tol
+
     def spheres(self) -> np.ndarray:
         """Spheres as (S, 4) rows ``[cx, cy, cz, r]``."""
         c = self.capsules[: self.n_spheres]

@@ -65,6 +65,31 @@ class ValidationReport:
 
 
 @njit(cache=True)
+def _neighbour_travel(reach, path, w):
+    """The most the arm's points move (m, by the motion bound ``reach``) from waypoint ``w`` to
+    either neighbour along ``path``."""
+    travel = 0.0
+    for side in (w - 1, w + 1):
+        if 0 <= side < path.shape[0]:
+            t = 0.0
+            for j in range(path.shape[1]):
+                t += reach[j] * abs(path[side, j] - path[w, j])
+            travel = max(travel, t)
+    return travel
+
+
+@njit(cache=True)
+def _inflated_boxes(ca, cb, cap_radius, grow, lo, hi):
+    """Each capsule's axis-aligned bounding box grown by its radius and ``grow`` m, into
+    ``lo``/``hi`` (ncap, 3)."""
+    for k in range(cap_radius.shape[0]):
+        r = cap_radius[k] + grow
+        for a in range(3):
+            lo[k, a] = min(ca[k, a], cb[k, a]) - r
+            hi[k, a] = max(ca[k, a], cb[k, a]) + r
+
+
+@njit(cache=True)
 def swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
     """Mark obstacles whose box comes within reach of some capsule's inflated box at some
     waypoint.
@@ -85,18 +110,8 @@ def swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
     hi = np.empty((ncap, 3))
     for w in range(path.shape[0]):
         link_capsules(ch, path[w], rot, pos, ca, cb)
-        travel = 0.0
-        for side in (w - 1, w + 1):
-            if 0 <= side < path.shape[0]:
-                t = 0.0
-                for j in range(n):
-                    t += reach[j] * abs(path[side, j] - path[w, j])
-                travel = max(travel, t)
-        for k in range(ncap):
-            r = cap_radius[k] + travel + margin
-            for a in range(3):
-                lo[k, a] = min(ca[k, a], cb[k, a]) - r
-                hi[k, a] = max(ca[k, a], cb[k, a]) + r
+        travel = _neighbour_travel(reach, path, w)
+        _inflated_boxes(ca, cb, cap_radius, travel + margin, lo, hi)
         for i in range(obstacles.shape[0]):
             if keep[i]:
                 continue
@@ -140,18 +155,8 @@ def swept_pairs(ch, cap_radius, reach, path, rows, margin, keep):
             ohi[i, a] = max(rows[i, a], rows[i, 3 + a]) + rows[i, 6]
     for w in range(path.shape[0]):
         link_capsules(ch, path[w], rot, pos, ca, cb)
-        travel = 0.0
-        for side in (w - 1, w + 1):
-            if 0 <= side < path.shape[0]:
-                t = 0.0
-                for j in range(n):
-                    t += reach[j] * abs(path[side, j] - path[w, j])
-                travel = max(travel, t)
-        for k in range(ncap):
-            r = cap_radius[k] + travel + margin
-            for a in range(3):
-                lo[k, a] = min(ca[k, a], cb[k, a]) - r
-                hi[k, a] = max(ca[k, a], cb[k, a]) + r
+        travel = _neighbour_travel(reach, path, w)
+        _inflated_boxes(ca, cb, cap_radius, travel + margin, lo, hi)
         for i in range(rows.shape[0]):
             for k in range(ncap):
                 if keep[i, k]:
@@ -179,13 +184,7 @@ def swept_self(ch, cap_radius, reach, path, pairs, margin, keep):
     cb = np.empty((ncap, 3))
     for w in range(path.shape[0]):
         link_capsules(ch, path[w], rot, pos, ca, cb)
-        travel = 0.0
-        for side in (w - 1, w + 1):
-            if 0 <= side < path.shape[0]:
-                t = 0.0
-                for j in range(n):
-                    t += reach[j] * abs(path[side, j] - path[w, j])
-                travel = max(travel, t)
+        travel = _neighbour_travel(reach, path, w)
         for p in range(pairs.shape[0]):
             if keep[p]:
                 continue

@@ -390,14 +390,10 @@ class _CycleScenes:
         self.tree = tree
         self.fruit_obstacles = fruit_obstacles
         self.fruit_rows = np.array([[*f.position, f.radius] for f in fruits], dtype=float).reshape(-1, 4)
-        caps = tree.capsules
         # belongs[i, k]: tree primitive k lies entirely inside fruit i's sphere
-        self.belongs = np.zeros((len(fruits), len(caps)), dtype=bool)
+        self.belongs = np.zeros((len(fruits), len(tree.capsules)), dtype=bool)
         for i, f in enumerate(fruits):
-            if len(caps):
-                far = np.maximum(np.linalg.norm(caps[:, 0:3] - f.position, axis=1),
-                                 np.linalg.norm(caps[:, 3:6] - f.position, axis=1))
-                self.belongs[i] = far + caps[:, 6] <= f.radius + _INSIDE_TOL
+            self.belongs[i] = tree.inside_sphere(f.position, f.radius, _INSIDE_TOL)
 
     def scene(self, on_tree: Sequence[int], gone: Sequence[int]) -> Scene:
         """The tree without the primitives of the fruits in ``gone``, plus the fruits in

@@ -316,15 +316,6 @@ def _directions(requested: np.ndarray, tilts_deg, azimuths: int) -> list[np.ndar
     return out
 
 
-def _inside_sphere(scene: Scene, centre: np.ndarray, radius: float) -> list[int]:
-    if len(scene) == 0:
-        return []
-    caps = scene.capsules
-    far = np.maximum(np.linalg.norm(caps[:, 0:3] - centre, axis=1),
-                     np.linalg.norm(caps[:, 3:6] - centre, axis=1))
-    return np.flatnonzero(far + caps[:, 6] <= radius + 1e-9).tolist()
-
-
 def plan_approach(
     robot: RobotModel,
     scene: Scene,
@@ -378,7 +369,7 @@ def plan_approach(
     for t in alternative_tilts_deg:
         _positive(t, "alternative_tilts_deg", 90.0)
     q_start = np.zeros(robot.nq) if start is None else robot.check_configuration(start, "start")
-    calyx = _inside_sphere(scene, centre, radius)
+    calyx = np.flatnonzero(scene.inside_sphere(centre, radius)).tolist()
     touching = MotionChecker(robot, scene, allowed=allowed, ignored=calyx,
                              influence=clear_min + 0.05, environment=environment)
     # after the gripper closes the fruit moves with it: the retreat carries it
