@@ -201,7 +201,7 @@ def swept_self(ch, cap_radius, reach, path, pairs, margin, keep):
                 keep[p] = True
 
 
-def _box_rows(boxes: np.ndarray) -> np.ndarray:
+def box_rows(boxes: np.ndarray) -> np.ndarray:
     """Box rows as the swept filters read a row: ends at the world bounding box's corners,
     radius 0."""
     rot = boxes[:, 3:12].reshape(-1, 3, 3)
@@ -741,7 +741,7 @@ def validate_path(
     # one swept pass over the capsule obstacles, the boxes and the covered boxes, per pair
     covered = np.array([row for _name, row, _skip in model.covered]).reshape(-1, 15)
     m, nb = len(w.obstacles), len(w.boxes)
-    rows = np.ascontiguousarray(np.vstack([w.obstacles, _box_rows(w.boxes), _box_rows(covered)]))
+    rows = np.ascontiguousarray(np.vstack([w.obstacles, box_rows(w.boxes), box_rows(covered)]))
     near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
     arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
     if len(rows):

@@ -1,7 +1,7 @@
-"""The kernel's checks of many configurations and chords in one compiled call each.
+"""The kernel's checks of many configurations in one compiled call each.
 
-``timing`` judges a motion chord by chord (hundreds per motion) and the smoothing judges every
-waypoint of the field's path (up to a few hundred); through ``CollisionModel``'s Python methods
+The smoothing judges every waypoint of the field's path (up to a few hundred) and the timing
+reports clearances per kind over a motion's points; through ``CollisionModel``'s Python methods
 each is a numpy allocation and a dispatch (~8 us) around a kernel call of about the same cost.
 These loops do the same work inside numba, with the same rule and the same margins
 (``collision.certify``): nothing is checked less, only the Python between the checks is gone.
@@ -33,36 +33,6 @@ def kind_minima(world, ws, qs, out):
         for k in range(3):
             if ws.kind_min[k] < out[k]:
                 out[k] = ws.kind_min[k]
-
-
-@njit(cache=True)
-def chord_failures(world, ws, qs, owner, g, min_clearance, max_depth, failed):
-    """Certify the chords ``qs[k] -> qs[k+1]``, each with margin ``min_clearance + g[k]``;
-    the owners (``owner[k]``, non-decreasing) of chords that fail into ``failed``, once each;
-    returns how many. A chord of an owner that already failed is skipped (that owner is
-    refined anyway). Consecutive chords with the same margin share their end's slacks."""
-    slots = world.cap_radius.shape[0] + world.self_pairs.shape[0]
-    sa = np.empty(slots)
-    sb = np.empty(slots)
-    count = 0
-    have_b = False
-    g_b = -1.0
-    for k in range(owner.shape[0]):
-        i = owner[k]
-        if count > 0 and failed[count - 1] == i:
-            continue
-        margin = min_clearance + g[k]
-        if have_b and g_b == g[k]:
-            sa[:] = sb
-        else:
-            K.slacks(world, ws, qs[k], margin, sa)
-        K.slacks(world, ws, qs[k + 1], margin, sb)
-        have_b, g_b = True, g[k]
-        if K.certify(world, ws, qs[k], sa, qs[k + 1], sb, margin, max_depth) == -np.inf:
-            failed[count] = i
-            count += 1
-            have_b = False
-    return count
 
 
 @njit(cache=True)
@@ -119,4 +89,4 @@ def _free(world, ws, path, slack, have, margin, max_depth, i, j):
                      max_depth) != -np.inf
 
 
-__all__ = ["chord_failures", "clearances", "kind_minima", "shortcut"]
+__all__ = ["clearances", "kind_minima", "shortcut"]

@@ -69,12 +69,13 @@ from app.core.collision import certify as K
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import chain_arrays
 from app.core.collision.scene import Scene
-from app.core.collision.validate import CollisionChecker, swept_filter
+from app.core.collision.validate import (CollisionChecker, box_rows, swept_filter, swept_pairs,
+                                         swept_self)
 from app.core.collision.world import DEFAULT_MAX_DEPTH, CollisionModel, collision_model
 from app.core.defaults import MAX_MOTION_DURATION_S
 from app.core.errors import MotionTooSlowError, PlannerInputError, SettingsError, ShapeError
 from app.core.model.robot import RobotModel
-from app.core.motion import checks, topp
+from app.core.motion import checks, motion_check, topp
 from app.core.motion.quintic import Quintic, chord_samples, overshoot, peaks, position_violations
 
 STOP_AND_GO = "stop_and_go"
@@ -98,19 +99,6 @@ obstacle (the validator's skin, ``collision.validate``)."""
 _FILTER_HOP = 0.02
 """Metres of arm travel (``sum_j reach_j |dq_j|``) between the configurations the near filter
 is given (straight moves between the rows it is handed are cut to this)."""
-
-
-def _boxes_near(w, reach, qs, boxes, margin) -> np.ndarray:
-    """Mask of the box rows ``validate.swept_filter`` keeps along ``qs``: a box enters it as
-    its world bounding box (ends at its corners, radius 0), as the validator does."""
-    keep = np.zeros(len(boxes), dtype=bool)
-    if len(boxes):
-        rot = boxes[:, 3:12].reshape(-1, 3, 3)
-        ext = np.einsum("bij,bj->bi", np.abs(rot), boxes[:, 12:15])  # world half-extents
-        rows = np.hstack([boxes[:, 0:3] - ext, boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
-        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        swept_filter(arm, w.cap_radius, reach, qs, np.ascontiguousarray(rows), margin, keep)
-    return keep
 
 
 class TimeBudgetSpent(PlannerInputError):
@@ -208,9 +196,10 @@ class MotionChecker:
         """
         self._grow(qs, margin)
         if self._coal_near is None:
-            keep, boxes, covered = self._coal_masks
+            keep, boxes, covered, pairs, own = self._coal_masks
             self._coal_near = CollisionChecker(self.robot, self.model, keep, box_mask=boxes,
-                                               covered_mask=covered)
+                                               covered_mask=covered, pair_mask=pairs,
+                                               self_mask=own)
             self.coal_builds += 1
         return self._coal_near
 
@@ -222,7 +211,7 @@ class MotionChecker:
         certifies within that margin is certified in the whole world."""
         self._grow(qs, margin)
         if self._kernel_near is None:
-            keep, boxes, _covered = self._coal_masks
+            keep, boxes = self._coal_masks[:2]
             w = self.model.world
             sub = w._replace(obstacles=np.ascontiguousarray(w.obstacles[keep]),
                              obstacle_kind=np.ascontiguousarray(w.obstacle_kind[keep]),
@@ -265,14 +254,25 @@ class MotionChecker:
         self._kernel_near = None
 
     def _near(self, qs: np.ndarray, margin: float):
+        """What can come within ``margin`` of the arm along ``qs``: masks of the obstacles,
+        boxes and covered boxes (for the kernel's sub-world and coal's objects), of each of
+        their pairs with each capsule (rows in that order, as the validator's ``pair_mask``)
+        and of the self pairs (``validate.swept_pairs`` / ``swept_self``): coal reads only the
+        pairs that can come near, as the validator does."""
         w = self.model.world
         arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        keep = np.zeros(len(w.obstacles), dtype=bool)
-        if len(w.obstacles):
-            swept_filter(arm, w.cap_radius, w.reach, qs, w.obstacles, margin, keep)
         covered = np.array([row for _name, row, _skip in self.model.covered]).reshape(-1, 15)
-        return keep, _boxes_near(w, w.reach, qs, w.boxes, margin), \
-            _boxes_near(w, w.reach, qs, covered, margin)
+        rows = np.ascontiguousarray(np.vstack([w.obstacles, box_rows(w.boxes),
+                                               box_rows(covered)]))
+        pairs = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
+        if len(rows):
+            swept_pairs(arm, w.cap_radius, w.reach, qs, rows, margin, pairs)
+        own = np.zeros(len(w.self_pairs), dtype=bool)
+        if len(w.self_pairs):
+            swept_self(arm, w.cap_radius, w.reach, qs, w.self_pairs, margin, own)
+        m, nb = len(w.obstacles), len(w.boxes)
+        near = pairs.any(axis=1)
+        return near[:m], near[m:m + nb], near[m + nb:], pairs, own
 
     # -- many configurations in one compiled call (``motion.checks``) -----------------------
 
@@ -282,20 +282,6 @@ class MotionChecker:
         out = np.empty(len(qs))
         checks.clearances(self.model.world, self.model.ws, qs, out)
         return out
-
-    def chord_failures(self, qs, owner, g, min_clearance: float) -> list[int]:
-        """Owners of the chords ``qs[k] -> qs[k+1]`` that the kernel cannot certify with
-        margin ``min_clearance + g[k]`` (and ``g[k]`` more than the model's own margin between
-        the arm's links, which must cover it), once each, in order."""
-        g = np.ascontiguousarray(g, dtype=float)
-        if len(g):
-            self._own(float(g.max()))
-        failed = np.empty(len(g), dtype=np.int64)
-        count = checks.chord_failures(self.model.world, self.model.ws,
-                                      np.ascontiguousarray(qs, dtype=float),
-                                      np.ascontiguousarray(owner, dtype=np.int64), g,
-                                      float(min_clearance), DEFAULT_MAX_DEPTH, failed)
-        return failed[:count].tolist()
 
 
 # -- input checks ---------------------------------------------------------------------------------
@@ -629,11 +615,10 @@ def _position_violations(coef, breaks, lower, upper) -> np.ndarray:
 def _collision_failures(checker, coef, breaks, min_clearance, gap):
     """Pieces that cannot be certified free, and the smallest clearance evaluated.
 
-    Piece p is sampled at m points so that the spline is within ``gap`` metres of arm motion of
-    the chords between samples (``sum_j reach_j h^2/8 max|q_j''|``); each chord must keep
-    ``min_clearance + g`` from obstacles and ``g`` more than its own margin between the arm's
-    links (``g <= gap``, the piece's own deviation), so the spline keeps ``min_clearance``.
-    ``checker``: a ``MotionChecker`` (the kernel, every chord in one compiled call).
+    The spline itself is certified with ``min_clearance`` (``motion_check``: each stretch's
+    travel bound from its own cubic), among the obstacles near chords within ``gap`` metres
+    of arm motion of it (``sum_j reach_j h^2/8 max|q_j''|``). ``checker``: a
+    ``MotionChecker`` (the kernel, in one compiled call).
     """
     reach = checker.reach
     M = _second_derivative_bound(coef, breaks)
@@ -649,13 +634,14 @@ def _collision_failures(checker, coef, breaks, min_clearance, gap):
     qs = ((c[0] * sig + c[1]) * sig + c[2]) * sig + c[3]
     qs = np.vstack([qs, coef[3, -1] + lengths[-1] * (coef[2, -1] + lengths[-1] * (
         coef[1, -1] + lengths[-1] * coef[0, -1]))])
-    # each piece's chords start on its own knot (the spline's value there)
-    g = G[owner] * (lengths[owner] / m[owner]) ** 2 / 8.0
-    checker = checker.kernel_near(qs, min_clearance + gap)  # the obstacles near the spline
-    failed = checker.chord_failures(qs, owner, g, min_clearance)
+    # the obstacles near the spline: the filter judges straight moves between rows, and the
+    # spline is within gap of these
+    checker = checker.kernel_near(qs, min_clearance + gap)
     knots = np.flatnonzero(np.diff(np.concatenate([[-1], owner])) != 0)
-    lowest = float(checker.clearances(qs[np.append(knots, len(qs) - 1)]).min())
-    return failed, lowest
+    at_knots = qs[np.append(knots, len(qs) - 1)]
+    failed = motion_check.kernel_failures(checker.model, breaks, at_knots, coef[::-1],
+                                          min_clearance)
+    return failed, float(checker.clearances(at_knots).min())
 
 
 def merge_kinds(*kinds: dict | None) -> dict | None:
@@ -675,52 +661,37 @@ def kind_minima(checker: MotionChecker, points) -> dict:
     return {"scene": float(out[0]), "environment": float(out[1]), "self": float(out[2])}
 
 
-def quintic_failures(checker, qu: Quintic, min_clearance: float, gap: float,
-                     acc_max: np.ndarray | None = None, samples=None):
-    """Intervals of the executed motion ``qu`` that cannot be certified free, the smallest
-    clearance evaluated (m) and the configurations certified.
+def quintic_failures(checker, qu: Quintic, min_clearance: float):
+    """Intervals of the executed motion ``qu`` that cannot be certified free with
+    ``min_clearance`` (m), the smallest clearance evaluated (m) and the configurations it was
+    judged on (its points, and coal's evaluations between them).
 
-    The motion is cut into chords within ``g <= gap`` metres of it (``quintic.chord_samples``);
-    each chord must keep ``min_clearance + g`` from obstacles and ``g`` more than the model's
-    own margin between the arm's links, so the motion itself keeps ``min_clearance``.
-    ``checker``: a ``MotionChecker`` (the kernel) or a ``CollisionChecker`` (coal);
-    ``samples``: ``chord_samples``'s result for this motion, when known.
+    The motion itself is certified, not chords near it (``motion_check``): each stretch's
+    travel bound comes from the quintic's own coefficients. ``checker``: a ``MotionChecker``
+    (the kernel, in one compiled call) or a ``CollisionChecker`` (coal). The configurations
+    are in time order.
     """
-    qs, owner, g = chord_samples(qu, checker.reach, gap, acc_max) if samples is None else samples
-    if len(owner) == 0:
-        c = checker.clearance(qs[0])
-        return ([] if c > min_clearance else [0]), c, qs
-    if isinstance(checker, MotionChecker):  # the kernel: every chord in one compiled call
-        failed = checker.chord_failures(qs, owner, g, min_clearance)
-        return failed, float(checker.clearances(qs[[0, -1]]).min()), qs
-    failed: list[int] = []
-    lowest = math.inf
-    cb, g_b = None, None
-    for k in range(len(owner)):
-        i = int(owner[k])
-        if failed and failed[-1] == i:
-            continue
-        margin = min_clearance + g[k]
-        # a chord's end slacks carry its own margin; consecutive chords of one interval share it
-        ca = cb if g_b == g[k] else checker.slacks(qs[k], margin, self_margin=g[k])
-        cb, g_b = checker.slacks(qs[k + 1], margin, self_margin=g[k]), g[k]
-        if checker.certify(qs[k], qs[k + 1], margin, ca=ca, cb=cb, self_margin=g[k]) is None:
-            failed.append(i)
-            cb = g_b = None
-    for q in (qs[0], qs[-1]):
-        lowest = min(lowest, checker.clearance(q))
-    return failed, lowest, qs
+    if isinstance(checker, MotionChecker):
+        failed = motion_check.kernel_failures(checker.model, qu.t, qu.q, qu.coef, min_clearance)
+        return failed, float(checker.clearances(qu.q[[0, -1]]).min()), qu.q
+    failed, lowest, mids, mid_t = motion_check.coal_failures(checker, qu, min_clearance)
+    if not len(mids):
+        return failed, lowest, qu.q
+    order = np.argsort(np.concatenate([qu.t, mid_t]), kind="stable")
+    return failed, lowest, np.vstack([qu.q, mids])[order]
 
 
 def motion_is_free(traj: "Trajectory", checker: MotionChecker, min_clearance: float = 0.0,
                    gap: float = 0.001) -> bool:
-    """Whether the executed motion of ``traj`` is free in ``checker``'s model, by the kernel
-    and then by coal (e.g. a retreat checked again with the fruit held)."""
-    acc_max = peaks(traj.executed)[1]
-    samples = chord_samples(traj.executed, checker.reach, gap, acc_max)
+    """Whether the executed motion of ``traj`` is free with ``min_clearance`` (m) in
+    ``checker``'s model, by the kernel and then by coal (e.g. a retreat checked again with the
+    fruit held). ``gap`` (m): how far the executed motion may lie from the straight moves
+    between the rows the near filters are handed (``quintic.chord_samples``)."""
+    qu = traj.executed
+    rows = chord_samples(qu, checker.reach, gap)[0]
     near = min_clearance + gap
-    for c in (checker.kernel_near(samples[0], near), checker.coal_near(samples[0], near)):
-        if quintic_failures(c, traj.executed, min_clearance, gap, acc_max, samples)[0]:
+    for c in (checker.kernel_near(rows, near), checker.coal_near(rows, near)):
+        if quintic_failures(c, qu, min_clearance)[0]:
             return False
     return True
 
@@ -825,14 +796,15 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
         vel, acc = peaks(qu)
         bad = set(position_violations(qu, robot.lower, robot.upper, acc).tolist())
         if not bad and checker is not None:
-            # the kernel, then coal, on the same chords, each with every obstacle near them
-            samples = chord_samples(qu, checker.reach, gap, acc)
+            # the kernel, then coal, each with every obstacle near the motion: rows within
+            # ``gap`` of it for the near filters, which judge straight moves between rows
+            rows = chord_samples(qu, checker.reach, gap, acc)[0]
             near = min_clearance + gap
-            failed, lowest, qs = quintic_failures(checker.kernel_near(samples[0], near), qu,
-                                                  min_clearance, gap, acc, samples)
+            failed, lowest, qs = quintic_failures(checker.kernel_near(rows, near), qu,
+                                                  min_clearance)
             if not failed:
-                failed, lowest, qs = quintic_failures(checker.coal_near(samples[0], near), qu,
-                                                      min_clearance, gap, acc, samples)
+                failed, lowest, qs = quintic_failures(checker.coal_near(rows, near), qu,
+                                                      min_clearance)
             bad = set(failed)
         if not bad:
             break

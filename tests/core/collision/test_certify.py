@@ -285,7 +285,7 @@ def test_validation_leaves_out_only_pairs_that_stay_far(robot, canopy):
     path = np.clip(path, robot.lower, robot.upper)
     arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
     margin = 0.05
-    rows = np.ascontiguousarray(np.vstack([w.obstacles, V._box_rows(w.boxes)]))
+    rows = np.ascontiguousarray(np.vstack([w.obstacles, V.box_rows(w.boxes)]))
     near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
     V.swept_pairs(arm, w.cap_radius, w.reach, path, rows, margin, near)
     near_self = np.zeros(len(w.self_pairs), dtype=bool)

@@ -479,7 +479,7 @@ def test_coal_near_the_motion_judges_as_coal_on_everything(robot, timed):
             if c_full < margin + 0.05:  # what the filter's margin and skin promise
                 assert c_near == pytest.approx(c_full, abs=1e-12), name
         for c in (near, full):
-            assert quintic_failures(c, traj.executed, 0.0, 0.001)[0] == [], name
+            assert quintic_failures(c, traj.executed, 0.0)[0] == [], name
         # reused while the motion stays where it was, grown for a motion elsewhere
         builds = checker.coal_builds
         assert checker.coal_near(qs[: len(qs) // 2], margin) is near
@@ -506,8 +506,8 @@ def test_coal_near_catches_an_obstacle_on_the_motion(robot):
     qs = chord_samples(traj.executed, checker.reach, 0.001)[0]
     near = checker.coal_near(qs, 0.001)
     assert near.n_obstacles < 20 < checker.coal().n_obstacles
-    assert quintic_failures(near, traj.executed, 0.0, 0.001)[0]
-    assert quintic_failures(checker.coal(), traj.executed, 0.0, 0.001)[0]
+    assert quintic_failures(near, traj.executed, 0.0)[0]
+    assert quintic_failures(checker.coal(), traj.executed, 0.0)[0]
 
 
 def test_the_compiled_shortcut_search_keeps_the_same_waypoints(robot, plans):
