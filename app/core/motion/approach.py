@@ -55,7 +55,7 @@ from app.core.collision.scene import Scene
 from app.core.model.ik import levenberg_marquardt
 from app.core.model.kinematics import tool_positions
 from app.core.collision.environment import Environment
-from app.core.motion.quintic import peaks
+from app.core.motion.quintic import peaks, subdivision
 from app.core.motion.timing import MotionChecker, Trajectory, motion_is_free, time_parameterize
 
 
@@ -173,8 +173,7 @@ def trajectory_line_deviation(robot: RobotModel, trajectory: Trajectory, p0, p1,
     h = qu.intervals
     P = np.einsum("ij,jk,ik->i", vel, _curvature(robot), vel) + acc @ reach
     m = np.maximum(1, np.ceil(h * np.sqrt(P / (8.0 * tolerance)))).astype(int)
-    owner = np.repeat(np.arange(len(h)), m)
-    frac = np.concatenate([np.arange(k) / k for k in m.tolist()])
+    owner, frac = subdivision(m)
     times = np.append(qu.t[:-1][owner] + frac * h[owner], qu.t[-1])
     qs = qu.sample(times)[0]
     if counts is not None:

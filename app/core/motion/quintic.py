@@ -334,6 +334,15 @@ def overshoot(vel: np.ndarray, acc: np.ndarray, vlim: np.ndarray, alim: np.ndarr
     return np.maximum((vel / vlim).max(axis=1), np.sqrt((acc / alim).max(axis=1)))
 
 
+def subdivision(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Interval ``i`` cut into ``m[i]`` equal pieces: each piece's interval and where it starts
+    (the fraction of its interval, ``k / m[i]``), (sum m,) each, in order."""
+    m = np.asarray(m, dtype=np.int64)
+    owner = np.repeat(np.arange(len(m)), m)
+    first = np.repeat(np.cumsum(m) - m, m)  # each interval's first piece
+    return owner, (np.arange(len(owner)) - first) / m[owner]
+
+
 def chord_samples(qu: Quintic, reach: np.ndarray, gap: float,
                   acc_max: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Configurations along the motion so that it stays within ``gap`` metres of arm motion of
@@ -353,8 +362,7 @@ def chord_samples(qu: Quintic, reach: np.ndarray, gap: float,
     h = qu.intervals
     G = acc_max @ np.asarray(reach, dtype=float)
     m = np.maximum(1, np.ceil(h * np.sqrt(np.maximum(G, 0.0) / (8.0 * gap)))).astype(np.int64)
-    owner = np.repeat(np.arange(len(h)), m)
-    frac = np.concatenate([np.arange(k) / k for k in m.tolist()])
+    owner, frac = subdivision(m)
     times = np.append(qu.t[:-1][owner] + frac * h[owner], qu.t[-1])
     qs = qu.sample(times)[0]
     qs[-1] = qu.q[-1]
@@ -362,5 +370,5 @@ def chord_samples(qu: Quintic, reach: np.ndarray, gap: float,
     return qs, owner, g
 
 
-__all__ = ["Quintic", "chord_samples", "interval_coefficients", "interval_peaks", "overshoot",
+__all__ = ["Quintic", "chord_samples", "subdivision", "interval_coefficients", "interval_peaks", "overshoot",
            "peaks", "position_violations"]

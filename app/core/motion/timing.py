@@ -76,7 +76,8 @@ from app.core.defaults import MAX_MOTION_DURATION_S
 from app.core.errors import MotionTooSlowError, PlannerInputError, SettingsError, ShapeError
 from app.core.model.robot import RobotModel
 from app.core.motion import checks, motion_check, topp
-from app.core.motion.quintic import Quintic, chord_samples, overshoot, peaks, position_violations
+from app.core.motion.quintic import (Quintic, chord_samples, overshoot, peaks,
+                                     position_violations, subdivision)
 
 STOP_AND_GO = "stop_and_go"
 """``Trajectory.method`` when the motion stops at every waypoint (straight segments)."""
@@ -240,8 +241,7 @@ class MotionChecker:
         hops = np.abs(np.diff(qs, axis=0)) @ self.reach
         m = np.maximum(1, np.ceil(hops / _FILTER_HOP)).astype(np.int64)
         if len(qs) > 1 and m.max() > 1:
-            owner = np.repeat(np.arange(len(m)), m)
-            frac = np.concatenate([np.arange(k) / k for k in m.tolist()])
+            owner, frac = subdivision(m)
             qs = np.vstack([qs[owner] + frac[:, None] * (qs[owner + 1] - qs[owner]), qs[-1:]])
         masks = self._near(qs, float(margin) + _FILTER_SKIN)
         built = self._coal_masks
@@ -627,8 +627,7 @@ def _collision_failures(checker, coef, breaks, min_clearance, gap):
     with np.errstate(divide="ignore", invalid="ignore"):
         m = np.where(G > 0.0, np.ceil(lengths / np.sqrt(8.0 * gap / G)), 1.0)
     m = np.maximum(1, m).astype(np.int64)
-    owner = np.repeat(np.arange(len(lengths)), m)
-    frac = np.concatenate([np.arange(k) / k for k in m.tolist()])
+    owner, frac = subdivision(m)
     sig = (frac * lengths[owner])[:, None]
     c = coef[:, owner, :]
     qs = ((c[0] * sig + c[1]) * sig + c[2]) * sig + c[3]
@@ -772,7 +771,9 @@ def _time_at(prof, s_target, w: float = SMOOTHING_S):
 def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
              gap: float, w: float = SMOOTHING_S, budget: bool = False):
     """The executed motion of a timed profile, certified: ``(quintic, time_scale, lowest
-    clearance, certified configurations)``, or None when some interval stays uncertified.
+    clearance, least clearance per kind)`` (m; the kinds over the configurations coal
+    evaluated, by the kernel, None without ``checker``), or None when some interval stays
+    uncertified.
 
     Points every ``w / POINTS_PER_SMOOTHING`` or closer on the smoothed profile
     (``SMOOTHING_S``); an interval that leaves the joint limits or that the kernel, then coal,
@@ -789,7 +790,7 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
     qdd[[0, -1]] = 0.0
     q[-1] = _smoothed(prof, np.array([T + w]), w)[0][0]  # the path's end exactly
     qu = Quintic(t, q, qd, qdd)
-    lowest, qs = math.inf, qu.q
+    lowest, kinds = math.inf, None
     for round_ in range(_EXECUTE_ROUNDS + 1):
         if budget:
             _on_time("timing")
@@ -800,11 +801,12 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
             # ``gap`` of it for the near filters, which judge straight moves between rows
             rows = chord_samples(qu, checker.reach, gap, acc)[0]
             near = min_clearance + gap
-            failed, lowest, qs = quintic_failures(checker.kernel_near(rows, near), qu,
-                                                  min_clearance)
+            kernel = checker.kernel_near(rows, near)
+            failed, lowest, qs = quintic_failures(kernel, qu, min_clearance)
             if not failed:
                 failed, lowest, qs = quintic_failures(checker.coal_near(rows, near), qu,
                                                       min_clearance)
+                kinds = kind_minima(kernel, qs)
             bad = set(failed)
         if not bad:
             break
@@ -820,7 +822,7 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
         qu = qu.scaled(k)
     else:
         k = 1.0
-    return qu, k, lowest, qs
+    return qu, k, lowest, kinds
 
 
 # -- timing ---------------------------------------------------------------------------------------
@@ -1020,9 +1022,9 @@ def time_parameterize(
         _refuse_slow(profile, max_duration, velocity_scale, acceleration_scale)
         done = _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m,
                                      budget)
-        executed, k_exec, clearance, certified, times = done
+        executed, k_exec, clearance, kinds, times = done
     else:
-        executed, k_exec, clearance, certified = done
+        executed, k_exec, clearance, kinds = done
         times = _time_at(profile, profile.breaks[profile.vertex_knots]) * k_exec
     vel, acc = peaks(executed)
     times[0], times[-1] = 0.0, executed.duration
@@ -1041,8 +1043,7 @@ def time_parameterize(
         method=profile.method,
         refinements=profile.refinements,
         parameterization_ms=(time.perf_counter() - t0) * 1e3,
-        clearance_by_kind=None if checker is None else kind_minima(
-            checker.kernel_near(certified, clear_min + gap_m), certified),
+        clearance_by_kind=kinds,
         breaks=np.ascontiguousarray(profile.breaks),
         coef=np.ascontiguousarray(profile.coef),
         grid_s=profile.grid_s,
@@ -1171,7 +1172,7 @@ def _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m,
     smoothed trapezoid (the average must not cross a rest: the path turns there), certified,
     one after the other on one clock. Returns ``_execute``'s tuple plus each waypoint's time;
     raises ``PlannerInputError`` (field ``waypoints``) when a segment's motion fails."""
-    parts, lowest, certified, k_max = [], math.inf, [], 1.0
+    parts, lowest, kinds, k_max = [], math.inf, [], 1.0
     for a, b in zip(path[:-1], path[1:]):
         done = _execute(_stop_and_go_profile(np.stack([a, b]), vlim, alim), checker, robot,
                         vlim, alim, clear_min, gap_m, budget=budget)
@@ -1181,13 +1182,13 @@ def _stop_and_go_executed(path, checker, robot, vlim, alim, clear_min, gap_m,
         parts.append(done[0])
         k_max = max(k_max, done[1])
         lowest = min(lowest, done[2])
-        certified.append(done[3])
+        kinds.append(done[3])
     executed = parts[0]
     times = [0.0, parts[0].duration]
     for part in parts[1:]:
         executed = executed.then(part)
         times.append(executed.duration)
-    return executed, k_max, lowest, np.vstack(certified), np.array(times)
+    return executed, k_max, lowest, merge_kinds(*kinds), np.array(times)
 
 
 def _stop_and_go_profile(path, vlim, alim) -> _Profile:
