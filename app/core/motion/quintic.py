@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -69,6 +70,22 @@ class Quintic:
         coef = _coefficients(t, q, qd, qdd)
         coef.setflags(write=False)
         object.__setattr__(self, "coef", coef)
+
+    @cached_property
+    def _peaks(self) -> tuple[np.ndarray, np.ndarray]:
+        """``peaks`` of this motion, computed once (read-only arrays: the motion is)."""
+        vel, acc = interval_peaks(self.coef, self.intervals)
+        vel.setflags(write=False)
+        acc.setflags(write=False)
+        return vel, acc
+
+    def _known_peaks(self, vel: np.ndarray, acc: np.ndarray) -> "Quintic":
+        """This motion with its peaks given (derived exactly from another's); returns it."""
+        vel, acc = np.array(vel), np.array(acc)
+        vel.setflags(write=False)
+        acc.setflags(write=False)
+        self.__dict__["_peaks"] = (vel, acc)  # cached_property's own slot
+        return self
 
     @property
     def duration(self) -> float:
@@ -132,13 +149,21 @@ class Quintic:
     def scaled(self, k: float) -> "Quintic":
         """The same path ``k`` times slower (``k`` > 0): times times ``k``, velocities over
         ``k``, accelerations over ``k^2`` (exact: module docstring)."""
-        return Quintic(self.t * k, self.q, self.qd / k, self.qdd / (k * k))
+        out = Quintic(self.t * k, self.q, self.qd / k, self.qdd / (k * k))
+        if "_peaks" in self.__dict__:  # they scale as the velocities and accelerations do
+            vel, acc = self._peaks
+            out._known_peaks(vel / k, acc / (k * k))
+        return out
 
     def reversed(self) -> "Quintic":
         """The same motion backwards in time, ``q_r(t) = q(T - t)``: the same geometry, the
         same peaks."""
         T = self.t[-1]
-        return Quintic(T - self.t[::-1], self.q[::-1], -self.qd[::-1], self.qdd[::-1])
+        out = Quintic(T - self.t[::-1], self.q[::-1], -self.qd[::-1], self.qdd[::-1])
+        if "_peaks" in self.__dict__:  # the same intervals in the reverse order
+            vel, acc = self._peaks
+            out._known_peaks(vel[::-1], acc[::-1])
+        return out
 
     def then(self, other: "Quintic") -> "Quintic":
         """This motion followed by ``other``, on one clock; ``other`` must start where this
@@ -226,8 +251,9 @@ def peaks(qu: Quintic) -> tuple[np.ndarray, np.ndarray]:
 
     ``qdd`` is a cubic: its extrema are at the ends or the roots of the jerk (a quadratic);
     ``qd`` is a quartic: its extrema are at the ends or the roots of ``qdd`` (a cubic, by
-    Cardano's formula polished with Newton steps), all intervals and joints at once."""
-    return interval_peaks(qu.coef, qu.intervals)
+    Cardano's formula polished with Newton steps), all intervals and joints at once. Computed
+    once per motion (read-only arrays); a scaled or reversed motion derives its own."""
+    return qu._peaks
 
 
 def interval_peaks(coef: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
