@@ -76,9 +76,24 @@ def git_commit() -> str:
 
 def old_module(rev: str, path: str, name: str) -> types.ModuleType:
     """``path`` as it was at ``rev``, loaded as module ``name`` (its imports are this tree's:
-    only the motion modules changed)."""
+    only the motion modules changed, except ``motion.checks``, which is taken from ``rev``
+    too while it loads: the kernel loops it held for the old timing are gone since)."""
+    import app.core.motion as motion
+
+    saved = motion.checks
+    motion.checks = _old_source_module(rev, "app/core/motion/checks.py", name + "_checks",
+                                       nocache=True)
+    try:
+        return _old_source_module(rev, path, name)
+    finally:
+        motion.checks = saved
+
+
+def _old_source_module(rev: str, path: str, name: str, nocache: bool = False):
     src = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout
+    if nocache:  # numba caches only functions of a file on disk
+        src = src.replace("@njit(cache=True)", "@njit")
     mod = types.ModuleType(name)
     mod.__file__ = f"{rev}:{path}"
     sys.modules[name] = mod
