@@ -91,6 +91,15 @@ class CollisionModel:
         lb = K.certify(self.world, self.ws, qa, sa, qb, sb, margin, max_depth)
         return None if lb == -np.inf else float(lb)
 
+    def leave_self_margin(self, ends) -> None:
+        """Lower the self margin (``world.self_margin``, in place) to half the least self
+        clearance of the configurations ``ends`` when that is under twice the margin, so that
+        a motion can leave them: a start clear of itself but within ``SELF_MARGIN`` (m) of it
+        would otherwise be refused by every certification from it. Never raised."""
+        own = min(self.clearance_by_kind(q)["self"] for q in ends)
+        if own < 2.0 * self.world.self_margin[0]:
+            self.world.self_margin[0] = max(0.5 * own, 0.0)
+
     def closest(self, q) -> tuple[float, str, str, str]:
         """``(clearance, body, other, kind)`` of the closest pair at ``q`` (names)."""
         d = float(K.evaluate(self.world, self.ws, np.asarray(q, dtype=float), K.ALL, -1.0, -1.0, -1.0))

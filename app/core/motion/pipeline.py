@@ -148,6 +148,8 @@ def time_path(robot: RobotModel, scene: Scene, waypoints: np.ndarray,
     t0 = time.perf_counter()
     checker = MotionChecker(robot, scene, environment=environment, held_radius=held_radius,
                             influence=0.06)
+    # as the planner did: ends clear of the arm itself but within its self margin can be left
+    checker.model.leave_self_margin((waypoints[0], waypoints[-1]))
     path = smooth_path(robot, checker, waypoints, budget=True) if options.smooth else waypoints
     t1 = time.perf_counter()
     traj = time_parameterize(robot, path, checker=checker, velocity_scale=options.velocity_scale,

@@ -399,14 +399,9 @@ def end_margin(model: CollisionModel, q_start: np.ndarray, q_goal: np.ndarray,
                margin: float) -> float:
     """``margin`` lowered to half the obstacle clearance of an end that is closer (but clear),
     so a path can leave it; the self margin likewise (``model.world.self_margin``)."""
-    ends = []
-    for q in (q_start, q_goal):
-        by_kind = model.clearance_by_kind(q)
-        ends.append((min(by_kind["scene"], by_kind["environment"]), by_kind["self"]))
-    obstacle = min(e[0] for e in ends)
-    own = min(e[1] for e in ends)
-    if own < 2.0 * model.world.self_margin[0]:
-        model.world.self_margin[0] = max(0.5 * own, 0.0)
+    obstacle = min(min(by_kind["scene"], by_kind["environment"])
+                   for by_kind in (model.clearance_by_kind(q) for q in (q_start, q_goal)))
+    model.leave_self_margin((q_start, q_goal))
     return min(margin, 0.5 * obstacle)
 
 

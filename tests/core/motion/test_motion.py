@@ -11,7 +11,7 @@ import pytest
 from app.core.errors import SettingsError
 from app.core.fruit import Fruit
 from app.core.motion.pipeline import MotionOptions, plan_motion
-from app.core.scenarios import paper_table6
+from app.core.scenarios import paper_table6, random_canopy
 from app.core.collision.scene import Scene
 from app.core.collision.validate import CollisionChecker
 
@@ -45,6 +45,23 @@ def test_a_goal_motion_is_timed_through_its_waypoints(robot):
     checker = CollisionChecker(robot, case.scene)
     assert min(checker.clearance(x) for x in q) > 0.0
     assert motion.duration_s == pytest.approx(traj.duration)
+
+
+def test_a_start_within_the_self_margin_is_left_and_timed(robot):
+    """A hard canopy whose start holds two of the arm's links 1.3 mm apart (clear, but inside
+    the kernel's 2 mm self margin): the planner leaves it, and so must the timing (it refused
+    the path's first segment: ``not_reached`` / ``validation_failed``). The executed motion
+    keeps the arm clear of itself, by coal every 2 ms."""
+    from app.core.collision.world import SELF_MARGIN
+
+    case = random_canopy(29, n_spheres=40, n_segments=12)
+    own = CollisionChecker(robot, case.scene).clearance_by_kind(case.start)["self"]
+    assert 0.0 < own < SELF_MARGIN
+    motion = plan_motion(robot, case.scene, case.start, goal=case.goal)
+    assert motion.reached and motion.trajectory is not None
+    checker = CollisionChecker(robot, case.scene)
+    q = motion.executed.sample_dense(0.002)[1]
+    assert min(checker.clearance(x) for x in q) > 0.0
 
 
 def test_scaling_slows_the_motion_down(robot):
