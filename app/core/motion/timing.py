@@ -713,49 +713,16 @@ quintic between points to follow the smoothed profile's acceleration ramps."""
 _EXECUTE_ROUNDS = 4  # rounds of point insertion on intervals that fail a check
 
 
-def _integral_of_s(prof, t):
-    """``int_0^t s`` (rad s) on the profile's clock; beyond the end the path stays at its end."""
-    gt, gs, gx, gu = prof.grid_t, prof.grid_s, prof.grid_x, prof.grid_u
-    sd = np.sqrt(gx)
-    h = np.diff(gt)
-    cum = np.concatenate([[0.0], np.cumsum(gs[:-1] * h + sd[:-1] * h * h / 2 + gu * h ** 3 / 6)])
-    T = gt[-1]
-    tc = np.clip(t, 0.0, T)
-    i = np.clip(np.searchsorted(gt, tc, side="right") - 1, 0, len(gu) - 1)
-    tau = tc - gt[i]
-    inside = cum[i] + gs[i] * tau + sd[i] * tau * tau / 2 + gu[i] * tau ** 3 / 6
-    return np.where(t <= 0.0, 0.0, inside + np.maximum(t - T, 0.0) * gs[-1])
-
-
-def _path_state(prof, t):
-    """``(s, sd)`` of the profile at times ``t`` (at rest before 0 and after the end)."""
-    gt, gs, gx, gu = prof.grid_t, prof.grid_s, prof.grid_x, prof.grid_u
-    tc = np.clip(t, 0.0, gt[-1])
-    i = np.clip(np.searchsorted(gt, tc, side="right") - 1, 0, len(gu) - 1)
-    tau = tc - gt[i]
-    sd0 = np.sqrt(gx[i])
-    s = np.clip(gs[i] + sd0 * tau + 0.5 * gu[i] * tau * tau, gs[i], gs[i + 1])
-    sd = np.where((t > 0.0) & (t < gt[-1]), np.maximum(sd0 + gu[i] * tau, 0.0), 0.0)
-    return s, sd
-
-
 def _smoothed(prof, t, w: float = SMOOTHING_S):
-    """``(q, qd, qdd)`` of the executed (smoothed) motion at times ``t`` (``SMOOTHING_S``)."""
-    t = np.asarray(t, dtype=float)
-    s_t = (_integral_of_s(prof, t) - _integral_of_s(prof, t - w)) / w
-    s1, sd1 = _path_state(prof, t)
-    s0, sd0 = _path_state(prof, t - w)
-    s0 = np.where(t - w <= 0.0, 0.0, s0)
-    s_t = np.clip(s_t, prof.breaks[0], prof.breaks[-1])
-    sd_t = (s1 - s0) / w
-    sdd_t = (sd1 - sd0) / w
-    p = np.clip(np.searchsorted(prof.breaks, s_t, side="right") - 1, 0, len(prof.breaks) - 2)
-    sig = (s_t - prof.breaks[p])[:, None]
-    c0, c1, c2, c3 = (prof.coef[k][p] for k in range(4))
-    q = ((c0 * sig + c1) * sig + c2) * sig + c3
-    d1 = (3.0 * c0 * sig + 2.0 * c1) * sig + c2
-    d2 = 6.0 * c0 * sig + 2.0 * c1
-    return q, d1 * sd_t[:, None], d2 * (sd_t * sd_t)[:, None] + d1 * sdd_t[:, None]
+    """``(q, qd, qdd)`` of the executed (smoothed) motion at times ``t`` (``SMOOTHING_S``;
+    compiled: ``topp.smoothed_states``), (m, n) each."""
+    t = np.ascontiguousarray(np.atleast_1d(t), dtype=float)
+    n = prof.coef.shape[2]
+    q, qd, qdd = np.empty((len(t), n)), np.empty((len(t), n)), np.empty((len(t), n))
+    topp.smoothed_states(*(np.ascontiguousarray(a, dtype=float) for a in (
+        prof.grid_t, prof.grid_s, prof.grid_x, prof.grid_u, prof.breaks, prof.coef)),
+        float(w), t, q, qd, qdd)
+    return q, qd, qdd
 
 
 def _time_at(prof, s_target, w: float = SMOOTHING_S):

@@ -293,6 +293,51 @@ def smoothed_times(gt, gs, gx, gu, w, targets, out):
         out[k] = 0.5 * (lo + hi)
 
 
+@njit(cache=True, inline="always")
+def _path_state(gt, gs, sd, gu, t):
+    """``(s, sd)`` of the profile at time ``t`` (s): at rest before 0 and after the end."""
+    N = gu.shape[0]
+    tc = min(max(t, 0.0), gt[N])
+    i = min(max(np.searchsorted(gt, tc, side="right") - 1, 0), N - 1)
+    tau = tc - gt[i]
+    s = min(max(gs[i] + sd[i] * tau + 0.5 * gu[i] * tau * tau, gs[i]), gs[i + 1])
+    v = max(sd[i] + gu[i] * tau, 0.0) if 0.0 < t < gt[N] else 0.0
+    return s, v
+
+
+@njit(cache=True)
+def smoothed_states(gt, gs, gx, gu, breaks, coef, w, t, q, qd, qdd):
+    """``(q, qd, qdd)`` at the times ``t`` of the profile averaged over ``w`` seconds on the
+    path ``coef`` (the cubic pieces on ``breaks``), into ``q``, ``qd``, ``qdd`` (m, n): the
+    path speed and acceleration are the profile's averaged, ``sd~(t) = (s(t) - s(t-w)) / w``,
+    ``sdd~(t) = (sd(t) - sd(t-w)) / w`` (``timing.SMOOTHING_S``)."""
+    N = gu.shape[0]
+    sd = np.sqrt(gx)
+    cum = np.zeros(N + 1)
+    for i in range(N):
+        h = gt[i + 1] - gt[i]
+        cum[i + 1] = cum[i] + gs[i] * h + sd[i] * h * h / 2 + gu[i] * h ** 3 / 6
+    P = breaks.shape[0] - 1
+    for k in range(t.shape[0]):
+        tk = t[k]
+        s_t = (_integral(gt, gs, sd, gu, cum, tk) - _integral(gt, gs, sd, gu, cum, tk - w)) / w
+        s_t = min(max(s_t, breaks[0]), breaks[P])
+        s1, v1 = _path_state(gt, gs, sd, gu, tk)
+        s0, v0 = _path_state(gt, gs, sd, gu, tk - w)
+        if tk - w <= 0.0:
+            s0 = 0.0
+        speed = (s1 - s0) / w
+        accel = (v1 - v0) / w
+        p = min(max(np.searchsorted(breaks, s_t, side="right") - 1, 0), P - 1)
+        sig = s_t - breaks[p]
+        for j in range(coef.shape[2]):
+            c0, c1, c2, c3 = coef[0, p, j], coef[1, p, j], coef[2, p, j], coef[3, p, j]
+            d1 = (3.0 * c0 * sig + 2.0 * c1) * sig + c2
+            q[k, j] = ((c0 * sig + c1) * sig + c2) * sig + c3
+            qd[k, j] = d1 * speed
+            qdd[k, j] = (6.0 * c0 * sig + 2.0 * c1) * speed * speed + d1 * accel
+
+
 def profile(breaks: np.ndarray, coef: np.ndarray, grid: np.ndarray, piece: np.ndarray,
             vlim: np.ndarray, alim: np.ndarray) -> np.ndarray | None:
     """``x = sd^2`` (N+1,) at ``grid`` for the spline ``coef`` on ``breaks`` (grid interval
@@ -311,5 +356,6 @@ def profile(breaks: np.ndarray, coef: np.ndarray, grid: np.ndarray, piece: np.nd
     return xs if ok else None
 
 
-__all__ = ["natural_spline", "path_derivatives", "profile", "smoothed_times", "solve",
+__all__ = ["natural_spline", "path_derivatives", "profile", "smoothed_states", "smoothed_times",
+           "solve",
            "spline_coefficients"]
