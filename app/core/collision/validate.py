@@ -201,6 +201,70 @@ def swept_self(ch, cap_radius, reach, path, pairs, margin, keep):
                 keep[p] = True
 
 
+@njit(cache=True)
+def swept_near(ch, cap_radius, reach, path, rows, pairs, margin, keep, keep_self):
+    """``swept_pairs`` into ``keep`` and ``swept_self`` into ``keep_self`` in one pass: the
+    same tests on the same boxes, with the capsules placed once per waypoint instead of twice
+    (the forward kinematics was half of the two filters' time on Table 6)."""
+    n = path.shape[1]
+    ncap = cap_radius.shape[0]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    ca = np.empty((ncap, 3))
+    cb = np.empty((ncap, 3))
+    lo = np.empty((ncap, 3))
+    hi = np.empty((ncap, 3))
+    olo = np.empty((rows.shape[0], 3))
+    ohi = np.empty((rows.shape[0], 3))
+    for i in range(rows.shape[0]):
+        for a in range(3):
+            olo[i, a] = min(rows[i, a], rows[i, 3 + a]) - rows[i, 6]
+            ohi[i, a] = max(rows[i, a], rows[i, 3 + a]) + rows[i, 6]
+    for w in range(path.shape[0]):
+        link_capsules(ch, path[w], rot, pos, ca, cb)
+        travel = _neighbour_travel(reach, path, w)
+        _inflated_boxes(ca, cb, cap_radius, travel + margin, lo, hi)
+        for i in range(rows.shape[0]):
+            for k in range(ncap):
+                if keep[i, k]:
+                    continue
+                inside = True
+                for a in range(3):
+                    if ohi[i, a] < lo[k, a] or olo[i, a] > hi[k, a]:
+                        inside = False
+                        break
+                if inside:
+                    keep[i, k] = True
+        for p in range(pairs.shape[0]):
+            if keep_self[p]:
+                continue
+            k1, k2 = pairs[p, 0], pairs[p, 1]
+            grow = cap_radius[k1] + cap_radius[k2] + 2.0 * travel + margin
+            inside = True
+            for a in range(3):
+                lo1, hi1 = min(ca[k1, a], cb[k1, a]), max(ca[k1, a], cb[k1, a])
+                lo2, hi2 = min(ca[k2, a], cb[k2, a]), max(ca[k2, a], cb[k2, a])
+                if lo2 - hi1 > grow or lo1 - hi2 > grow:
+                    inside = False
+                    break
+            if inside:
+                keep_self[p] = True
+
+
+@njit(cache=True)
+def _box_rows_into(boxes, out):
+    """``_box_rows`` of ``boxes`` (B, 15) into ``out`` (B, 7): one compiled call instead of
+    einsum and stacking (~10 us a request)."""
+    for b in range(boxes.shape[0]):
+        for i in range(3):
+            ext = 0.0
+            for j in range(3):
+                ext += abs(boxes[b, 3 + 3 * i + j]) * boxes[b, 12 + j]
+            out[b, i] = boxes[b, i] - ext
+            out[b, 3 + i] = boxes[b, i] + ext
+        out[b, 6] = 0.0
+
+
 def _box_rows(boxes: np.ndarray) -> np.ndarray:
     """Box rows as the swept filters read a row: ends at the world bounding box's corners,
     radius 0."""
@@ -228,6 +292,33 @@ def _piece_bound(weight, sa, sb, dq):
 
 
 @njit(cache=True)
+def _all_positive(s):
+    """Whether every slack of ``s`` is > 0 (NaN is not; empty: True), as ``np.all(s > 0)``
+    in one compiled call (numpy's all() costs ~3.5 us on a dozen numbers)."""
+    for x in s:
+        if not x > 0.0:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _piece_bound_ends(weight, sa, sb, qa, qb):
+    """``_piece_bound`` of the straight move ``qa -> qb``, its joint differences taken here
+    (the same arithmetic as ``qb - qa`` in numpy, without an array per bisection step)."""
+    low = np.inf
+    for k in range(sa.shape[0]):
+        if sa[k] == np.inf or sb[k] == np.inf:
+            continue
+        b = 0.0
+        for j in range(qa.shape[0]):
+            b += weight[k, j] * abs(qb[j] - qa[j])
+        v = 0.5 * (sa[k] + sb[k] - b)
+        if v < low:
+            low = v
+    return low
+
+
+@njit(cache=True)
 def _path_piece_bounds(weight, slack, path, out):
     """``_piece_bound`` of every segment of ``path`` (W, n) from its vertices' slack rows."""
     dq = np.empty(path.shape[1])
@@ -237,8 +328,16 @@ def _path_piece_bounds(weight, slack, path, out):
         out[k] = _piece_bound(weight, slack[k], slack[k + 1], dq)
 
 
+_IDENTITY = np.eye(3)
+"""A sphere's orientation (``pin.SE3`` copies what it is given, so one array serves all)."""
+
+
 def _obstacle_object(name: str, row: np.ndarray) -> pin.GeometryObject:
     a, b, r = row[0:3], row[3:6], float(row[6])
+    if row[0] == row[3] and row[1] == row[4] and row[2] == row[5]:
+        # a sphere, told apart without numpy's norm (a third of this function's time); a
+        # capsule shorter than 1e-12 m still becomes a sphere below
+        return pin.GeometryObject(name, 0, pin.SE3(_IDENTITY, a), coal.Sphere(r))
     axis = b - a
     length = float(np.linalg.norm(axis))
     if length < 1e-12:
@@ -289,6 +388,26 @@ def _bits(indices) -> int:
     for k in indices:
         out |= 1 << int(k)
     return out
+
+
+class _Proxies(dict):
+    """Coal's ``DistanceResult`` proxies of one ``GeometryData`` by pair index, each taken on
+    first use and kept (they read the results vector, updated in place by every
+    ``computeDistances``). Taking all of them when the checker is built cost ~0.5 us a pair,
+    while an evaluation reads only the least pair, and the same few pairs come back."""
+
+    def __init__(self, gdata: pin.GeometryData):
+        super().__init__()
+        self._vector = gdata.distanceResults
+        self.size = len(self._vector)
+
+    def __missing__(self, k: int):
+        proxy = self[k] = self._vector[k]
+        return proxy
+
+    def all(self) -> list:
+        """Every pair's proxy, in pair order."""
+        return [self[k] for k in range(self.size)]
 
 
 _THREAD = threading.local()
@@ -359,10 +478,15 @@ class CollisionChecker:
         # what the arm is checked against: (object, exempt arm capsules as bits, kind); a
         # pair_mask row (obstacles, boxes, covered boxes in turn, one column per arm capsule)
         # exempts the capsules it says cannot come near too
+        # (as bits, all rows in one product: a generator per row cost ~5 us each)
+        if pair_mask is None:
+            masked = np.zeros(len(w.obstacles) + len(w.boxes) + len(model.covered), np.int64)
+        else:
+            pm = np.asarray(pair_mask, dtype=bool)
+            masked = (~pm).astype(np.int64) @ (np.int64(1) << np.arange(pm.shape[1], dtype=np.int64))
+
         def unmasked(r: int) -> int:
-            if pair_mask is None:
-                return 0
-            return _bits(k for k in range(pair_mask.shape[1]) if not pair_mask[r, k])
+            return int(masked[r])
 
         m, nb = len(w.obstacles), len(w.boxes)
         others: list[tuple[pin.GeometryObject, int, int]] = []
@@ -387,31 +511,32 @@ class CollisionChecker:
         # mapping on every call, so one model of N obstacles costs O(N^3) to build (2000
         # spheres: 2.2-4.2 s, issue 15; in chunks of 128: 0.03 s). One computeDistances per
         # chunk reports its least pair (its index); the obstacle slot is the least of them.
-        self._chunks: list[tuple[pin.GeometryModel, pin.GeometryData, list]] = []
+        self._chunks: list[tuple[pin.GeometryModel, pin.GeometryData, _Proxies]] = []
         pair_lists = []
+        n_arm_objects = len(arm)
+        arm_bit = np.arange(n_arm_objects, dtype=np.int64)[:, None]
         for lo in range(0, len(others), _CHUNK):
+            block = others[lo:lo + _CHUNK]
+            # which (arm object, other) pairs are checked, all at once: a pair is left out when
+            # the other's exempt bits name the arm object (a Python test per pair cost ~20 us)
+            skips = np.array([skip for _o, skip, _k in block], dtype=np.int64)
+            free = ((skips[None, :] >> arm_bit) & 1) == 0
+            if not free.any():
+                continue
             geom = pin.GeometryModel()
             for obj in arm_objects:
                 geom.addGeometryObject(obj)
-            kind_of = {}
-            for g, (obj, skip, kind) in enumerate(others[lo:lo + _CHUNK], start=len(arm)):
+            for obj, _skip, _kind in block:
                 geom.addGeometryObject(obj)
-                for k in arm:
-                    if not (skip >> k) & 1:
-                        kind_of[(k, g)] = kind
-            if not kind_of:
-                continue
             # one call for all pairs (a Python call per pair costs more than small scenes'
             # distances)
             active = np.zeros((geom.ngeoms, geom.ngeoms), dtype=bool)
-            for a, b in kind_of:
-                active[a, b] = True
+            active[:n_arm_objects, n_arm_objects:] = free
             geom.setCollisionPairs(active)
-            pair_lists.append((geom, lo, kind_of))
+            kinds = np.array([kind for _o, _s, kind in block], dtype=np.int64)
+            pair_lists.append((geom, lo, kinds, int(free.sum())))
             gdata = geom.createData()
-            # the results vector is updated in place: proxies taken once read it without
-            # building a Python list of wrappers per evaluation
-            self._chunks.append((geom, gdata, list(gdata.distanceResults)))
+            self._chunks.append((geom, gdata, _Proxies(gdata)))
         ncap = len(w.cap_radius)
         # the arm against itself in a model of its own: its dozen distances are read one by
         # one (each pair has its own motion bound), while of the hundreds of obstacle pairs only
@@ -421,7 +546,7 @@ class CollisionChecker:
         self._self_pairs = self_pairs
         self._objects = (arm_objects, [o for o, _s, _k in others])
         self._pairs = self._kinds = None
-        self.n_obstacle_pairs = sum(len(kind_of) for _g, _lo, kind_of in pair_lists)
+        self.n_obstacle_pairs = sum(count for _g, _lo, _kinds, count in pair_lists)
         self.n_self_pairs = len(self_pairs)
         self.n_obstacles = len(rows)
         self.n_pairs = self.n_obstacle_pairs + self.n_self_pairs
@@ -438,10 +563,11 @@ class CollisionChecker:
 
     def _list_pairs(self) -> None:
         pairs, kinds = [], []
-        for geom, lo, kind_of in self._pair_lists:
+        n_arm = len(self._objects[0])
+        for geom, lo, chunk_kinds, _count in self._pair_lists:
             chunk_pairs = [(cp.first, cp.second) for cp in geom.collisionPairs]  # its order
             pairs += [(a, b + lo) for a, b in chunk_pairs]  # numbered as in one model
-            kinds += [kind_of[p] for p in chunk_pairs]
+            kinds += [int(chunk_kinds[b - n_arm]) for _a, b in chunk_pairs]
         self._pairs = pairs + [(int(k1), int(k2)) for k1, k2 in self._self_pairs]
         self._kinds = np.array(kinds + [K.SELF] * self.n_self_pairs, dtype=np.int64)
 
@@ -494,7 +620,7 @@ class CollisionChecker:
     def distances(self, q: np.ndarray) -> np.ndarray:
         """Signed distance (m) of every checked pair at ``q`` (order of ``pairs``)."""
         self._evaluate(q)
-        obstacles = [r.min_distance for _g, _d, results in self._chunks for r in results]
+        obstacles = [r.min_distance for _g, _d, results in self._chunks for r in results.all()]
         return np.array(obstacles + [r.min_distance for r in self._results_self], dtype=float)
 
     @property
@@ -510,9 +636,9 @@ class CollisionChecker:
         thread): its witness points, in the world frame."""
         if k < self.n_obstacle_pairs:
             for _g, _d, results in self._chunks:
-                if k < len(results):
+                if k < results.size:
                     return results[k]
-                k -= len(results)
+                k -= results.size
         return self._results_self[k - self.n_obstacle_pairs]
 
     def clearance(self, q: np.ndarray) -> float:
@@ -562,6 +688,37 @@ class CollisionChecker:
         self.last_clearance = least
         return row
 
+    def path_slacks(self, path: np.ndarray, margin: float = 0.0) -> tuple[np.ndarray, float]:
+        """``slacks(q, margin)`` of every row of ``path`` (W, n), as a (W, n_slots) array, and
+        the least clearance (m, all kinds) among them: the same coal calls and values, in one
+        loop with its calls bound once (the validator's ~120 configurations paid ~2 us each of
+        attribute look-ups and array writes around ~4 us of coal)."""
+        chunks = self._chunks
+        if len(chunks) != 1 or not self.n_self_pairs:
+            slack = np.empty((len(path), self.n_slots))
+            least = np.inf
+            for i, q in enumerate(path):
+                self.slacks(q, margin, out=slack[i])
+                least = min(least, self.last_clearance)
+            return slack, least
+        # one chunk: its computeDistances places the frames the self pairs read (as slacks)
+        distances, place = pin.computeDistances, pin.updateGeometryPlacements
+        model, data = self.robot.model, self.data
+        geom, gdata, results = chunks[0]
+        geom_self, gdata_self, own = self.geom_self, self.gdata_self, self._results_self
+        rows = []
+        for q in path:
+            obstacle = results[distances(model, data, geom, gdata, q)].min_distance
+            place(model, data, geom_self, gdata_self)
+            distances(geom_self, gdata_self)
+            rows.append([obstacle] + [r.min_distance for r in own])
+        self.evaluations += len(rows)
+        slack = np.array(rows, dtype=float).reshape(len(rows), self.n_slots)
+        least = float(slack.min(initial=np.inf))
+        self.last_clearance = float(slack[-1].min()) if len(rows) else self.last_clearance
+        slack[:, 0] -= margin
+        return slack, least
+
     def slack(self, q: np.ndarray, margin: float = 0.0, *, self_margin: float = 0.0) -> float:
         """The least of ``slacks`` (m): positive when every pair keeps its margin."""
         return float(self.slacks(q, margin, self_margin=self_margin).min(initial=np.inf))
@@ -583,13 +740,18 @@ class CollisionChecker:
         """
         sa = self.slacks(qa, margin, self_margin=self_margin) if ca is None else np.asarray(ca)
         sb = self.slacks(qb, margin, self_margin=self_margin) if cb is None else np.asarray(cb)
-        if not (np.all(sa > 0.0) and np.all(sb > 0.0)):
+        if not (_all_positive(sa) and _all_positive(sb)):
             return None
+        qa = np.asarray(qa, dtype=float)
+        qb = np.asarray(qb, dtype=float)
+        weight = self.weight
         lowest = np.inf
         stack = [(qa, sa, qb, sb, 0)]
+        # each step is one compiled bound and one coal evaluation; numpy's all() and an array
+        # of joint differences per step cost as much as the evaluation on Table 6
         while stack:
             qa, sa, qb, sb, depth = stack.pop()
-            lb = self._piece(sa, sb, qb - qa)
+            lb = _piece_bound_ends(weight, sa, sb, qa, qb)
             if lb > 0.0:
                 lowest = min(lowest, lb)
                 continue
@@ -597,7 +759,7 @@ class CollisionChecker:
                 return None
             qm = 0.5 * (qa + qb)
             sm = self.slacks(qm, margin, self_margin=self_margin)
-            if not np.all(sm > 0.0):
+            if not _all_positive(sm):
                 return None
             stack.append((qm, sm, qb, sb, depth + 1))
             stack.append((qa, sa, qm, sm, depth + 1))
@@ -739,25 +901,22 @@ def validate_path(
     # a chord through an obstacle beyond it, or a too-close one pass.
     margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
     # one swept pass over the capsule obstacles, the boxes and the covered boxes, per pair
-    covered = np.array([row for _name, row, _skip in model.covered]).reshape(-1, 15)
-    m, nb = len(w.obstacles), len(w.boxes)
-    rows = np.ascontiguousarray(np.vstack([w.obstacles, _box_rows(w.boxes), _box_rows(covered)]))
+    m, nb, nc = len(w.obstacles), len(w.boxes), len(model.covered)
+    rows = np.empty((m + nb + nc, 7))
+    rows[:m] = w.obstacles
+    _box_rows_into(w.boxes, rows[m:m + nb])
+    if nc:
+        _box_rows_into(np.array([row for _name, row, _skip in model.covered]).reshape(-1, 15),
+                       rows[m + nb:])
     near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
-    arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-    if len(rows):
-        swept_pairs(arm, w.cap_radius, reach, path, rows, margin, near)
     near_self = np.zeros(len(w.self_pairs), dtype=bool)
-    if len(w.self_pairs):
-        swept_self(arm, w.cap_radius, reach, path, w.self_pairs, margin, near_self)
+    if len(rows) or len(w.self_pairs):
+        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+        swept_near(arm, w.cap_radius, reach, path, rows, w.self_pairs, margin, near, near_self)
     checker = CollisionChecker(robot, model, near[:m].any(axis=1), box_mask=near[m:m + nb].any(axis=1),
                                covered_mask=near[m + nb:].any(axis=1), pair_mask=near,
                                self_mask=near_self)
-    slack = np.empty((len(path), checker.n_slots))
-    least = np.inf
-    for i, q in enumerate(path):
-        checker.slacks(q, min_clearance, out=slack[i])
-        if checker.last_clearance < least:
-            least = checker.last_clearance
+    slack, least = checker.path_slacks(path, min_clearance)
     clear = slack.min(axis=1, initial=np.inf)
 
     def report(failure: str | None, waypoints=None) -> ValidationReport:
