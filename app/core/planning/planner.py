@@ -45,10 +45,22 @@ _REASONS = {
     R_TIME_BUDGET: Reason.TIME_BUDGET,
 }
 
+_PROBES: dict = {}
+
+
 def _probes(seed: int, count: int, n: int) -> np.ndarray:
-    """Escape probe directions from a private generator (reproducible from the seed)."""
-    rng = np.random.default_rng(seed)
-    return rng.standard_normal((max(count, 1), n))
+    """Escape probe directions from a private generator (reproducible from the seed).
+
+    Kept per ``(seed, count, n)``: a generator costs ~12 us a plan, and the loop only reads
+    the directions (left writable so that ``run`` keeps one compiled signature)."""
+    key = (seed, count, n)
+    hit = _PROBES.get(key)
+    if hit is None:
+        if len(_PROBES) > 64:
+            _PROBES.clear()
+        rng = np.random.default_rng(seed)
+        hit = _PROBES[key] = rng.standard_normal((max(count, 1), n))
+    return hit
 
 
 _LEAST_BUDGET_S = 1e-6
@@ -121,8 +133,12 @@ def plan(
     reach_margin = max(settings.influence, settings.rrt.margin, settings.rrt.shortcut_margin)
     model = collision_model(robot, scene, environment, influence=reach_margin,
                             held_radius=held_radius, self_collision=self_collision)
-    model.check_ends(q_start, q_goal)
-    margin = end_margin(model, q_start, q_goal, settings.loop.safety_margin)
+    # both ends by kind once, for the refusal and the margins (four compiled evaluations were
+    # two); the least over kinds is the clearance check_ends tests, which names the bodies
+    ends = (model.clearance_by_kind(q_start), model.clearance_by_kind(q_goal))
+    if not (min(ends[0].values()) > 0.0 and min(ends[1].values()) > 0.0):
+        model.check_ends(q_start, q_goal)
+    margin = end_margin(model, q_start, q_goal, settings.loop.safety_margin, by_kind=ends)
     if margin < settings.loop.safety_margin:
         settings = replace(settings, loop=replace(settings.loop, safety_margin=margin))
     falls_back = settings.fallback and settings.method == Method.IAPF

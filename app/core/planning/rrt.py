@@ -396,13 +396,15 @@ def _model(robot: RobotModel, scene, settings: RRTSettings) -> CollisionModel:
 
 
 def end_margin(model: CollisionModel, q_start: np.ndarray, q_goal: np.ndarray,
-               margin: float) -> float:
+               margin: float, *, by_kind: tuple | None = None) -> float:
     """``margin`` lowered to half the obstacle clearance of an end that is closer (but clear),
-    so a path can leave it; the self margin likewise (``model.world.self_margin``)."""
+    so a path can leave it; the self margin likewise (``model.world.self_margin``).
+    ``by_kind``: both ends' ``model.clearance_by_kind`` when the caller has them already."""
     ends = []
-    for q in (q_start, q_goal):
-        by_kind = model.clearance_by_kind(q)
-        ends.append((min(by_kind["scene"], by_kind["environment"]), by_kind["self"]))
+    if by_kind is None:
+        by_kind = (model.clearance_by_kind(q_start), model.clearance_by_kind(q_goal))
+    for kinds in by_kind:
+        ends.append((min(kinds["scene"], kinds["environment"]), kinds["self"]))
     obstacle = min(e[0] for e in ends)
     own = min(e[1] for e in ends)
     if own < 2.0 * model.world.self_margin[0]:
