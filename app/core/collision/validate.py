@@ -206,6 +206,7 @@ def swept_near(ch, cap_radius, reach, path, rows, pairs, margin, keep, keep_self
     """``swept_pairs`` into ``keep`` and ``swept_self`` into ``keep_self`` in one pass: the
     same tests on the same boxes, with the capsules placed once per waypoint instead of twice
     (the forward kinematics was half of the two filters' time on Table 6)."""
+    placement, joint_type, axis, cap_joint, cap_a, cap_b = ch
     n = path.shape[1]
     ncap = cap_radius.shape[0]
     rot = np.empty((n, 3, 3))
@@ -221,7 +222,10 @@ def swept_near(ch, cap_radius, reach, path, rows, pairs, margin, keep, keep_self
             olo[i, a] = min(rows[i, a], rows[i, 3 + a]) - rows[i, 6]
             ohi[i, a] = max(rows[i, a], rows[i, 3 + a]) + rows[i, 6]
     for w in range(path.shape[0]):
-        link_capsules(ch, path[w], rot, pos, ca, cb)
+        # the kernel's allocation-free kinematics (the same arithmetic as link_capsules,
+        # whose buffers and views per call were half of this filter's time)
+        K._frames(placement, joint_type, axis, path[w], rot, pos)
+        K._capsule_ends(rot, pos, cap_joint, cap_a, cap_b, ca, cb)
         travel = _neighbour_travel(reach, path, w)
         _inflated_boxes(ca, cb, cap_radius, travel + margin, lo, hi)
         for i in range(rows.shape[0]):
