@@ -182,14 +182,30 @@ def relevant_obstacles(robot: RobotModel, scene: Scene, influence: float) -> np.
     """
     if len(scene) == 0:
         return np.zeros(0, dtype=bool)
-    centre = robot.chain.placement[0][:3, 3]
-    a, b, r = scene.capsules[:, 0:3], scene.capsules[:, 3:6], scene.capsules[:, 6]
-    ab = b - a
-    denom = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(denom > 0, np.einsum("ij,ij->i", centre - a, ab) / np.where(denom > 0, denom, 1), 0)
-    t = np.clip(t, 0.0, 1.0)
-    dist = np.linalg.norm(a + t[:, None] * ab - centre, axis=1) - r
-    return dist <= robot.max_reach + influence + _SKIN
+    keep = np.empty(len(scene), dtype=bool)
+    _within_reach(np.ascontiguousarray(scene.capsules, dtype=float), robot.chain.placement[0][:3, 3],
+                  robot.max_reach + influence + _SKIN, keep)
+    return keep
+
+
+@njit(cache=True)
+def _within_reach(capsules, centre, bound, keep):
+    """``keep[i]``: capsule row i's surface lies within ``bound`` (m) of ``centre`` (the
+    closest point of its axis, clamped to the segment, less its radius). One compiled pass in
+    the order of the numpy expression it replaced (ten array calls, ~30 us a plan)."""
+    c0, c1, c2 = centre[0], centre[1], centre[2]
+    for i in range(capsules.shape[0]):
+        a0, a1, a2 = capsules[i, 0], capsules[i, 1], capsules[i, 2]
+        u0, u1, u2 = capsules[i, 3] - a0, capsules[i, 4] - a1, capsules[i, 5] - a2
+        denom = u0 * u0 + u1 * u1 + u2 * u2
+        t = 0.0
+        if denom > 0:
+            t = ((c0 - a0) * u0 + (c1 - a1) * u1 + (c2 - a2) * u2) / denom
+        t = min(max(t, 0.0), 1.0)
+        d0 = a0 + t * u0 - c0
+        d1 = a1 + t * u1 - c1
+        d2 = a2 + t * u2 - c2
+        keep[i] = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - capsules[i, 6] <= bound
 
 
 # -- boxes and the mounting plane -------------------------------------------------------------

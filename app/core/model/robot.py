@@ -16,6 +16,7 @@ from pathlib import Path
 import coal
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from app.core.collision.environment import Environment
 from app.core.defaults import ROBOTS_DIR  # requests choose among the robots there by name
@@ -124,6 +125,26 @@ def _axis_of(joint: pin.JointModel) -> tuple[int, np.ndarray]:
     if short == "JointModelPrismaticUnaligned":
         return PRISMATIC, np.array(joint.axis, dtype=float)
     raise ValueError(f"unsupported joint type {short}: only 1-dof revolute/prismatic chains")
+
+
+_OK, _NON_FINITE = -1, -2
+
+
+@njit(cache=True)
+def _check_limits(arr, lower, upper, clamp_tol, out):
+    """``check_configuration``'s tests in one compiled pass (a dozen numpy calls cost ~13 us
+    a configuration): ``_NON_FINITE`` when a value is not finite, else the first joint
+    outside ``[lower - clamp_tol, upper + clamp_tol]``, else ``_OK`` with ``arr`` clipped onto
+    the limits in ``out`` (as ``np.clip``)."""
+    for j in range(arr.shape[0]):
+        if not np.isfinite(arr[j]):
+            return _NON_FINITE
+    for j in range(arr.shape[0]):
+        if arr[j] < lower[j] - clamp_tol or arr[j] > upper[j] + clamp_tol:
+            return j
+    for j in range(arr.shape[0]):
+        out[j] = min(max(arr[j], lower[j]), upper[j])
+    return _OK
 
 
 class RobotModel:
@@ -299,20 +320,19 @@ class RobotModel:
         arr = np.asarray(q, dtype=float)
         if arr.shape != (self.nq,):
             raise ShapeError(f"expected {self.nq} joint values, got shape {arr.shape}", field=field)
-        if not np.all(np.isfinite(arr)):
+        out = np.empty(self.nq)
+        j = _check_limits(np.ascontiguousarray(arr), self.lower, self.upper, float(clamp_tol), out)
+        if j == _OK:
+            return out
+        if j == _NON_FINITE:
             raise NonFiniteError("joint values must be finite numbers", field=field)
-        low = arr < self.lower - clamp_tol
-        high = arr > self.upper + clamp_tol
-        if low.any() or high.any():
-            j = int(np.flatnonzero(low | high)[0])
-            excess = max(self.lower[j] - arr[j], arr[j] - self.upper[j])
-            raise JointLimitError(
-                f"{self.joint_names[j]} = {arr[j]:.6g} rad is outside"
-                f" [{self.lower[j]:.6g}, {self.upper[j]:.6g}] by {excess:.3g} rad"
-                f" (at most {clamp_tol:g} rad is clamped onto a limit)",
-                field=f"{field}[{j}]",
-            )
-        return np.clip(arr, self.lower, self.upper)
+        excess = max(self.lower[j] - arr[j], arr[j] - self.upper[j])
+        raise JointLimitError(
+            f"{self.joint_names[j]} = {arr[j]:.6g} rad is outside"
+            f" [{self.lower[j]:.6g}, {self.upper[j]:.6g}] by {excess:.3g} rad"
+            f" (at most {clamp_tol:g} rad is clamped onto a limit)",
+            field=f"{field}[{j}]",
+        )
 
     # -- kinematics (Pinocchio) ---------------------------------------------------------------
 
