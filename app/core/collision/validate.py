@@ -323,6 +323,25 @@ def _piece_bound_ends(weight, sa, sb, qa, qb):
 
 
 @njit(cache=True)
+def _first_touching(slack):
+    """Index of the first row of ``slack`` whose least slot is <= 0, or -1: ``clear <= 0`` on
+    ``slack.min(axis=1)`` without the array (a row holding NaN has a NaN least, as numpy's,
+    and is not counted)."""
+    for i in range(slack.shape[0]):
+        low = np.inf
+        nan = False
+        for k in range(slack.shape[1]):
+            x = slack[i, k]
+            if np.isnan(x):
+                nan = True
+            elif x < low:
+                low = x
+        if not nan and low <= 0.0:
+            return i
+    return -1
+
+
+@njit(cache=True)
 def _path_piece_bounds(weight, slack, path, out):
     """``_piece_bound`` of every segment of ``path`` (W, n) from its vertices' slack rows."""
     dq = np.empty(path.shape[1])
@@ -903,7 +922,8 @@ def validate_path(
     # asked of the path (min_clearance) and how far a thinned chord may stray from the
     # iterates (up to |reach|_2 * tolerance m of arm motion, see _thin); a fixed skin alone let
     # a chord through an obstacle beyond it, or a too-close one pass.
-    margin = _FILTER_SKIN + max(min_clearance, 0.0) + float(np.linalg.norm(reach)) * tolerance
+    reach_norm = float(np.linalg.norm(reach))
+    margin = _FILTER_SKIN + max(min_clearance, 0.0) + reach_norm * tolerance
     # one swept pass over the capsule obstacles, the boxes and the covered boxes, per pair
     m, nb, nc = len(w.obstacles), len(w.boxes), len(model.covered)
     rows = np.empty((m + nb + nc, 7))
@@ -921,7 +941,6 @@ def validate_path(
                                covered_mask=near[m + nb:].any(axis=1), pair_mask=near,
                                self_mask=near_self)
     slack, least = checker.path_slacks(path, min_clearance)
-    clear = slack.min(axis=1, initial=np.inf)
 
     def report(failure: str | None, waypoints=None) -> ValidationReport:
         return ValidationReport(
@@ -932,9 +951,9 @@ def validate_path(
             failure=failure,
         )
 
-    bad = np.flatnonzero(clear <= 0.0)
-    if len(bad):
-        return report(f"configuration {bad[0]} is in collision (coal slack {clear[bad[0]]:.4f} m)")
+    bad = _first_touching(slack)
+    if bad >= 0:
+        return report(f"configuration {bad} is in collision (coal slack {slack[bad].min():.4f} m)")
     if len(path) < 2:
         return report(None, path.copy())
     lower = np.empty(len(path) - 1)
@@ -946,5 +965,5 @@ def validate_path(
             return report(f"segment {k}-{k + 1} could not be certified collision-free (coal)")
         lower[k] = lb
     kept = np.empty(len(path), dtype=np.int64)
-    count = _thin(path, lower, float(np.linalg.norm(reach)), tolerance, 0.0, kept)
+    count = _thin(path, lower, reach_norm, tolerance, 0.0, kept)
     return report(None, path[kept[:count]])
