@@ -746,9 +746,6 @@ class CollisionChecker:
         """The least of ``slacks`` (m): positive when every pair keeps its margin."""
         return float(self.slacks(q, margin, self_margin=self_margin).min(initial=np.inf))
 
-    def _piece(self, sa: np.ndarray, sb: np.ndarray, dq: np.ndarray) -> float:
-        return float(_piece_bound(self.weight, sa, sb, dq))
-
     def certify(self, qa: np.ndarray, qb: np.ndarray, margin: float = 0.0, *,
                 ca: np.ndarray | None = None, cb: np.ndarray | None = None,
                 max_depth: int = 24, self_margin: float = 0.0) -> float | None:

@@ -307,3 +307,26 @@ def test_checker_in_chunks_matches_coal_and_builds_in_linear_time(robot):
     t0 = time.perf_counter()
     CollisionChecker(robot, model)
     assert time.perf_counter() - t0 < 1.0, "2000 obstacles took seconds: quadratic build again"
+
+
+@pytest.mark.parametrize("self_collision", [True, False])
+def test_path_slacks_are_each_configurations_slacks(robot, self_collision):
+    """``CollisionChecker.path_slacks`` (the validator's loop over its configurations) gives
+    row by row exactly what ``slacks`` gives, the least clearance among them and one
+    evaluation per row, with the self pairs (its bound loop) and without (``slacks`` itself)."""
+    from app.core.scenarios import paper_table6
+
+    sc = paper_table6()
+    model = collision_model(robot, sc.scene, sc.environment(robot), influence=np.inf,
+                            self_collision=self_collision)
+    checker = CollisionChecker(robot, model)
+    path = np.ascontiguousarray(np.linspace(sc.start, sc.goal, 12))
+    slack, least = checker.path_slacks(path, 0.003)
+    evaluations = checker.evaluations
+    rows, clearances = [], []
+    for q in path:
+        rows.append(checker.slacks(q, 0.003))
+        clearances.append(checker.last_clearance)
+    assert np.array_equal(slack, np.array(rows))
+    assert least == min(clearances)
+    assert evaluations == len(path) and checker.evaluations == 2 * len(path)
