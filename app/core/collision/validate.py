@@ -413,6 +413,18 @@ def _bits(indices) -> int:
     return out
 
 
+@njit(cache=True)
+def _row_bits(mask):
+    """Each row of the bool matrix ``mask`` as the int with bit k set where column k is True
+    (the checker's exempt bits from a pair mask; an integer matrix product cost ~5 us)."""
+    out = np.zeros(mask.shape[0], dtype=np.int64)
+    for r in range(mask.shape[0]):
+        for k in range(mask.shape[1]):
+            if mask[r, k]:
+                out[r] |= np.int64(1) << k
+    return out
+
+
 class _Proxies(dict):
     """Coal's ``DistanceResult`` proxies of one ``GeometryData`` by pair index, each taken on
     first use and kept (they read the results vector, updated in place by every
@@ -503,19 +515,20 @@ class CollisionChecker:
         # exempts the capsules it says cannot come near too
         # (as bits, all rows in one product: a generator per row cost ~5 us each)
         if pair_mask is None:
-            masked = np.zeros(len(w.obstacles) + len(w.boxes) + len(model.covered), np.int64)
+            masked = [0] * (len(w.obstacles) + len(w.boxes) + len(model.covered))
         else:
-            pm = np.asarray(pair_mask, dtype=bool)
-            masked = (~pm).astype(np.int64) @ (np.int64(1) << np.arange(pm.shape[1], dtype=np.int64))
+            masked = _row_bits(~np.asarray(pair_mask, dtype=bool)).tolist()
 
         def unmasked(r: int) -> int:
-            return int(masked[r])
+            return masked[r]
 
         m, nb = len(w.obstacles), len(w.boxes)
         others: list[tuple[pin.GeometryObject, int, int]] = []
-        for i in rows:
-            others.append((_obstacle_object(model.obstacle_names[i], w.obstacles[i]),
-                           int(w.obstacle_skip[i]) | unmasked(i), int(w.obstacle_kind[i])))
+        # Python ints read once (a numpy scalar per field per row cost ~1 us a row)
+        skips, kinds, names = w.obstacle_skip.tolist(), w.obstacle_kind.tolist(), model.obstacle_names
+        for i in rows.tolist():
+            others.append((_obstacle_object(names[i], w.obstacles[i]), skips[i] | masked[i],
+                           kinds[i]))
         for i in range(nb):
             if box_mask is None or box_mask[i]:
                 others.append((_box_object(model.box_names[i], w.boxes[i]),
@@ -576,7 +589,7 @@ class CollisionChecker:
         self.n_slots = 1 + self.n_self_pairs
         """Coal's slots: every obstacle pair in one (the global motion bound), then each self
         pair in its own (its relative bound, the kernel's)."""
-        self.weight = np.vstack([w.reach[None, :], self_slots])
+        self.weight = np.concatenate((w.reach[None, :], self_slots))
         # this thread's buffers for the arm's side (a checker lives in one thread; each
         # evaluation reads what it computed before returning, so checkers may share them)
         self.data, self.gdata_self, self._results_self = _thread_buffers(robot, self.geom_self)
