@@ -396,12 +396,15 @@ def _model(robot: RobotModel, scene, settings: RRTSettings) -> CollisionModel:
 
 
 def end_margin(model: CollisionModel, q_start: np.ndarray, q_goal: np.ndarray,
-               margin: float) -> float:
+               margin: float, *, by_kind: tuple | None = None) -> float:
     """``margin`` lowered to half the obstacle clearance of an end that is closer (but clear),
-    so a path can leave it; the self margin likewise (``model.world.self_margin``)."""
-    obstacle = min(min(by_kind["scene"], by_kind["environment"])
-                   for by_kind in (model.clearance_by_kind(q) for q in (q_start, q_goal)))
-    model.leave_self_margin((q_start, q_goal))
+    so a path can leave it; the self margin likewise (``model.world.self_margin``,
+    ``CollisionModel.leave_self_margin``). ``by_kind``: both ends' ``model.clearance_by_kind``
+    when the caller has them already."""
+    if by_kind is None:
+        by_kind = (model.clearance_by_kind(q_start), model.clearance_by_kind(q_goal))
+    obstacle = min(min(kinds["scene"], kinds["environment"]) for kinds in by_kind)
+    model.leave_self_margin(own=min(kinds["self"] for kinds in by_kind))
     return min(margin, 0.5 * obstacle)
 
 
