@@ -21,8 +21,9 @@ Two facts the rest of ``app.core.motion`` relies on:
 
 - **Exact peaks.** ``qdd`` is a cubic on each interval, so ``|qdd|`` peaks at an end or at a
   root of the jerk (a quadratic, closed form); ``qd`` is a quartic whose extrema are the roots
-  of ``qdd`` (a cubic: the eigenvalues of its companion matrix, all intervals at once); ``q``
-  peaks at an end or a root of ``qd``. ``peaks`` returns all three maxima per interval.
+  of ``qdd`` (a cubic: Cardano's formula, all intervals in one compiled call); ``q`` peaks at
+  an end or a root of ``qd``. ``peaks`` returns the velocity and acceleration maxima per
+  interval, ``position_violations`` the intervals that leave the position limits.
 - **Exact time scaling.** Stretching every time by ``k`` and dividing velocities by ``k`` and
   accelerations by ``k^2`` gives the same path, ``q_k(k t) = q(t)`` (the interpolant is
   unique), so a collision check made before the scaling holds after it, and the peaks scale
@@ -33,10 +34,12 @@ Units: seconds, radians, rad/s, rad/s^2.
 
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,77 +229,170 @@ def peaks(qu: Quintic) -> tuple[np.ndarray, np.ndarray]:
 
     ``qdd`` is a cubic: its extrema are at the ends or the roots of the jerk (a quadratic);
     ``qd`` is a quartic: its extrema are at the ends or the roots of ``qdd`` (a cubic, by
-    Cardano's formula polished with Newton steps), all intervals and joints at once."""
+    Cardano's formula polished with Newton steps), all intervals and joints in one compiled
+    call (``_peaks_kernel``)."""
     return interval_peaks(qu.coef, qu.intervals)
 
 
 def interval_peaks(coef: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``peaks`` of quintic coefficients ``coef`` (6, M, n) on intervals of lengths ``h`` (M,)."""
     M, n = coef.shape[1], coef.shape[2]
-    if M == 0:
-        z = np.zeros((0, n))
-        return z, z
-    hh = np.broadcast_to(np.asarray(h, dtype=float)[:, None], (M, n))
-    _, c1, c2, c3, c4, c5 = coef
-    zero = np.zeros_like(hh)
-    acc_roots = _cubic_roots(20 * c5, 12 * c4, 6 * c3, 2 * c2)
-    jerk_roots = _quadratic_roots(60 * c5, 24 * c4, 6 * c3)
-
-    def vel(t):
-        return c1 + t * (2 * c2 + t * (3 * c3 + t * (4 * c4 + t * 5 * c5)))
-
-    def acc(t):
-        return 2 * c2 + t * (6 * c3 + t * (12 * c4 + t * 20 * c5))
-
-    def best(f, taus):
-        out = np.maximum(np.abs(f(zero)), np.abs(f(hh)))
-        for t in taus:
-            ok = np.isfinite(t) & (t > 0.0) & (t < hh)
-            out = np.maximum(out, np.where(ok, np.abs(f(np.where(ok, t, 0.0))), 0.0))
-        return out
-
-    return best(vel, acc_roots), best(acc, jerk_roots)
+    vel = np.empty((M, n))
+    acc = np.empty((M, n))
+    if M:
+        _peaks_kernel(np.ascontiguousarray(coef, dtype=float),
+                      np.ascontiguousarray(h, dtype=float), vel, acc)
+    return vel, acc
 
 
-def _quadratic_roots(a, b, c):
-    """The real roots of ``a x^2 + b x + c`` elementwise (NaN where none; the linear case
-    where ``a`` vanishes), as a list of arrays."""
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        disc = b * b - 4.0 * a * c
-        root = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
-        qq = -0.5 * (b + np.where(b >= 0.0, root, -root))
-        return [qq / a, c / qq, -c / b]
+# The kernel below evaluates, per interval and joint, the same candidates with the same
+# arithmetic (operation for operation) as the array formulas it replaced (issue 14: those took
+# ~3-6 ms a request in numpy temporaries), so the maxima are unchanged. Its error model is
+# numpy's: a division by zero gives inf or NaN, which the candidate filter drops, as before.
+
+_XI = (-0.5, math.sqrt(3.0) / 2.0)
+"""A primitive cube root of unity (real, imaginary part): Cardano's three roots are
+``C xi^k``."""
+_XI2 = (_XI[0] * _XI[0] - _XI[1] * _XI[1], _XI[0] * _XI[1] + _XI[1] * _XI[0])
+_THIRD = 1.0 / 3.0
 
 
-def _cubic_roots(a, b, c, d):
-    """The real roots of ``a x^3 + b x^2 + c x + d`` elementwise (NaN where none), as a list
-    of arrays: Cardano's formula in complex arithmetic, then two Newton steps; where ``a`` is
-    negligible, the quadratic's."""
-    scale = np.maximum.reduce([np.abs(a), np.abs(b), np.abs(c), np.abs(d)])
-    cubic = np.abs(a) > 1e-9 * scale
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        A = np.where(cubic, a, 1.0)
-        B, C, D = b / A, c / A, d / A  # monic: x^3 + B x^2 + C x + D
-        d0 = B * B - 3.0 * C
-        d1 = 2.0 * B ** 3 - 9.0 * B * C + 27.0 * D
-        sq = np.sqrt((d1 * d1 - 4.0 * d0 ** 3).astype(complex))
-        big = np.where(np.abs(d1 + sq) >= np.abs(d1 - sq), d1 + sq, d1 - sq)
-        Cc = (0.5 * big) ** (1.0 / 3.0)
-        xi = complex(-0.5, math.sqrt(3.0) / 2.0)
-        out = []
-        for k in range(3):
-            ck = Cc * xi ** k
-            safe = np.where(np.abs(ck) > 0.0, ck, 1.0)
-            x = np.where(np.abs(ck) > 0.0, -(B + ck + d0 / safe) / 3.0, -B / 3.0)
-            real = np.abs(x.imag) <= 1e-6 * np.maximum(1.0, np.abs(x.real))
-            r = x.real
-            for _ in range(2):  # Newton polish
-                f = ((r + B) * r + C) * r + D
-                df = (3.0 * r + 2.0 * B) * r + C
-                r = np.where(np.abs(df) > 0.0, r - f / np.where(df == 0.0, 1.0, df), r)
-            out.append(np.where(cubic & real, r, np.nan))
-    quad = _quadratic_roots(b, c, d)
-    return out + [np.where(cubic, np.nan, r) for r in quad]
+@njit(cache=True, error_model="numpy")
+def _bigger(out, value):
+    """``np.maximum(out, value)``: NaN when either is (a NaN coefficient gives a NaN peak)."""
+    if out != out or value != value:
+        return math.nan
+    return out if out >= value else value
+
+
+@njit(cache=True, error_model="numpy")
+def _quintic_vel(c1, c2, c3, c4, c5, t):
+    """``qd(t)`` of one interval's quintic (rad/s; ``t`` s from its start)."""
+    return c1 + t * (2 * c2 + t * (3 * c3 + t * (4 * c4 + t * 5 * c5)))
+
+
+@njit(cache=True, error_model="numpy")
+def _quintic_acc(c2, c3, c4, c5, t):
+    """``qdd(t)`` of one interval's quintic (rad/s^2)."""
+    return 2 * c2 + t * (6 * c3 + t * (12 * c4 + t * 20 * c5))
+
+
+@njit(cache=True, error_model="numpy")
+def _quadratic_roots(a, b, c, out, at):
+    """The three candidate roots of ``a x^2 + b x + c`` into ``out[at:at + 3]``: the two of
+    the quadratic (NaN or inf where there are none) and the linear case's ``-c / b`` (for a
+    vanishing ``a``); the caller keeps those that are finite and inside the interval."""
+    disc = b * b - 4.0 * a * c
+    root = math.sqrt(disc) if disc >= 0.0 else math.nan
+    qq = -0.5 * (b + (root if b >= 0.0 else -root))
+    out[at] = qq / a
+    out[at + 1] = c / qq
+    out[at + 2] = -c / b
+
+
+_COS_THIRD_PI = math.cos(math.pi / 3.0)
+_SIN_THIRD_PI = math.sin(math.pi / 3.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _cube_root(re, im):
+    """The principal cube root ``(re, im)`` of ``re + i im`` (``z ** (1/3)``), in polar
+    form: one real cube root and, off the positive real axis, the angle's third (the complex
+    power's logarithm and exponential cost several times as much)."""
+    if im == 0.0:
+        if re >= 0.0:
+            return np.cbrt(re), 0.0
+        r = np.cbrt(-re)  # the angle is pi
+        return r * _COS_THIRD_PI, r * _SIN_THIRD_PI
+    r = np.cbrt(math.hypot(re, im))
+    phi = math.atan2(im, re) / 3.0
+    return r * math.cos(phi), r * math.sin(phi)
+
+
+@njit(cache=True, error_model="numpy")
+def _cubic_roots(a, b, c, d, out):
+    """The real roots of ``a x^3 + b x^2 + c x + d`` into ``out[0:6]`` (NaN where none):
+    Cardano's formula then two Newton steps (``out[0:3]``); where ``a`` is negligible, the
+    quadratic's candidates (``out[3:6]``). The complex arithmetic is written out in real and
+    imaginary parts, as numpy computes it (its division is Smith's)."""
+    scale = max(abs(a), abs(b), abs(c), abs(d))
+    cubic = abs(a) > 1e-9 * scale
+    A = a if cubic else 1.0
+    B, C, D = b / A, c / A, d / A  # monic: x^3 + B x^2 + C x + D
+    d0 = B * B - 3.0 * C
+    d1 = 2.0 * (B * B * B) - 9.0 * B * C + 27.0 * D
+    disc = d1 * d1 - 4.0 * (d0 * d0 * d0)
+    if disc >= 0.0:  # sqrt(disc) is real: the larger of d1 +- it has d1's sign
+        sq = math.sqrt(disc)
+        big = d1 + sq if abs(d1 + sq) >= abs(d1 - sq) else d1 - sq
+        Cr, Ci = _cube_root(0.5 * big, 0.0)
+    else:  # sqrt(disc) = i sqrt(-disc): d1 +- it are as large
+        Cr, Ci = _cube_root(0.5 * d1, 0.5 * math.sqrt(-disc))
+    for k in range(3):
+        wr, wi = (1.0, 0.0) if k == 0 else (_XI if k == 1 else _XI2)
+        cr, ci = Cr * wr - Ci * wi, Cr * wi + Ci * wr  # C xi^k
+        if math.hypot(cr, ci) > 0.0:
+            if abs(cr) >= abs(ci):  # d0 / ck
+                rat = ci / cr
+                scl = 1.0 / (cr + ci * rat)
+                qr, qi = d0 * scl, -(d0 * rat) * scl
+            else:
+                rat = cr / ci
+                scl = 1.0 / (ci + cr * rat)
+                qr, qi = (d0 * rat) * scl, -d0 * scl
+            xr, xi = -(B + cr + qr) * _THIRD, -(ci + qi) * _THIRD  # -(B + ck + d0/ck) / 3
+        else:
+            xr, xi = -B / 3.0, 0.0
+        real = abs(xi) <= 1e-6 * max(1.0, abs(xr))
+        r = xr
+        for _ in range(2):  # Newton polish
+            f = ((r + B) * r + C) * r + D
+            df = (3.0 * r + 2.0 * B) * r + C
+            if abs(df) > 0.0:
+                r = r - f / df
+        out[k] = r if cubic and real else math.nan
+    _quadratic_roots(b, c, d, out, 3)
+    if cubic:
+        out[3] = out[4] = out[5] = math.nan
+
+
+@njit(cache=True, error_model="numpy")
+def _peaks_kernel(coef, h, vel, acc):
+    """``interval_peaks`` into ``vel``, ``acc`` (M, n): the largest ``|qdd|`` over the ends
+    and the roots of the jerk inside the interval; the largest ``|qd|`` over the ends and the
+    real roots of ``qdd`` inside it.
+
+    ``qdd`` is monotone between the jerk's roots, so when it has one strict sign at the ends
+    and at those roots it has no root inside, ``qd`` is monotone and peaks at an end: Cardano
+    (most of the cost) runs only for the other intervals (a few percent of a motion's)."""
+    M, n = coef.shape[1], coef.shape[2]
+    roots = np.empty(6)
+    for i in range(M):
+        hi = h[i]
+        for j in range(n):
+            c1, c2, c3, c4, c5 = (coef[1, i, j], coef[2, i, j], coef[3, i, j], coef[4, i, j],
+                                  coef[5, i, j])
+            q0 = _quintic_acc(c2, c3, c4, c5, 0.0)
+            q1 = _quintic_acc(c2, c3, c4, c5, hi)
+            a = _bigger(abs(q0), abs(q1))
+            lo, up = min(q0, q1), max(q0, q1)  # NaN: no sign, the roots are looked for
+            _quadratic_roots(60 * c5, 24 * c4, 6 * c3, roots, 0)
+            for k in range(3):
+                t = roots[k]
+                if math.isfinite(t) and t > 0.0 and t < hi:
+                    qt = _quintic_acc(c2, c3, c4, c5, t)
+                    a = _bigger(a, abs(qt))
+                    lo, up = min(lo, qt), max(up, qt)
+            acc[i, j] = a
+            v = _bigger(abs(_quintic_vel(c1, c2, c3, c4, c5, 0.0)),
+                        abs(_quintic_vel(c1, c2, c3, c4, c5, hi)))
+            if not (lo > 0.0 or up < 0.0):  # qdd may vanish inside: its roots
+                _cubic_roots(20 * c5, 12 * c4, 6 * c3, 2 * c2, roots)
+                for k in range(6):
+                    t = roots[k]
+                    if math.isfinite(t) and t > 0.0 and t < hi:
+                        v = _bigger(v, abs(_quintic_vel(c1, c2, c3, c4, c5, t)))
+            vel[i, j] = v
 
 
 def position_violations(qu: Quintic, lower: np.ndarray, upper: np.ndarray,
