@@ -540,40 +540,14 @@ def _peaks(breaks, coef, piece, grid, x, u):
     On grid interval i (inside spline piece p), with tau = s - grid[i] in [0, D]:
     qdd(tau) = al + be tau + ga tau^2 and qd(tau) = q'(tau) sqrt(x_i + 2 u tau). |qdd| peaks
     at an end or the quadratic's vertex; |qd| at an end or a root of qdd (d|qd|^2/dt = 2 qd qdd).
+    Compiled (``topp.grid_peaks``): it runs after every TOPP-RA solve.
     """
-    c = coef[:, piece, :]
-    c0, c1, c2 = c[0], c[1], c[2]
-    sig = (grid[:-1] - breaks[piece])[:, None]
-    D = np.diff(grid)[:, None]
-    xi = x[:-1][:, None]
-    uu = u[:, None]
-    A = 6.0 * c0 * sig + 2.0 * c1  # q'' at the interval's start
-    C = (3.0 * c0 * sig + 2.0 * c1) * sig + c2  # q' at the interval's start
-    al = A * xi + uu * C
-    be = 3.0 * uu * A + 6.0 * c0 * xi
-    ga = 15.0 * c0 * uu
-
-    def qdd(t):
-        return al + (be + ga * t) * t
-
-    def qd(t):
-        return (C + (A + 3.0 * c0 * t) * t) * np.sqrt(np.maximum(xi + 2.0 * uu * t, 0.0))
-
-    def valid(t):
-        return np.where(np.isfinite(t) & (t > 0.0) & (t < D), t, 0.0)
-
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = valid(-be / (2.0 * ga))
-        disc = be * be - 4.0 * al * ga
-        root = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
-        qq = -0.5 * (be + np.where(be >= 0.0, root, -root))
-        r1 = valid(qq / ga)
-        r2 = valid(al / qq)
-        r3 = valid(-al / be)  # the linear case (ga = 0)
-    zero = np.zeros_like(D)
-    acc = np.maximum.reduce([np.abs(qdd(zero)), np.abs(qdd(D)), np.abs(qdd(vertex))])
-    vel = np.maximum.reduce([np.abs(qd(zero)), np.abs(qd(D)), np.abs(qd(r1)), np.abs(qd(r2)),
-                             np.abs(qd(r3))])
+    N, n = len(grid) - 1, coef.shape[2]
+    vel, acc = np.empty((N, n)), np.empty((N, n))
+    topp.grid_peaks(np.ascontiguousarray(breaks, dtype=float), np.ascontiguousarray(coef),
+                    np.ascontiguousarray(piece, dtype=np.int64),
+                    np.ascontiguousarray(grid, dtype=float), np.ascontiguousarray(x, dtype=float),
+                    np.ascontiguousarray(u, dtype=float), vel, acc)
     return vel, acc
 
 
@@ -608,21 +582,12 @@ def _second_derivative_bound(coef: np.ndarray, breaks: np.ndarray) -> np.ndarray
 
 
 def _position_violations(coef, breaks, lower, upper) -> np.ndarray:
-    """Pieces (indices) on which some joint leaves its position limits."""
-    h = np.diff(breaks)[:, None]
-    c0, c1, c2, c3 = coef
-    cands = [np.zeros_like(h) + 0.0, h]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        disc = 4.0 * c1 * c1 - 12.0 * c0 * c2
-        root = np.sqrt(np.where(disc >= 0.0, disc, np.nan))
-        for sgn in (1.0, -1.0):
-            cands.append((-2.0 * c1 + sgn * root) / (6.0 * c0))
-        cands.append(-c2 / (2.0 * c1))
-    bad = np.zeros(len(h), dtype=bool)
-    for t in cands:
-        t = np.where(np.isfinite(t) & (t >= 0.0) & (t <= h), t, 0.0)
-        q = ((c0 * t + c1) * t + c2) * t + c3
-        bad |= ((q < lower - 1e-9) | (q > upper + 1e-9)).any(axis=1)
+    """Pieces (indices) on which some joint leaves its position limits (rad, 1e-9 of slack):
+    at an end or an extremum, the roots of q' (``topp.spline_position_flags``)."""
+    bad = np.empty(coef.shape[1], dtype=np.bool_)
+    topp.spline_position_flags(np.ascontiguousarray(breaks, dtype=float),
+                               np.ascontiguousarray(coef), np.ascontiguousarray(lower, dtype=float),
+                               np.ascontiguousarray(upper, dtype=float), 1e-9, bad)
     return np.flatnonzero(bad)
 
 
@@ -856,16 +821,16 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
 
 def _grid(breaks: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Grid points (every knot among them), the piece of each interval, the grid index of
-    each knot."""
-    pts = [breaks[:1]]
-    piece = []
-    knot_at = [0]
-    for p in range(len(breaks) - 1):
-        m = max(1, int(math.ceil((breaks[p + 1] - breaks[p]) / step)))
-        pts.append(np.linspace(breaks[p], breaks[p + 1], m + 1)[1:])
-        piece.append(np.full(m, p))
-        knot_at.append(knot_at[-1] + m)
-    return np.concatenate(pts), np.concatenate(piece), np.array(knot_at)
+    each knot: each piece cut into ``ceil(length / step)`` equal intervals (rad of s;
+    ``topp.grid_points``, counted, then filled)."""
+    breaks = np.ascontiguousarray(breaks, dtype=float)
+    step = float(step)
+    none = np.empty(0, dtype=np.int64)
+    N = topp.grid_points(breaks, step, np.empty(0), none, none, False)
+    grid, piece = np.empty(N + 1), np.empty(N, dtype=np.int64)
+    knot_at = np.empty(len(breaks), dtype=np.int64)
+    topp.grid_points(breaks, step, grid, piece, knot_at, True)
+    return grid, piece, knot_at
 
 
 def _toppra_profile(breaks, coef, grid, piece, vlim, alim) -> np.ndarray | None:

@@ -30,6 +30,8 @@ travel, ``x`` in (rad/s)^2 per rad^2 of ``s``, limits in rad/s and rad/s^2.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -293,6 +295,136 @@ def smoothed_times(gt, gs, gx, gu, w, targets, out):
         out[k] = 0.5 * (lo + hi)
 
 
+# -- the spline's and the profile's closed forms, for ``timing`` ---------------------------------
+# Each kernel computes, per piece or grid interval and joint, what the numpy array formulas
+# it replaced computed, operation for operation (issue 14: those temporaries cost ~2 ms a
+# request); divisions by zero give inf or NaN (numpy's error model), which the candidate
+# filters drop as before.
+
+
+@njit(cache=True, error_model="numpy")
+def grid_points(breaks, step, grid, piece, knot_at, fill):
+    """``timing._grid``: every piece ``p`` cut into ``m_p = max(1, ceil(h_p / step))`` equal
+    intervals (``np.linspace``'s points: ``start + k (h_p / m_p)``, the last the piece's end).
+    With ``fill`` False only counts; returns the number of intervals ``N``. ``grid`` (N+1,),
+    ``piece`` (N,) and ``knot_at`` (K+1,) are filled when ``fill``."""
+    K = breaks.shape[0] - 1
+    N = 0
+    if fill:
+        grid[0] = breaks[0]
+        knot_at[0] = 0
+    for p in range(K):
+        a, b = breaks[p], breaks[p + 1]
+        m = max(1, int(math.ceil((b - a) / step)))
+        if fill:
+            delta = b - a
+            stride = delta / m
+            for k in range(1, m):
+                if stride == 0.0:  # linspace's path for denormal steps
+                    grid[N + k] = k / m * delta + a
+                else:
+                    grid[N + k] = k * stride + a
+            grid[N + m] = b
+            for k in range(m):
+                piece[N + k] = p
+            knot_at[p + 1] = N + m
+        N += m
+    return N
+
+
+@njit(cache=True, error_model="numpy")
+def spline_position_flags(breaks, coef, lower, upper, tol, bad):
+    """``timing._position_violations``: ``bad[p]`` when a joint of piece ``p`` leaves
+    ``[lower - tol, upper + tol]`` at an end or an extremum (the roots of ``q'``, a quadratic,
+    and its linear case)."""
+    K = coef.shape[1]
+    n = coef.shape[2]
+    cands = np.empty(5)
+    for p in range(K):
+        h = breaks[p + 1] - breaks[p]
+        out = False
+        for j in range(n):
+            c0, c1, c2, c3 = coef[0, p, j], coef[1, p, j], coef[2, p, j], coef[3, p, j]
+            disc = 4.0 * c1 * c1 - 12.0 * c0 * c2
+            root = math.sqrt(disc) if disc >= 0.0 else math.nan
+            cands[0] = 0.0
+            cands[1] = h
+            cands[2] = (-2.0 * c1 + root) / (6.0 * c0)
+            cands[3] = (-2.0 * c1 - root) / (6.0 * c0)
+            cands[4] = -c2 / (2.0 * c1)
+            for k in range(5):
+                t = cands[k]
+                if not (math.isfinite(t) and t >= 0.0 and t <= h):
+                    t = 0.0
+                q = ((c0 * t + c1) * t + c2) * t + c3
+                if q < lower[j] - tol or q > upper[j] + tol:
+                    out = True
+        bad[p] = out
+
+
+@njit(cache=True, error_model="numpy")
+def _largest(values):
+    """``np.maximum.reduce`` of a few numbers: NaN when one is."""
+    out = values[0]
+    for k in range(1, values.shape[0]):
+        v = values[k]
+        if out != out or v != v:
+            return math.nan
+        if v > out:
+            out = v
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def grid_peaks(breaks, coef, piece, grid, x, u, vel, acc):
+    """``timing._peaks``: the largest ``|qd_j|`` and ``|qdd_j|`` (N, n) on every grid interval
+    of the profile ``x`` (sd^2 at the grid points), ``u`` (sdd per interval). On interval
+    ``i`` with ``tau`` in ``[0, D]``: ``qdd = al + be tau + ga tau^2`` peaks at an end or its
+    vertex, ``qd = q'(tau) sqrt(x_i + 2 u tau)`` at an end or a root of ``qdd``."""
+    N = grid.shape[0] - 1
+    n = coef.shape[2]
+    a3 = np.empty(3)
+    v5 = np.empty(5)
+    ts = np.empty(5)
+    for i in range(N):
+        p = piece[i]
+        sig = grid[i] - breaks[p]
+        D = grid[i + 1] - grid[i]
+        xi = x[i]
+        uu = u[i]
+        for j in range(n):
+            c0, c1, c2 = coef[0, p, j], coef[1, p, j], coef[2, p, j]
+            A = 6.0 * c0 * sig + 2.0 * c1  # q'' at the interval's start
+            C = (3.0 * c0 * sig + 2.0 * c1) * sig + c2  # q' at the interval's start
+            al = A * xi + uu * C
+            be = 3.0 * uu * A + 6.0 * c0 * xi
+            ga = 15.0 * c0 * uu
+            disc = be * be - 4.0 * al * ga
+            root = math.sqrt(disc) if disc >= 0.0 else math.nan
+            qq = -0.5 * (be + (root if be >= 0.0 else -root))
+            ts[0] = 0.0
+            ts[1] = D
+            ts[2] = qq / ga
+            ts[3] = al / qq
+            ts[4] = -al / be  # the linear case (ga = 0)
+            vertex = -be / (2.0 * ga)
+            if not (math.isfinite(vertex) and vertex > 0.0 and vertex < D):
+                vertex = 0.0
+            for k in range(3):
+                t = ts[k] if k < 2 else vertex
+                a3[k] = abs(al + (be + ga * t) * t)
+            for k in range(5):
+                t = ts[k]
+                if k >= 2 and not (math.isfinite(t) and t > 0.0 and t < D):
+                    t = 0.0
+                w = xi + 2.0 * uu * t
+                if w < 0.0:
+                    w = 0.0
+                v5[k] = abs((C + (A + 3.0 * c0 * t) * t) * math.sqrt(w))
+            acc[i, j] = _largest(a3)
+            vel[i, j] = _largest(v5)
+
+
 def profile(breaks: np.ndarray, coef: np.ndarray, grid: np.ndarray, piece: np.ndarray,
             vlim: np.ndarray, alim: np.ndarray) -> np.ndarray | None:
     """``x = sd^2`` (N+1,) at ``grid`` for the spline ``coef`` on ``breaks`` (grid interval
@@ -311,5 +443,5 @@ def profile(breaks: np.ndarray, coef: np.ndarray, grid: np.ndarray, piece: np.nd
     return xs if ok else None
 
 
-__all__ = ["natural_spline", "path_derivatives", "profile", "smoothed_times", "solve",
-           "spline_coefficients"]
+__all__ = ["grid_peaks", "grid_points", "natural_spline", "path_derivatives", "profile",
+           "smoothed_times", "solve", "spline_coefficients", "spline_position_flags"]
