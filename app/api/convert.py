@@ -188,12 +188,29 @@ def joint_trajectory(robot: RobotModel, executed) -> dict:
     """A ``JointTrajectory`` of an executed motion (``motion.quintic.Quintic``): the
     controller's joint names and every point with its positions, velocities, accelerations
     and time from start."""
+    points = [{"positions": q, "velocities": v, "accelerations": a, "time_from_start": t}
+              for q, v, a, t in zip(executed.q.tolist(), executed.qd.tolist(),
+                                    executed.qdd.tolist(), executed.t.tolist())]
+    finite = all(np.isfinite(a).all() for a in (executed.q, executed.qd, executed.qdd, executed.t))
     return {
         "joint_names": list(robot.controller_joint_names),
-        "points": [{"positions": q, "velocities": v, "accelerations": a, "time_from_start": t}
-                   for q, v, a, t in zip(executed.q.tolist(), executed.qd.tolist(),
-                                         executed.qdd.tolist(), executed.t.tolist())],
+        "points": _Checked(points) if finite else points,
     }
+
+
+class _Checked(list):
+    """A list ``json_safe`` passes over: built from arrays whose every number numpy found
+    finite, so the walk over its elements (most of an answer's) would change nothing."""
+
+
+def _plain(array) -> list:
+    """``array.tolist()``, marked ``_Checked`` when every number in it is finite (one numpy
+    check instead of ``json_safe``'s walk over its rows)."""
+    a = np.asarray(array)
+    out = a.tolist()
+    if a.ndim < 2 or not (a.dtype.kind in "fiu" and np.isfinite(a).all()):
+        return out
+    return _Checked(out)
 
 
 def _near(kinds: dict | None) -> dict | None:
@@ -276,7 +293,7 @@ def samples(executed, dt: float, max_samples: int) -> dict:
             f"samples; at most {max_samples} per response (raise sample_dt or the velocity and "
             "acceleration scales)", field="motion.sample_dt")
     t, q, qd, qdd = executed.sample_dense(dt)
-    return {"t": t.tolist(), "q": q.tolist(), "qd": qd.tolist(), "qdd": qdd.tolist()}
+    return {"t": t.tolist(), "q": _plain(q), "qd": _plain(qd), "qdd": _plain(qdd)}
 
 
 POINT_BYTES = 480
@@ -333,7 +350,7 @@ def plan_response(robot: RobotModel, motion: Motion, request: PlanRequest, *,
         "seed": int(result.seed),
         "start": result.start.tolist(),
         "goal": np.asarray(goal).tolist(),
-        "waypoints": np.asarray(path).tolist(),
+        "waypoints": _plain(path),
         "trajectory": None if executed is None else joint_trajectory(robot, executed),
         "retreat": None if retreat is None else joint_trajectory(robot, retreat),
         "approach": None if motion.approach is None else approach_info(
@@ -466,7 +483,7 @@ def _motion_out(robot: RobotModel, m, request: CycleRequest, max_samples: int,
         "planner": r.planner,
         "start": r.start.tolist(),
         "goal": np.asarray(goal).tolist(),
-        "waypoints": np.asarray(path).tolist(),
+        "waypoints": _plain(path),
         "trajectory": None if executed is None else joint_trajectory(robot, executed),
         "metrics": executed_metrics(robot, r, executed, path, np.asarray(goal), kinds, vlim,
                                     alim),
@@ -490,7 +507,7 @@ def _retreat_out(robot: RobotModel, approach, request: CycleRequest) -> dict:
     return {
         "type": "motion", "kind": "retreat", "status": "reached", "reason": None,
         "moveit_error_code": moveit.code_for(None), "planner": "line",
-        "start": path[0].tolist(), "goal": path[-1].tolist(), "waypoints": path.tolist(),
+        "start": path[0].tolist(), "goal": path[-1].tolist(), "waypoints": _plain(path),
         "trajectory": joint_trajectory(robot, executed), "metrics": figures,
         "diagnostics": None,
     }
@@ -538,6 +555,8 @@ def json_safe(value):
     clearance is infinite when no obstacle is within the arm's reach)."""
     if isinstance(value, dict):
         return {k: json_safe(v) for k, v in value.items()}
+    if type(value) is _Checked:
+        return list(value)
     if isinstance(value, (list, tuple)):
         # most of an answer is short lists of finite floats (trajectory points, waypoints):
         # one C-level sum tells them apart (issue 14: the walk took ~1 ms of a 77 kB answer).

@@ -120,9 +120,7 @@ class Quintic:
         times: the points are ~13 ms apart, so this is the arc length to ~1e-6)."""
         if len(self.t) < 2:
             return 0.0
-        frac = np.arange(per_interval) / per_interval
-        t = np.append((self.t[:-1, None] + frac * self.intervals[:, None]).ravel(), self.t[-1])
-        return float(np.linalg.norm(np.diff(self.sample(t)[0], axis=0), axis=1).sum())
+        return float(_path_length(self.t, self.coef, int(per_interval)))
 
     def peak_ratios(self, vlim, alim) -> tuple[float, float]:
         """Largest ``|qd_j| / vlim_j`` and ``|qdd_j| / alim_j`` over the motion (exact)."""
@@ -163,6 +161,38 @@ class Quintic:
         order = np.argsort(t, kind="stable")
         return Quintic(t[order], np.vstack([self.q, q])[order], np.vstack([self.qd, qd])[order],
                        np.vstack([self.qdd, qdd])[order])
+
+
+@njit(cache=True)
+def _path_length(t, coef, per_interval):
+    """``Quintic.path_length``: the sum of the joint-space chords between the positions at
+    ``t[i] + (k / per_interval) h_i`` (every interval, ``k < per_interval``) and the end, each
+    evaluated on its own interval's polynomial as ``sample`` does (one compiled pass instead
+    of ``sample``'s (6, 8K, n) gather)."""
+    M, n = coef.shape[1], coef.shape[2]
+    prev = np.empty(n)
+    cur = np.empty(n)
+    total = 0.0
+    first = True
+    for i in range(M + 1):
+        last = i == M
+        ii = M - 1 if last else i
+        for k in range(1 if last else per_interval):
+            if last:
+                tau = t[M] - t[M - 1]
+            else:
+                tau = (t[i] + (k / per_interval) * (t[i + 1] - t[i])) - t[i]
+            for j in range(n):
+                cur[j] = coef[0, ii, j] + tau * (coef[1, ii, j] + tau * (coef[2, ii, j] + tau * (
+                    coef[3, ii, j] + tau * (coef[4, ii, j] + tau * coef[5, ii, j]))))
+            if not first:
+                d = 0.0
+                for j in range(n):
+                    d += (cur[j] - prev[j]) ** 2
+                total += math.sqrt(d)
+            first = False
+            prev[:] = cur
+    return total
 
 
 def _coefficients(t, q, qd, qdd) -> np.ndarray:
