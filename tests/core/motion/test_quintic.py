@@ -45,6 +45,31 @@ def test_peaks_are_the_dense_maxima(seed):
         np.testing.assert_allclose(np.abs(qdd).max(axis=0), acc[i], rtol=1e-5)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_peaks_are_the_maxima_at_the_ends_and_the_roots(seed):
+    # the compiled kernel against numpy's polynomial roots: |qd| at the ends and the real roots
+    # of qdd inside each interval, |qdd| at the ends and the roots of the jerk (also for
+    # intervals where qdd has one sign, which the kernel settles without Cardano, and for
+    # motions at rest or with joints that do not move)
+    qu = _random(seed)
+    if seed == 3:
+        q = qu.q.copy()
+        q[:, :2] = q[0, :2]
+        qu = Quintic(qu.t, q, np.where(np.arange(6) < 2, 0.0, qu.qd), np.where(
+            np.arange(6) < 2, 0.0, qu.qdd))
+    vel, acc = peaks(qu)
+    for i, h in enumerate(qu.intervals):
+        for j in range(6):
+            c = qu.coef[:, i, j]
+            d1 = np.polynomial.Polynomial(c).deriv()
+            best = []
+            for f in (d1, d1.deriv()):
+                r = f.deriv().roots() if f.deriv().degree() > 0 else np.zeros(0)
+                r = r.real[(np.abs(r.imag) < 1e-9) & (r.real > 0) & (r.real < h)]
+                best.append(np.abs(f(np.concatenate([[0.0, h], r]))).max())
+            np.testing.assert_allclose([vel[i, j], acc[i, j]], best, rtol=1e-9, atol=1e-12)
+
+
 def test_scaling_keeps_the_path_and_scales_the_peaks_exactly():
     qu = _random(7)
     k = 1.37
