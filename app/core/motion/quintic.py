@@ -34,7 +34,6 @@ Units: seconds, radians, rad/s, rad/s^2.
 
 from __future__ import annotations
 
-import cmath
 import math
 from dataclasses import dataclass, field
 
@@ -275,10 +274,12 @@ def interval_peaks(coef: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndar
     return vel, acc
 
 
-# The kernel below evaluates, per interval and joint, the same candidates with the same
-# arithmetic (operation for operation) as the array formulas it replaced (issue 14: those took
-# ~3-6 ms a request in numpy temporaries), so the maxima are unchanged. Its error model is
-# numpy's: a division by zero gives inf or NaN, which the candidate filter drops, as before.
+# The kernel below evaluates, per interval and joint, the same candidates with the arithmetic
+# of the array formulas it replaced (issue 14: those took ~3-6 ms a request in numpy
+# temporaries), except the cube root (polar form) and the cubes (products), which move
+# Cardano's estimates by rounding only, before the Newton steps (the examples' and six
+# canopies' served motions came out bit for bit the same). Its error model is numpy's: a
+# division by zero gives inf or NaN, which the candidate filter drops, as before.
 
 _XI = (-0.5, math.sqrt(3.0) / 2.0)
 """A primitive cube root of unity (real, imaginary part): Cardano's three roots are
@@ -344,7 +345,9 @@ def _cubic_roots(a, b, c, d, out):
     """The real roots of ``a x^3 + b x^2 + c x + d`` into ``out[0:6]`` (NaN where none):
     Cardano's formula then two Newton steps (``out[0:3]``); where ``a`` is negligible, the
     quadratic's candidates (``out[3:6]``). The complex arithmetic is written out in real and
-    imaginary parts, as numpy computes it (its division is Smith's)."""
+    imaginary parts, as numpy computes it (its division is Smith's). Ill-conditioned when
+    ``|a|`` is within ~1e-9..1e-6 of the largest coefficient (a far spurious root): there two
+    Newton steps need not reach the roots inside the interval, as with the formulas before."""
     scale = max(abs(a), abs(b), abs(c), abs(d))
     cubic = abs(a) > 1e-9 * scale
     A = a if cubic else 1.0
