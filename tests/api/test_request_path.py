@@ -130,3 +130,14 @@ def test_json_safe_matches_the_element_wise_walk():
     assert convert.json_safe([1e308, 1e308, math.inf]) == [1e308, 1e308, None]  # overflow
     assert convert.json_safe([math.inf, -math.inf]) == [None, None]
     assert convert.json_safe((1.0, 2.0)) == [1.0, 2.0]
+
+
+def test_arrays_checked_finite_once_are_what_the_walk_gives():
+    # _plain marks a finite 2-d array's rows for json_safe to pass over; a non-finite one is
+    # walked (None for inf and NaN), and what comes out is plain lists either way
+    for a in (np.array([[1.0, 2.0], [3.0, 4.0]]), np.array([[1.0, math.inf], [math.nan, 4.0]]),
+              np.zeros((0, 6)), np.arange(6.0)):
+        got = convert.json_safe({"w": convert._plain(a)})
+        want = _reference_json_safe({"w": a.tolist()})
+        assert got == want and type(got["w"]) is list
+        assert all(type(row) is list for row in got["w"] if isinstance(row, list))
