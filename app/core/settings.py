@@ -217,8 +217,16 @@ class RRTSettings:
     """Most halvings when certifying one edge (an edge needing more is refused)."""
     seed: int = 0
     """Seed of the private generators of the samples and of the shortcut points."""
-    shortcut_iterations: int = 50
-    """Random shortcut attempts after a path is found (0: none)."""
+    shortcut_greedy: bool = True
+    """Before the random shortcuts, one greedy pass: from each vertex, the farthest later
+    vertex a certified chord reaches (tried from the far end down). A blocked chord is refused
+    after a few evaluations, so this removes most of the detours for the cost of certifying
+    the chords kept once; the random chords then work on a path of fewer vertices."""
+    shortcut_iterations: int = 15
+    """Random shortcut attempts after a path is found and the greedy pass (0: none). A random
+    chord may start and end inside segments, which the greedy pass cannot; after it, 15 give
+    the length 50 gave alone (issue 14, bench_hard's fallback scenes: 0.755 of the raw length
+    against 0.754) for half the kernel evaluations, and half the waypoints."""
     shortcut_margin: float = 0.01
     """Clearance a chord spliced in by a shortcut keeps, metres (at least ``margin``). Above
     ``margin`` so that shortcuts do not pull the path tight against the foliage: the path is

@@ -15,9 +15,9 @@ and the one certification kernel (``collision.certify``); nothing is ever assume
 (``_grow``): nearest neighbour by a linear scan over the preallocated node arrays (Euclidean in
 joint space), samples uniform in the start-goal box grown by ``sample_padding`` from a private
 ``np.random.default_rng(seed)`` handed in by chunks, the clock read every ``check_every``
-iterations. ``shortcut`` splices straight chords
-between random points of a path (each chord certified the same way before it replaces
-anything; a chord is taken only when it is shorter). ``plan_fallback`` chains both and
+iterations. ``shortcut`` splices straight chords into a path: first greedily from each vertex
+to the farthest later one it reaches, then between random points of the path (each chord
+certified the same way before it replaces anything; a chord is taken only when it is shorter). ``plan_fallback`` chains both and
 validates the result with coal (``app.core.collision.validate.validate_path``): a path that fails is never
 returned.
 """
@@ -258,6 +258,38 @@ def _grow(world, ws, trees, prm, lo, span, samples):
         if count[0] + count[1] >= prm.max_nodes:
             return _NODE_LIMIT
     return _NEED_SAMPLES
+
+
+@njit(cache=True)
+def _greedy_kernel(world, ws, path, path_clear, margin, max_depth, deadline, out, out_clear):
+    """Vertex-to-vertex shortcuts on ``path`` (W, n) whose vertex slot slacks (with ``margin``)
+    are ``path_clear`` (W, slots): from the current vertex, the farthest later one that a
+    straight move certified free with ``margin`` reaches becomes the next (tried from the far
+    end down; a consecutive vertex is the path's own certified segment).
+
+    Cheaper per rad removed than random chords: a blocked chord is refused after a few
+    evaluations (coarse to fine), so the cost is mostly the chords kept, each certified once.
+    Writes the kept vertices to ``out`` / ``out_clear`` (capacity W) and returns their number;
+    stops trying (keeping the rest as it is) once ``deadline`` passes.
+    """
+    w = path.shape[0]
+    out[0] = path[0]
+    out_clear[0] = path_clear[0]
+    m = 1
+    i = 0
+    while i < w - 1:
+        nxt = i + 1
+        if job_clock() <= deadline:
+            for j in range(w - 1, i + 1, -1):
+                if K.certify(world, ws, path[i], path_clear[i], path[j], path_clear[j],
+                             margin, max_depth) > -np.inf:
+                    nxt = j
+                    break
+        out[m] = path[nxt]
+        out_clear[m] = path_clear[nxt]
+        m += 1
+        i = nxt
+    return m
 
 
 @njit(cache=True)
@@ -542,7 +574,8 @@ def shortcut(
     settings: RRTSettings | None = None,
     time_budget_s: float = 0.05,
 ) -> np.ndarray:
-    """``path`` (W, n) shortened by ``settings.shortcut_iterations`` random shortcuts.
+    """``path`` (W, n) shortened by the greedy pass (``settings.shortcut_greedy``) and
+    ``settings.shortcut_iterations`` random shortcuts.
 
     The input is certified first (every vertex and segment keeps ``settings.margin``, or the
     smaller clearance of its two ends if that is below it); a path that does not raises
@@ -575,10 +608,22 @@ def shortcut(
 
 
 def _shortcut(model, path, settings, margin, deadline) -> np.ndarray:
-    """Shortcuts on a certified ``path``; every chord spliced in is free with ``margin``."""
-    if len(path) < 3 or settings.shortcut_iterations == 0:
+    """Shortcuts on a certified ``path``; every chord spliced in is free with ``margin``:
+    the greedy vertex-to-vertex pass first (``RRTSettings.shortcut_greedy``), then the
+    random chords (``shortcut_iterations``) on what it left."""
+    if len(path) < 3 or (settings.shortcut_iterations == 0 and not settings.shortcut_greedy):
         return path.copy()
     slack = np.array([model.slacks(q, margin) for q in path])
+    if settings.shortcut_greedy:
+        kept = np.empty_like(path)
+        kept_clear = np.empty_like(slack)
+        w = _greedy_kernel(model.world, model.ws, path, slack, margin, settings.max_depth,
+                           deadline, kept, kept_clear)
+        path, slack = kept[:w], kept_clear[:w]
+        if len(path) < 3 or settings.shortcut_iterations == 0:
+            result = path.copy()
+            result[0], result[-1] = path[0], path[-1]
+            return result
     rng = np.random.default_rng(np.random.SeedSequence([settings.seed, 1]))
     draws = rng.random((settings.shortcut_iterations, 2))
     cap = len(path) + settings.shortcut_iterations + 2
