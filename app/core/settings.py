@@ -236,8 +236,9 @@ class RRTSettings:
     """Iterations between two reads of the clock inside the compiled loops."""
     validation_reserve_s: float = 0.015
     """Seconds of ``plan_fallback``'s budget kept for the coal validation, which is never cut
-    short: the search and the shortcuts stop that much before the budget ends (but get at
-    least half of it). Validation took 3.5 ms median, ~10 ms at worst, on issue 8's scenes."""
+    short: the search and the random shortcuts stop that much before the budget ends (but get
+    at least half of it); the greedy shortcut pass may run into it, since it makes the
+    validation cheaper. Validation took 3.5 ms median, ~10 ms at worst, on issue 8's scenes."""
 
     def __post_init__(self) -> None:
         _check("rrt.step", self.step, 0.0, 10.0, lo_open=True)

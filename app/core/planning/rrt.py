@@ -270,7 +270,11 @@ def _greedy_kernel(world, ws, path, path_clear, margin, max_depth, deadline, out
     Cheaper per rad removed than random chords: a blocked chord is refused after a few
     evaluations (coarse to fine), so the cost is mostly the chords kept, each certified once.
     Writes the kept vertices to ``out`` / ``out_clear`` (capacity W) and returns their number;
-    stops trying (keeping the rest as it is) once ``deadline`` passes.
+    once ``deadline`` (``time.perf_counter()`` s) passes, or the job is cancelled, it keeps the
+    rest of the path as it is. ``plan_fallback`` gives it the whole budget's end, not the
+    search's deadline: the coal validation that follows is never cut and costs more on a path
+    left long (bench_hard's fallback scenes: 16 ms median on the trees' path, 12 ms after this
+    pass, which takes ~1 ms), so this pass may spend the validation's reserve.
     """
     w = path.shape[0]
     out[0] = path[0]
@@ -607,10 +611,11 @@ def shortcut(
                      t0 + time_budget_s)
 
 
-def _shortcut(model, path, settings, margin, deadline) -> np.ndarray:
+def _shortcut(model, path, settings, margin, deadline, greedy_deadline=None) -> np.ndarray:
     """Shortcuts on a certified ``path``; every chord spliced in is free with ``margin``:
-    the greedy vertex-to-vertex pass first (``RRTSettings.shortcut_greedy``), then the
-    random chords (``shortcut_iterations``) on what it left."""
+    the greedy vertex-to-vertex pass first (``RRTSettings.shortcut_greedy``, until
+    ``greedy_deadline``, default ``deadline``), then the random chords
+    (``shortcut_iterations``, until ``deadline``) on what it left."""
     if len(path) < 3 or (settings.shortcut_iterations == 0 and not settings.shortcut_greedy):
         return path.copy()
     slack = np.array([model.slacks(q, margin) for q in path])
@@ -618,7 +623,8 @@ def _shortcut(model, path, settings, margin, deadline) -> np.ndarray:
         kept = np.empty_like(path)
         kept_clear = np.empty_like(slack)
         w = _greedy_kernel(model.world, model.ws, path, slack, margin, settings.max_depth,
-                           deadline, kept, kept_clear)
+                           deadline if greedy_deadline is None else greedy_deadline,
+                           kept, kept_clear)
         path, slack = kept[:w], kept_clear[:w]
         if len(path) < 3 or settings.shortcut_iterations == 0:
             result = path.copy()
@@ -651,8 +657,9 @@ def plan_fallback(
     """RRT-Connect, then shortcuts, then the independent coal validation (``validate_path``).
 
     ``scene``: a bare scene (checked with the robot's default surroundings) or the request's
-    ``CollisionModel``. The search and the shortcuts share ``time_budget_s`` less
-    ``validation_reserve_s``; the validation always runs after them (a few milliseconds, not cut
+    ``CollisionModel``. The search and the random shortcuts share ``time_budget_s`` less
+    ``validation_reserve_s`` (the greedy shortcut pass may use the reserve: it makes the
+    validation cheaper, see ``_greedy_kernel``); the validation always runs after them (a few milliseconds, not cut
     by the clock) because nothing unvalidated is returned (``validate=False``: the caller
     validates the motion it executes instead).
     ``reached`` carries the validated (and thinned, within ``simplify_tolerance`` rad) path;
@@ -672,7 +679,8 @@ def plan_fallback(
     t1 = time.perf_counter()
     evals0 = int(model.ws.counts[K.C_EVALS])
     short = _shortcut(model, found.path, settings,
-                      max(found.margin_m, settings.shortcut_margin), deadline)
+                      max(found.margin_m, settings.shortcut_margin), deadline,
+                      greedy_deadline=t0 + time_budget_s)
     evaluations = found.evaluations + int(model.ws.counts[K.C_EVALS]) - evals0
     t2 = time.perf_counter()
     if validate:
