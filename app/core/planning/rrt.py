@@ -261,6 +261,14 @@ def _grow(world, ws, trees, prm, lo, span, samples):
 
 
 @njit(cache=True)
+def _vertex_slacks(world, ws, path, margin, out):
+    """Each vertex's slot slacks (m) with ``margin`` into ``out`` (W, slots): one compiled call
+    instead of W calls from Python (~10 us each)."""
+    for i in range(path.shape[0]):
+        K.slacks(world, ws, path[i], margin, out[i])
+
+
+@njit(cache=True)
 def _greedy_kernel(world, ws, path, path_clear, margin, max_depth, deadline, out, out_clear):
     """Vertex-to-vertex shortcuts on ``path`` (W, n) whose vertex slot slacks (with ``margin``)
     are ``path_clear`` (W, slots): from the current vertex, the farthest later one that a
@@ -618,7 +626,8 @@ def _shortcut(model, path, settings, margin, deadline, greedy_deadline=None) -> 
     (``shortcut_iterations``, until ``deadline``) on what it left."""
     if len(path) < 3 or (settings.shortcut_iterations == 0 and not settings.shortcut_greedy):
         return path.copy()
-    slack = np.array([model.slacks(q, margin) for q in path])
+    slack = np.empty((len(path), model.n_slots))
+    _vertex_slacks(model.world, model.ws, np.ascontiguousarray(path), margin, slack)
     if settings.shortcut_greedy:
         kept = np.empty_like(path)
         kept_clear = np.empty_like(slack)
