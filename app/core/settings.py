@@ -217,8 +217,16 @@ class RRTSettings:
     """Most halvings when certifying one edge (an edge needing more is refused)."""
     seed: int = 0
     """Seed of the private generators of the samples and of the shortcut points."""
-    shortcut_iterations: int = 50
-    """Random shortcut attempts after a path is found (0: none)."""
+    shortcut_greedy: bool = True
+    """Before the random shortcuts, one greedy pass: from each vertex, the farthest later
+    vertex a certified chord reaches (tried from the far end down). A blocked chord is refused
+    after a few evaluations, so this removes most of the detours for the cost of certifying
+    the chords kept once; the random chords then work on a path of fewer vertices."""
+    shortcut_iterations: int = 15
+    """Random shortcut attempts after a path is found and the greedy pass (0: none). A random
+    chord may start and end inside segments, which the greedy pass cannot; after it, 15 give
+    the length 50 gave alone (issue 14, bench_hard's fallback scenes: 0.755 of the raw length
+    against 0.754) for half the kernel evaluations, and half the waypoints."""
     shortcut_margin: float = 0.01
     """Clearance a chord spliced in by a shortcut keeps, metres (at least ``margin``). Above
     ``margin`` so that shortcuts do not pull the path tight against the foliage: the path is
@@ -228,8 +236,9 @@ class RRTSettings:
     """Iterations between two reads of the clock inside the compiled loops."""
     validation_reserve_s: float = 0.015
     """Seconds of ``plan_fallback``'s budget kept for the coal validation, which is never cut
-    short: the search and the shortcuts stop that much before the budget ends (but get at
-    least half of it). Validation took 3.5 ms median, ~10 ms at worst, on issue 8's scenes."""
+    short: the search and the random shortcuts stop that much before the budget ends (but get
+    at least half of it); the greedy shortcut pass may run into it, since it makes the
+    validation cheaper. Validation took 3.5 ms median, ~10 ms at worst, on issue 8's scenes."""
 
     def __post_init__(self) -> None:
         _check("rrt.step", self.step, 0.0, 10.0, lo_open=True)
