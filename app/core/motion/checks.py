@@ -36,13 +36,16 @@ def kind_minima(world, ws, qs, out):
 
 
 @njit(cache=True)
-def shortcut(world, ws, path, slack, margin, max_depth, keep):
+def shortcut(world, ws, path, slack, margin, max_depth, resolution, keep):
     """Greedy shortcutting of ``path`` (W, n), judged with margin ``margin``: from the
     current waypoint, the farthest later one that a certified straight move reaches (the goal first, then doubling, then bisection between the last free and the
     first blocked index). Consecutive waypoints are taken as they are (the planner's own
     certified segments). ``slack`` (W, slots): a buffer for the waypoints' slacks, evaluated
     when a waypoint is first the end of a candidate (the search probes a few per step, not
-    all). Indices kept into ``keep``; returns how many."""
+    all). The bisection stops once the last free and the first blocked waypoint are within
+    ``resolution`` (rad, joint-space Euclidean) of each other: the waypoints between them
+    differ by less than that, and telling them apart costs full certifications of the
+    longest candidates. Indices kept into ``keep``; returns how many."""
     n = path.shape[0]
     have = np.zeros(n, dtype=np.bool_)
     keep[0] = 0
@@ -64,7 +67,7 @@ def shortcut(world, ws, path, slack, margin, max_depth, keep):
             good, step = j, 2 * step
         if bad >= 0:  # bisection between the last free and the first blocked index
             lo, hi = good, bad
-            while hi - lo > 1:
+            while hi - lo > 1 and _apart(path, lo, hi) > resolution:
                 mid = (lo + hi) // 2
                 if _free(world, ws, path, slack, have, margin, max_depth, i, mid):
                     lo = mid
@@ -75,6 +78,14 @@ def shortcut(world, ws, path, slack, margin, max_depth, keep):
         count += 1
         i = good
     return count
+
+
+@njit(cache=True, inline="always")
+def _apart(path, a, b):
+    d = 0.0
+    for k in range(path.shape[1]):
+        d += (path[b, k] - path[a, k]) ** 2
+    return np.sqrt(d)
 
 
 @njit(cache=True)

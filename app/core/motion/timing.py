@@ -92,6 +92,15 @@ _MIN_INTERVALS = 16
 
 _RESOLVE_ABOVE = 1.01  # time scale above which the grid is refined and TOPP-RA solved again
 
+SHORTCUT_RESOLUTION = 0.05
+"""rad (joint-space Euclidean): ``smooth_path``'s bisection for the farthest waypoint a
+shortcut reaches stops once the last free and the first blocked candidates are this close:
+telling waypoints 0.05 rad apart costs full certifications of the longest candidates. On
+bench_hard's 30 first canopies (the field's paths, 165-1111 waypoints) the kernel evaluations
+go 32 217 -> 19 390 for 0.03 % more joint travel (115.64 -> 115.68 rad in all); bench_timing's
+durations 0.998-1.021 of the exact bisection's (median 1.000). 0.1 rad halved the evaluations
+but made one motion 5.6 % longer."""
+
 _FILTER_SKIN = 0.05
 """Metres beyond what a motion needs at which ``MotionChecker.coal_near`` still gives coal an
 obstacle (the validator's skin, ``collision.validate``)."""
@@ -331,13 +340,14 @@ def _limits(robot: RobotModel, velocity_scale,
 
 
 def smooth_path(robot: RobotModel, scene: Scene | MotionChecker | None, waypoints, *,
-                clearance: float = 0.005, budget: bool = False) -> np.ndarray:
+                clearance: float = 0.005, resolution: float = SHORTCUT_RESOLUTION,
+                budget: bool = False) -> np.ndarray:
     """A shorter path through a subset of ``waypoints``, every new segment certified free.
 
     Greedy shortcutting: from the current waypoint, the farthest later one that a straight
     joint move reaches while keeping more than ``clearance`` metres from every obstacle becomes
     the next, found by doubling then bisecting the index (the straight move to the goal is
-    tried first). The check is the one certification kernel with margin ``clearance`` on the
+    tried first; the bisection ends within ``resolution`` rad, ``SHORTCUT_RESOLUTION``). The check is the one certification kernel with margin ``clearance`` on the
     request's collision model (``scene``: a ``MotionChecker``, or a bare scene checked with the
     robot's surroundings); ``time_parameterize`` re-checks the timed motion with coal. Segments that are kept are the input's own (certified by the planner's
     validator). Returns a (W', n) array, W' <= W, first and last waypoints unchanged; without
@@ -346,6 +356,7 @@ def smooth_path(robot: RobotModel, scene: Scene | MotionChecker | None, waypoint
     """
     path = _path_array(robot, waypoints)
     margin = _number(clearance, "clearance", 0.0, 1.0, lo_open=False)
+    resolution = _number(resolution, "resolution", 0.0, 10.0, lo_open=False)
     if len(path) <= 2:
         return path
     if scene is None:
@@ -360,7 +371,7 @@ def smooth_path(robot: RobotModel, scene: Scene | MotionChecker | None, waypoint
     slack = np.empty((len(path), model.n_slots))
     keep = np.empty(len(path), dtype=np.int64)
     count = checks.shortcut(model.world, model.ws, np.ascontiguousarray(path), slack, margin,
-                            DEFAULT_MAX_DEPTH, keep)
+                            DEFAULT_MAX_DEPTH, resolution, keep)
     if budget:
         _on_time("smoothing")
     return path[keep[:count]].copy()

@@ -19,6 +19,7 @@ from app.core.planning.planner import plan
 from app.core.scenarios import WORK_RANGES, paper_table6, random_canopy
 from app.core.collision.scene import Scene
 from app.core.motion.timing import (
+    SHORTCUT_RESOLUTION,
     SMOOTHING_S,
     STOP_AND_GO,
     TOPPRA_SPLINE,
@@ -510,9 +511,12 @@ def test_coal_near_catches_an_obstacle_on_the_motion(robot):
     assert quintic_failures(checker.coal(), traj.executed, 0.0)[0]
 
 
-def test_the_compiled_shortcut_search_keeps_the_same_waypoints(robot, plans):
+@pytest.mark.parametrize("resolution", [0.0, SHORTCUT_RESOLUTION])
+def test_the_compiled_shortcut_search_keeps_the_same_waypoints(robot, plans, resolution):
     """``smooth_path``'s compiled search against the Python search it replaced (the same
-    kernel calls through ``MotionChecker.certify``): the same waypoints kept."""
+    kernel calls through ``MotionChecker.certify``): the same waypoints kept, with the exact
+    bisection (``resolution=0``) and with the default one, which stops once the last free and
+    the first blocked candidates are ``resolution`` rad apart."""
     for name, scene, wp in plans:
         checker = MotionChecker(robot, scene, influence=0.005)
         slack = [checker.slacks(q, 0.005) for q in wp]
@@ -537,10 +541,36 @@ def test_the_compiled_shortcut_search_keeps_the_same_waypoints(robot, plans):
                 good, step = j, 2 * step
             if bad is not None:
                 lo, hi = good, bad
-                while hi - lo > 1:
+                while hi - lo > 1 and np.linalg.norm(wp[hi] - wp[lo]) > resolution:
                     mid = (lo + hi) // 2
                     lo, hi = (mid, hi) if free(i, mid) else (lo, mid)
                 good = lo
             keep.append(good)
             i = good
-        np.testing.assert_array_equal(smooth_path(robot, checker, wp), wp[keep], err_msg=name)
+        np.testing.assert_array_equal(smooth_path(robot, checker, wp, resolution=resolution),
+                                      wp[keep], err_msg=name)
+
+
+def test_the_shortcut_resolution_saves_certifications_not_length(robot):
+    """A field path of hundreds of small steps through a hard canopy: the default resolution
+    certifies fewer candidates than the exact bisection and keeps a path as short within
+    1 %, every new segment certified with the 5 mm margin."""
+    from app.core.collision import certify as K
+    from app.core.planning.planner import plan
+
+    case = random_canopy(3, n_spheres=40, n_segments=12)
+    res = plan(robot, case.scene, case.start, case.goal, validate=False)
+    assert res.planner == "iapf" and len(res.waypoints) > 200
+    checker = MotionChecker(robot, case.scene, influence=0.06)
+    counts = checker.model.ws.counts
+    out = {}
+    for resolution in (0.0, SHORTCUT_RESOLUTION):
+        before = int(counts[K.C_EVALS])
+        path = smooth_path(robot, checker, res.waypoints, resolution=resolution)
+        out[resolution] = (int(counts[K.C_EVALS]) - before,
+                           float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()), path)
+    (exact_evals, exact_len, _), (evals, length, path) = out[0.0], out[SHORTCUT_RESOLUTION]
+    assert evals < 0.8 * exact_evals
+    assert length <= 1.01 * exact_len
+    for a, b in zip(path[:-1], path[1:]):
+        assert checker.certify(a, b, 0.005) is not None
