@@ -27,7 +27,6 @@ evaluated twice.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from numba import njit
@@ -204,7 +203,8 @@ def coal_failures(checker: CollisionChecker, qu, margin: float,
     least clearance (m) coal evaluated; the configurations it evaluated between the points and
     their times (s), (E, n) and (E,).
 
-    Level by level, so that Python does little more than coal's calls (~10 us each): every
+    Level by level, so that Python does little more than coal's calls (~10 us each, in
+    ``CollisionChecker.path_slacks``'s bound loop): every
     point is evaluated, each interval judged alone (one compiled call), and those that do not
     pass are halved in time together, their midpoints evaluated, the halves judged again, up
     to ``max_depth`` halvings."""
@@ -213,11 +213,7 @@ def coal_failures(checker: CollisionChecker, qu, margin: float,
         c = checker.clearance(qu.q[0])
         return ([] if c > margin else [0]), c, np.zeros((0, n)), np.zeros(0)
     coef = qu.coef
-    slack = np.empty((npts, checker.n_slots))
-    lowest = math.inf
-    for k in range(npts):
-        checker.slacks(qu.q[k], margin, out=slack[k])
-        lowest = min(lowest, checker.last_clearance)
+    slack, lowest = checker.path_slacks(qu.q, margin)
     free = slack.min(axis=1) > 0.0
     failed = set(np.flatnonzero(~(free[:-1] & free[1:])).tolist())  # a point of it is not
     iv = np.flatnonzero(free[:-1] & free[1:])
@@ -237,10 +233,8 @@ def coal_failures(checker: CollisionChecker, qu, margin: float,
         tm = 0.5 * (ta + tb)
         qm = np.empty((len(iv), n))
         points(coef, iv, tm, qm)
-        sm = np.empty((len(iv), checker.n_slots))
-        for p in range(len(iv)):
-            checker.slacks(qm[p], margin, out=sm[p])
-            lowest = min(lowest, checker.last_clearance)
+        sm, least = checker.path_slacks(qm, margin)
+        lowest = min(lowest, least)
         mids.append(qm)
         mid_t.append(qu.t[iv] + tm)
         rm = len(slack) + np.arange(len(iv))
