@@ -27,7 +27,6 @@ evaluated twice.
 
 from __future__ import annotations
 
-
 import numpy as np
 from numba import njit
 
