@@ -20,7 +20,15 @@ default) on a free 127.0.0.1 port, or uses ``--url``, and prints, with the commi
 2. **throughput**: ``--clients`` (4) client processes, each sequential on its own connection,
    against the ``--workers`` (2) workers, the paper scene: plans per second over the wall time;
 
-3. **cold start**: the first paper request after ``/readyz`` turns 200, against the steady
+3. **big scenes** (issue 14 item 4): ``--big-reps`` requests each of the 2000-sphere scene of
+   ``tests.reliability.scenes.dense_request`` (its generator ``dense_spheres``: seed 15, radii
+   2-5 cm, centres uniform within 0.8 m of the base, each clear of the arm by 1 cm at the
+   start and the goal), with ``planner.time_budget_ms`` = ``BIG_BUDGET_MS``: "open" keeps the
+   straight joint line clear too (the field reaches, then smoothing and timing on all 2000
+   spheres), "closed" does not (the search runs until the budget is spent); the target is the
+   job's ``worker_time_ms`` within the budget;
+
+4. **cold start**: the first paper request after ``/readyz`` turns 200, against the steady
    p50 of the paper row (``--cold-starts`` fresh services: the first is the one measured
    above, the others are started after it).
 
@@ -62,6 +70,8 @@ TARGETS = {
 }
 """Row -> (p50, p99) targets, ms (issue 14)."""
 TARGET_RATE = 250.0
+BIG_BUDGET_MS = 500.0
+"""``planner.time_budget_ms`` of the big-scene requests (the reliability suite's)."""
 TARGET_COLD_RATIO = 2.0
 PLAN_PATH = "/v1/plan"
 
@@ -317,6 +327,8 @@ def main() -> int:
     ap.add_argument("--warmup", type=int, default=20, help="unmeasured requests per row")
     ap.add_argument("--clients", type=int, default=4, help="client processes for throughput")
     ap.add_argument("--throughput-requests", type=int, default=1000)
+    ap.add_argument("--big-reps", type=int, default=3,
+                    help="requests per 2000-sphere scene, open and closed (0: none)")
     ap.add_argument("--cold-starts", type=int, default=3,
                     help="fresh services whose first request is timed (0: none)")
     args = ap.parse_args()
@@ -373,6 +385,20 @@ def main() -> int:
                       f"{pct(a.latency, 99) / pct(b.latency, 99):8.2f}{'':8}"
                       f"{'':10}{pct(a.worker, 50) / pct(b.worker, 50):9.2f}"
                       f"{pct(a.rest, 50) / pct(b.rest, 50):8.2f}")
+        big: dict[str, list[Samples]] = {}
+        if args.big_reps > 0:
+            sys.path.insert(0, str(ROOT))
+            from tests.reliability.scenes import dense_request
+
+            print(f"\nbig scenes: 2000 spheres (tests.reliability.scenes.dense_spheres, seed "
+                  f"15, radii 2-5 cm within 0.8 m of the base), planner.time_budget_ms "
+                  f"{BIG_BUDGET_MS:g}, {args.big_reps} requests each ({load()})")
+            for kind in ("open", "closed"):
+                body = json.dumps(dense_request(2000, open_line=kind == "open",
+                                                time_budget_ms=BIG_BUDGET_MS)).encode()
+                big[kind] = sequential(clients, [body], args.big_reps, 1)
+                for label, s in zip(labels, big[kind]):
+                    print_row(f"2000 {kind}", label, s)
         for c in clients:
             c.close()
 
@@ -416,6 +442,13 @@ def main() -> int:
             print(f"  {name}: p50 {pct(s.latency, 50):.2f} ms <= {p50_t:g}"
                   + (f", p99 {pct(s.latency, 99):.2f} ms <= {p99_t:g}" if p99_t else "")
                   + f": {verdict(ok)}")
+        for kind, r in big.items():
+            worst = max(r[0].worker, default=float("nan"))
+            ok = len(r[0].worker) == len(r[0].latency) and worst <= BIG_BUDGET_MS
+            ok_all &= ok
+            print(f"  2000 spheres, {kind}: worker time max {worst:.0f} ms <= the budget "
+                  f"{BIG_BUDGET_MS:g} ms ({', '.join(f'{k} {v}' for k, v in r[0].outcomes.items())})"
+                  f": {verdict(ok)}")
         rate = rates[labels[0]]
         ok_all &= rate >= TARGET_RATE
         print(f"  throughput: {rate:.0f} plans/s >= {TARGET_RATE:g}: {verdict(rate >= TARGET_RATE)}")
