@@ -264,8 +264,12 @@ def test_the_budget_bounds_field_and_fallback_together(robot, hard_case):
     case, _ = hard_case
     s = with_overrides(iapf_defaults(), time_budget_s=0.02, field_budget_share=0.5)
     res = plan(robot, case.scene, case.start, case.goal, s)
-    # the coal validation may run past the search's deadline, never by much
-    assert res.metrics.planning_time_ms < 20.0 + 15.0
+    # everything but coal's validation stops on the clock (the field at its share, the search
+    # and the shortcuts at the budget's end, each within a clock check); the validation is
+    # never cut, since nothing unvalidated is returned, so it is left out of the bound: its
+    # 13-23 ms on this path, with this 2-core machine's load, made a bound on the sum flaky
+    fallback = res.stages.get("rrt_connect", {})
+    assert res.metrics.planning_time_ms - fallback.get("validation_time_ms", 0.0) < 20.0 + 5.0
     assert res.stages["iapf"]["planning_time_ms"] < 10.0 + 5.0
 
 
