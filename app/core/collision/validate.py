@@ -170,6 +170,26 @@ def swept_pairs(ch, cap_radius, reach, path, rows, margin, keep):
                     keep[i, k] = True
 
 
+@njit(cache=True, inline="always")
+def _self_pairs_near(ca, cb, cap_radius, pairs, travel, margin, keep):
+    """Marks in ``keep`` each self pair whose capsules' boxes (ends ``ca``, ``cb``, grown by
+    both radii, twice ``travel`` and ``margin``, m) overlap at this configuration."""
+    for p in range(pairs.shape[0]):
+        if keep[p]:
+            continue
+        k1, k2 = pairs[p, 0], pairs[p, 1]
+        g = cap_radius[k1] + cap_radius[k2] + 2.0 * travel + margin
+        inside = True
+        for a in range(3):
+            lo1, hi1 = min(ca[k1, a], cb[k1, a]), max(ca[k1, a], cb[k1, a])
+            lo2, hi2 = min(ca[k2, a], cb[k2, a]), max(ca[k2, a], cb[k2, a])
+            if lo2 - hi1 > g or lo1 - hi2 > g:
+                inside = False
+                break
+        if inside:
+            keep[p] = True
+
+
 @njit(cache=True)
 def swept_self(ch, cap_radius, reach, path, pairs, margin, keep):
     """``swept_pairs`` for the arm's own pairs: ``keep[p]`` when the boxes of pair p's two
@@ -185,20 +205,7 @@ def swept_self(ch, cap_radius, reach, path, pairs, margin, keep):
     for w in range(path.shape[0]):
         link_capsules(ch, path[w], rot, pos, ca, cb)
         travel = _neighbour_travel(reach, path, w)
-        for p in range(pairs.shape[0]):
-            if keep[p]:
-                continue
-            k1, k2 = pairs[p, 0], pairs[p, 1]
-            grow = cap_radius[k1] + cap_radius[k2] + 2.0 * travel + margin
-            inside = True
-            for a in range(3):
-                lo1, hi1 = min(ca[k1, a], cb[k1, a]), max(ca[k1, a], cb[k1, a])
-                lo2, hi2 = min(ca[k2, a], cb[k2, a]), max(ca[k2, a], cb[k2, a])
-                if lo2 - hi1 > grow or lo1 - hi2 > grow:
-                    inside = False
-                    break
-            if inside:
-                keep[p] = True
+        _self_pairs_near(ca, cb, cap_radius, pairs, travel, margin, keep)
 
 
 @njit(cache=True)
@@ -239,20 +246,7 @@ def swept_near(ch, cap_radius, reach, path, rows, pairs, margin, keep, keep_self
                         break
                 if inside:
                     keep[i, k] = True
-        for p in range(pairs.shape[0]):
-            if keep_self[p]:
-                continue
-            k1, k2 = pairs[p, 0], pairs[p, 1]
-            grow = cap_radius[k1] + cap_radius[k2] + 2.0 * travel + margin
-            inside = True
-            for a in range(3):
-                lo1, hi1 = min(ca[k1, a], cb[k1, a]), max(ca[k1, a], cb[k1, a])
-                lo2, hi2 = min(ca[k2, a], cb[k2, a]), max(ca[k2, a], cb[k2, a])
-                if lo2 - hi1 > grow or lo1 - hi2 > grow:
-                    inside = False
-                    break
-            if inside:
-                keep_self[p] = True
+        _self_pairs_near(ca, cb, cap_radius, pairs, travel, margin, keep_self)
 
 
 @njit(cache=True)

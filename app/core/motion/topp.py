@@ -272,17 +272,26 @@ def _integral(gt, gs, sd, gu, cum, t):
     return inside + max(t - T, 0.0) * gs[N]
 
 
-@njit(cache=True)
-def smoothed_times(gt, gs, gx, gu, w, targets, out):
-    """Times (s) at which the profile averaged over ``w`` seconds, ``(1/w) int_{t-w}^t s``,
-    reaches each path parameter of ``targets`` (``timing._time_at``): bisection on that
-    monotone function, 36 halvings of ``[0, T + w]`` (below a nanosecond)."""
+@njit(cache=True, inline="always")
+def _speed_and_integral(gt, gs, gx, gu):
+    """The path speed at the grid points (``sqrt(gx)``) and ``int_0^{gt[i]} s dt`` at each
+    (rad s), the running sums ``_integral`` starts from."""
     N = gu.shape[0]
     sd = np.sqrt(gx)
     cum = np.zeros(N + 1)
     for i in range(N):
         h = gt[i + 1] - gt[i]
         cum[i + 1] = cum[i] + gs[i] * h + sd[i] * h * h / 2 + gu[i] * h ** 3 / 6
+    return sd, cum
+
+
+@njit(cache=True)
+def smoothed_times(gt, gs, gx, gu, w, targets, out):
+    """Times (s) at which the profile averaged over ``w`` seconds, ``(1/w) int_{t-w}^t s``,
+    reaches each path parameter of ``targets`` (``timing._time_at``): bisection on that
+    monotone function, 36 halvings of ``[0, T + w]`` (below a nanosecond)."""
+    N = gu.shape[0]
+    sd, cum = _speed_and_integral(gt, gs, gx, gu)
     for k in range(targets.shape[0]):
         lo, hi = 0.0, gt[N] + w
         for _ in range(36):
@@ -314,11 +323,7 @@ def smoothed_states(gt, gs, gx, gu, breaks, coef, w, t, q, qd, qdd):
     path speed and acceleration are the profile's averaged, ``sd~(t) = (s(t) - s(t-w)) / w``,
     ``sdd~(t) = (sd(t) - sd(t-w)) / w`` (``timing.SMOOTHING_S``)."""
     N = gu.shape[0]
-    sd = np.sqrt(gx)
-    cum = np.zeros(N + 1)
-    for i in range(N):
-        h = gt[i + 1] - gt[i]
-        cum[i + 1] = cum[i] + gs[i] * h + sd[i] * h * h / 2 + gu[i] * h ** 3 / 6
+    sd, cum = _speed_and_integral(gt, gs, gx, gu)
     P = breaks.shape[0] - 1
     for k in range(t.shape[0]):
         tk = t[k]
