@@ -129,47 +129,6 @@ def swept_filter(ch, cap_radius, reach, path, obstacles, margin, keep):
                     break
 
 
-@njit(cache=True)
-def swept_pairs(ch, cap_radius, reach, path, rows, margin, keep):
-    """``swept_filter`` per pair: ``keep[i, k]`` when row i's box comes within reach of capsule
-    k's inflated box at some waypoint (rows as ``swept_filter`` reads them).
-
-    The arm's coal geometry is these very capsules (the URDF's), so a pair left out is farther
-    than ``margin`` plus the travel to the neighbouring waypoints at every waypoint: it cannot
-    touch anywhere along the path, and coal still decides on every pair that can. One pass for
-    capsule obstacles and boxes alike; a base column far from the foliage no longer brings every
-    sphere's pair with it."""
-    n = path.shape[1]
-    ncap = cap_radius.shape[0]
-    rot = np.empty((n, 3, 3))
-    pos = np.empty((n, 3))
-    ca = np.empty((ncap, 3))
-    cb = np.empty((ncap, 3))
-    lo = np.empty((ncap, 3))
-    hi = np.empty((ncap, 3))
-    olo = np.empty((rows.shape[0], 3))
-    ohi = np.empty((rows.shape[0], 3))
-    for i in range(rows.shape[0]):
-        for a in range(3):
-            olo[i, a] = min(rows[i, a], rows[i, 3 + a]) - rows[i, 6]
-            ohi[i, a] = max(rows[i, a], rows[i, 3 + a]) + rows[i, 6]
-    for w in range(path.shape[0]):
-        link_capsules(ch, path[w], rot, pos, ca, cb)
-        travel = _neighbour_travel(reach, path, w)
-        _inflated_boxes(ca, cb, cap_radius, travel + margin, lo, hi)
-        for i in range(rows.shape[0]):
-            for k in range(ncap):
-                if keep[i, k]:
-                    continue
-                inside = True
-                for a in range(3):
-                    if ohi[i, a] < lo[k, a] or olo[i, a] > hi[k, a]:
-                        inside = False
-                        break
-                if inside:
-                    keep[i, k] = True
-
-
 @njit(cache=True, inline="always")
 def _self_pairs_near(ca, cb, cap_radius, pairs, travel, margin, keep):
     """Marks in ``keep`` each self pair whose capsules' boxes (ends ``ca``, ``cb``, grown by
@@ -191,28 +150,20 @@ def _self_pairs_near(ca, cb, cap_radius, pairs, travel, margin, keep):
 
 
 @njit(cache=True)
-def swept_self(ch, cap_radius, reach, path, pairs, margin, keep):
-    """``swept_pairs`` for the arm's own pairs: ``keep[p]`` when the boxes of pair p's two
-    capsules, each grown by its radius and the travel to the neighbouring waypoints (and one by
-    ``margin``), overlap at some waypoint. A pair left out keeps more than ``margin`` apart
-    everywhere along the path (each end moves at most that travel), so coal need not read it."""
-    n = path.shape[1]
-    ncap = cap_radius.shape[0]
-    rot = np.empty((n, 3, 3))
-    pos = np.empty((n, 3))
-    ca = np.empty((ncap, 3))
-    cb = np.empty((ncap, 3))
-    for w in range(path.shape[0]):
-        link_capsules(ch, path[w], rot, pos, ca, cb)
-        travel = _neighbour_travel(reach, path, w)
-        _self_pairs_near(ca, cb, cap_radius, pairs, travel, margin, keep)
-
-
-@njit(cache=True)
 def swept_near(ch, cap_radius, reach, path, rows, pairs, margin, keep, keep_self):
-    """``swept_pairs`` into ``keep`` and ``swept_self`` into ``keep_self`` in one pass: the
-    same tests on the same boxes, with the capsules placed once per waypoint instead of twice
-    (the forward kinematics was half of the two filters' time on Table 6)."""
+    """The pairs that may come near along ``path``, per pair, in one pass: ``keep[i, k]`` when
+    row i's box (rows as ``swept_filter`` reads them) comes within reach of capsule k's box,
+    inflated by its radius, ``margin`` and the travel to the neighbouring waypoints, at some
+    waypoint; ``keep_self[p]`` when the boxes of self pair p's two capsules, each grown by its
+    radius and that travel (and one by ``margin``), overlap at some waypoint.
+
+    The arm's coal geometry is these very capsules (the URDF's), so a pair left out is farther
+    than ``margin`` plus the travel to the neighbouring waypoints at every waypoint: it cannot
+    touch anywhere along the path (each end moves at most that travel), and coal still decides
+    on every pair that can. One pass for capsule obstacles and boxes alike, per capsule, so
+    that a base column far from the foliage does not bring every sphere's pair with it; the
+    capsules are placed once per waypoint for both kinds (the forward kinematics was half of
+    two separate filters' time on Table 6)."""
     placement, joint_type, axis, cap_joint, cap_a, cap_b = ch
     n = path.shape[1]
     ncap = cap_radius.shape[0]
@@ -470,8 +421,8 @@ class CollisionChecker:
     obstacles, or the scene's rows when a scene is given) restricts the capsule obstacles that
     are checked, ``box_mask`` the boxes (a pre-filter's verdict: these cannot come near);
     ``pair_mask`` (rows: the model's capsule obstacles, boxes, covered boxes; columns: the
-    arm's capsules) leaves out single pairs that cannot come near (``swept_pairs``),
-    ``self_mask`` (over ``world.self_pairs``) the arm's own (``swept_self``). The
+    arm's capsules) leaves out single pairs that cannot come near (``swept_near``),
+    ``self_mask`` (over ``world.self_pairs``) the arm's own (``swept_near`` too). The
     robot's shared ``GeometryModel`` is copied, never mutated. ``allowed``:
     scene indices (the fruit being picked, its stem) that may touch the gripper and nothing
     else.

@@ -274,9 +274,9 @@ def test_near_mode_bounds_every_slot_from_below(robot, canopy):
 
 
 def test_validation_leaves_out_only_pairs_that_stay_far(robot, canopy):
-    """The validator's per-pair pre-filter (``swept_pairs``, ``swept_self``, and
-    ``swept_near``, both in one pass): every pair it leaves out keeps more than its margin
-    along the whole path, by coal sampled densely."""
+    """The validator's per-pair pre-filter (``swept_near``): every pair it leaves out keeps
+    more than its margin along the whole path, by coal sampled densely, and it does leave some
+    out."""
     from app.core.collision import validate as V
 
     model = collision_model(robot, canopy.scene, influence=np.inf)
@@ -288,14 +288,9 @@ def test_validation_leaves_out_only_pairs_that_stay_far(robot, canopy):
     margin = 0.05
     rows = np.ascontiguousarray(np.vstack([w.obstacles, V.box_rows(w.boxes)]))
     near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
-    V.swept_pairs(arm, w.cap_radius, w.reach, path, rows, margin, near)
     near_self = np.zeros(len(w.self_pairs), dtype=bool)
-    V.swept_self(arm, w.cap_radius, w.reach, path, w.self_pairs, margin, near_self)
+    V.swept_near(arm, w.cap_radius, w.reach, path, rows, w.self_pairs, margin, near, near_self)
     assert 0 < near.sum() < near.size and 0 < near_self.sum() < near_self.size
-    # what validate_path runs: both filters in one pass, the same verdicts
-    one, one_self = np.zeros_like(near), np.zeros_like(near_self)
-    V.swept_near(arm, w.cap_radius, w.reach, path, rows, w.self_pairs, margin, one, one_self)
-    assert np.array_equal(one, near) and np.array_equal(one_self, near_self)
     full = CollisionChecker(robot, model)
     full_pairs = full.pairs
     m = len(w.obstacles)
