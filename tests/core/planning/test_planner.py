@@ -273,6 +273,20 @@ def test_the_budget_bounds_field_and_fallback_together(robot, hard_case):
     assert res.stages["iapf"]["planning_time_ms"] < 10.0 + 5.0
 
 
+def test_a_search_the_budget_cannot_hold_stops_on_the_clock(robot):
+    """A narrow passage RRT-Connect needs 100-450 ms for (bench_hard's canopy seed 37, by its
+    seed) under a 20 ms budget: the field stalls, the search stops at the budget (nothing is
+    found, so nothing is validated) and the answer is ``time_budget`` soon after it."""
+    from app.core.scenarios import random_canopy
+
+    case = random_canopy(37, n_spheres=40, n_segments=12)
+    s = with_overrides(iapf_defaults(), time_budget_s=0.02)
+    res = plan(robot, case.scene, case.start, case.goal, s)
+    assert res.status == Status.NOT_REACHED and res.reason == Reason.TIME_BUDGET
+    assert res.stages["rrt_connect"]["reason"] == "time_budget"
+    assert res.metrics.planning_time_ms < 20.0 + 5.0
+
+
 def test_apf_never_falls_back(robot, hard_case):
     case, _ = hard_case
     res = plan(robot, case.scene, case.start, case.goal, apf_defaults())
