@@ -215,29 +215,33 @@ def _box_rows_into(boxes, out):
 
 
 def box_rows(boxes: np.ndarray) -> np.ndarray:
-    """Box rows as the swept filters read a row: ends at the world bounding box's corners,
-    radius 0."""
-    rot = boxes[:, 3:12].reshape(-1, 3, 3)
-    ext = np.einsum("bij,bj->bi", np.abs(rot), boxes[:, 12:15])  # world half-extents
-    return np.hstack([boxes[:, 0:3] - ext, boxes[:, 0:3] + ext, np.zeros((len(ext), 1))])
+    """Box rows (B, 15) as the swept filters read a row (B, 7): ends at the world bounding
+    box's corners, radius 0 (``_box_rows_into``)."""
+    out = np.empty((len(boxes), 7))
+    _box_rows_into(np.ascontiguousarray(boxes, dtype=float).reshape(-1, 15), out)
+    return out
 
 
-@njit(cache=True)
-def _piece_bound(weight, sa, sb, dq):
-    """The kernel's rule on coal's slacks: the least over slots of ``(s_a + s_b - B_slot) / 2``
-    (slots with nothing to check, infinite slack, do not count). One compiled call: in numpy
-    it is six calls of a microsecond each on a dozen numbers."""
-    low = np.inf
-    for k in range(sa.shape[0]):
-        if sa[k] == np.inf or sb[k] == np.inf:
-            continue
-        b = 0.0
-        for j in range(dq.shape[0]):
-            b += weight[k, j] * abs(dq[j])
-        v = 0.5 * (sa[k] + sb[k] - b)
-        if v < low:
-            low = v
-    return low
+def swept_masks(model: CollisionModel, path: np.ndarray, margin: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """``swept_near`` of every obstacle of ``model`` along ``path`` (W, n) with ``margin`` (m):
+    the (R, capsules) pair mask over its capsule obstacles, boxes and covered boxes in turn
+    (``CollisionChecker``'s ``pair_mask`` rows), and the mask over its self pairs."""
+    w = model.world
+    m, nb, nc = len(w.obstacles), len(w.boxes), len(model.covered)
+    rows = np.empty((m + nb + nc, 7))
+    rows[:m] = w.obstacles
+    _box_rows_into(w.boxes, rows[m:m + nb])
+    if nc:
+        _box_rows_into(np.array([row for _name, row, _skip in model.covered]).reshape(-1, 15),
+                       rows[m + nb:])
+    near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
+    near_self = np.zeros(len(w.self_pairs), dtype=bool)
+    if len(rows) or len(w.self_pairs):
+        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
+        swept_near(arm, w.cap_radius, w.reach, np.ascontiguousarray(path, dtype=float), rows,
+                   w.self_pairs, margin, near, near_self)
+    return near, near_self
 
 
 @njit(cache=True)
@@ -251,9 +255,12 @@ def _all_positive(s):
 
 
 @njit(cache=True)
-def _piece_bound_ends(weight, sa, sb, qa, qb):
-    """``_piece_bound`` of the straight move ``qa -> qb``, its joint differences taken here
-    (the same arithmetic as ``qb - qa`` in numpy, without an array per bisection step)."""
+def _piece_bound(weight, sa, sb, qa, qb):
+    """The kernel's rule on coal's slacks for the straight move ``qa -> qb``: the least over
+    slots of ``(s_a + s_b - B_slot) / 2`` (slots with nothing to check, infinite slack, do
+    not count). One compiled call, its joint differences taken here (the same arithmetic as
+    ``qb - qa`` in numpy, without an array per bisection step): in numpy it is six calls of a
+    microsecond each on a dozen numbers."""
     low = np.inf
     for k in range(sa.shape[0]):
         if sa[k] == np.inf or sb[k] == np.inf:
@@ -289,11 +296,8 @@ def _first_touching(slack):
 @njit(cache=True)
 def _path_piece_bounds(weight, slack, path, out):
     """``_piece_bound`` of every segment of ``path`` (W, n) from its vertices' slack rows."""
-    dq = np.empty(path.shape[1])
     for k in range(path.shape[0] - 1):
-        for j in range(path.shape[1]):
-            dq[j] = path[k + 1, j] - path[k, j]
-        out[k] = _piece_bound(weight, slack[k], slack[k + 1], dq)
+        out[k] = _piece_bound(weight, slack[k], slack[k + 1], path[k], path[k + 1])
 
 
 _IDENTITY = np.eye(3)
@@ -458,14 +462,11 @@ class CollisionChecker:
         # what the arm is checked against: (object, exempt arm capsules as bits, kind); a
         # pair_mask row (obstacles, boxes, covered boxes in turn, one column per arm capsule)
         # exempts the capsules it says cannot come near too
-        # (as bits, all rows in one product: a generator per row cost ~5 us each)
+        # (as bits, all rows in one compiled pass: a generator per row cost ~5 us each)
         if pair_mask is None:
             masked = [0] * (len(w.obstacles) + len(w.boxes) + len(model.covered))
         else:
             masked = _row_bits(~np.asarray(pair_mask, dtype=bool)).tolist()
-
-        def unmasked(r: int) -> int:
-            return masked[r]
 
         m, nb = len(w.obstacles), len(w.boxes)
         others: list[tuple[pin.GeometryObject, int, int]] = []
@@ -477,11 +478,11 @@ class CollisionChecker:
         for i in range(nb):
             if box_mask is None or box_mask[i]:
                 others.append((_box_object(model.box_names[i], w.boxes[i]),
-                               int(w.box_skip[i]) | unmasked(m + i), int(w.box_kind[i])))
+                               int(w.box_skip[i]) | masked[m + i], int(w.box_kind[i])))
         # boxes the kernel leaves to the plane (wholly below it): coal checks them still
         for c, (name, row, skip) in enumerate(model.covered):
             if covered_mask is None or covered_mask[c]:
-                others.append((_box_object(name, row), int(skip) | unmasked(m + nb + c),
+                others.append((_box_object(name, row), int(skip) | masked[m + nb + c],
                                K.ENVIRONMENT))
         if np.isfinite(w.plane[0]):
             plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), float(w.plane[0]))
@@ -729,7 +730,7 @@ class CollisionChecker:
         # of joint differences per step cost as much as the evaluation on Table 6
         while stack:
             qa, sa, qb, sb, depth = stack.pop()
-            lb = _piece_bound_ends(weight, sa, sb, qa, qb)
+            lb = _piece_bound(weight, sa, sb, qa, qb)
             if lb > 0.0:
                 lowest = min(lowest, lb)
                 continue
@@ -880,18 +881,8 @@ def validate_path(
     reach_norm = float(np.linalg.norm(reach))
     margin = _FILTER_SKIN + max(min_clearance, 0.0) + reach_norm * tolerance
     # one swept pass over the capsule obstacles, the boxes and the covered boxes, per pair
-    m, nb, nc = len(w.obstacles), len(w.boxes), len(model.covered)
-    rows = np.empty((m + nb + nc, 7))
-    rows[:m] = w.obstacles
-    _box_rows_into(w.boxes, rows[m:m + nb])
-    if nc:
-        _box_rows_into(np.array([row for _name, row, _skip in model.covered]).reshape(-1, 15),
-                       rows[m + nb:])
-    near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
-    near_self = np.zeros(len(w.self_pairs), dtype=bool)
-    if len(rows) or len(w.self_pairs):
-        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        swept_near(arm, w.cap_radius, reach, path, rows, w.self_pairs, margin, near, near_self)
+    near, near_self = swept_masks(model, path, margin)
+    m, nb = len(w.obstacles), len(w.boxes)
     checker = CollisionChecker(robot, model, near[:m].any(axis=1), box_mask=near[m:m + nb].any(axis=1),
                                covered_mask=near[m + nb:].any(axis=1), pair_mask=near,
                                self_mask=near_self)

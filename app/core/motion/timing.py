@@ -69,7 +69,7 @@ from app.core.collision import certify as K
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import chain_arrays
 from app.core.collision.scene import Scene
-from app.core.collision.validate import CollisionChecker, box_rows, swept_filter, swept_near
+from app.core.collision.validate import CollisionChecker, swept_filter, swept_masks
 from app.core.collision.world import DEFAULT_MAX_DEPTH, CollisionModel, collision_model
 from app.core.defaults import MAX_MOTION_DURATION_S
 from app.core.errors import MotionTooSlowError, PlannerInputError, SettingsError, ShapeError
@@ -265,17 +265,10 @@ class MotionChecker:
         """What can come within ``margin`` of the arm along ``qs``: masks of the obstacles,
         boxes and covered boxes (for the kernel's sub-world and coal's objects), of each of
         their pairs with each capsule (rows in that order, as the validator's ``pair_mask``)
-        and of the self pairs (``validate.swept_near``): coal reads only the
+        and of the self pairs (``validate.swept_masks``): coal reads only the
         pairs that can come near, as the validator does."""
         w = self.model.world
-        arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-        covered = np.array([row for _name, row, _skip in self.model.covered]).reshape(-1, 15)
-        rows = np.ascontiguousarray(np.vstack([w.obstacles, box_rows(w.boxes),
-                                               box_rows(covered)]))
-        pairs = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
-        own = np.zeros(len(w.self_pairs), dtype=bool)
-        if len(rows) or len(w.self_pairs):
-            swept_near(arm, w.cap_radius, w.reach, qs, rows, w.self_pairs, margin, pairs, own)
+        pairs, own = swept_masks(self.model, qs, margin)
         m, nb = len(w.obstacles), len(w.boxes)
         near = pairs.any(axis=1)
         return near[:m], near[m:m + nb], near[m + nb:], pairs, own

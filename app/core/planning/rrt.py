@@ -634,9 +634,7 @@ def _shortcut(model, path, settings, margin, deadline, greedy_deadline=None) -> 
                            kept, kept_clear)
         path, slack = kept[:w], kept_clear[:w]
         if len(path) < 3 or settings.shortcut_iterations == 0:
-            result = path.copy()
-            result[0], result[-1] = path[0], path[-1]
-            return result
+            return path.copy()
     rng = np.random.default_rng(np.random.SeedSequence([settings.seed, 1]))
     draws = rng.random((settings.shortcut_iterations, 2))
     cap = len(path) + settings.shortcut_iterations + 2
