@@ -93,7 +93,7 @@ def _old_source_module(rev: str, path: str, name: str, nocache: bool = False):
     src = subprocess.run(["git", "show", f"{rev}:{path}"], cwd=ROOT, capture_output=True,
                          text=True, check=True).stdout
     if nocache:  # numba caches only functions of a file on disk
-        src = src.replace("@njit(cache=True)", "@njit")
+        src = src.replace("@njit(cache=True)", "@njit").replace("@njit(cache=True, ", "@njit(")
     mod = types.ModuleType(name)
     mod.__file__ = f"{rev}:{path}"
     sys.modules[name] = mod
