@@ -27,8 +27,10 @@ segments between them. Per spline piece of length ``h``, linear interpolation th
 gap to the chord: ``|q_j(s) - chord_j(s)| <= h^2/8 max|q_j''|`` (``q''`` is linear on a
 piece, so its maximum is at an end). Knots are inserted along the waypoint segments
 (``knot_spacing``) and wherever that bound exceeds ``max_deviation`` (rad), so the motion stays
-within ``max_deviation`` of the polyline; with a scene the kernel certifies the spline, and a
-piece that fails is split and the spline refitted. After ``max_refinements`` rounds the motion
+within ``max_deviation`` of the polyline. With a scene the spline is timed unchecked first:
+its executed motion (3. below) is certified anyway, and when that passes the spline's own
+check would add nothing. Only when it fails does the kernel certify the spline, a piece that
+fails is split and the spline refitted, and the result is timed again. After ``max_refinements`` rounds the motion
 falls back to stopping at every waypoint (straight segments, each a synchronised trapezoid:
 always as safe as the path itself).
 
@@ -702,7 +704,8 @@ def _time_at(prof, s_target, w: float = SMOOTHING_S):
 
 
 def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
-             gap: float, w: float = SMOOTHING_S, budget: bool = False):
+             gap: float, w: float = SMOOTHING_S, budget: bool = False,
+             optimistic: bool = False):
     """The executed motion of a timed profile, certified: ``(quintic, time_scale, lowest
     clearance, least clearance per kind)`` (m; the kinds over the configurations coal
     evaluated, by the kernel, None without ``checker``), or None when some interval stays
@@ -714,7 +717,8 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
     then follows it more closely), ``_EXECUTE_ROUNDS`` times at most. The certified quintic is
     then slowed by the exact factor its peaks need (``quintic.overshoot``; averaging mixes the
     limits of nearby path points, so it is not exactly 1), which leaves its path, and so every
-    check, unchanged."""
+    check, unchanged. ``optimistic``: the profile's spline was not certified; None as soon as
+    a collision check fails (its spline is then certified and refined, not its points)."""
     T = float(prof.grid_t[-1]) + w
     count = max(2, int(math.ceil(T * POINTS_PER_SMOOTHING / w)))
     t = np.linspace(0.0, T, count + 1)
@@ -740,6 +744,8 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
                 failed, lowest, qs = quintic_failures(checker.coal_near(rows, near), qu,
                                                       min_clearance)
                 kinds = kind_minima(kernel, qs)
+            if failed and optimistic:
+                return None
             bad = set(failed)
         if not bad:
             break
@@ -932,16 +938,26 @@ def time_parameterize(
         return traj
 
     knots, vertex = _densify(path, spacing)
-    profile = None
-    if method == TOPPRA_SPLINE:
+    profile = done = None
+    if method == TOPPRA_SPLINE and checker is not None:
+        # optimistic: the spline timed without certifying it first. Its executed motion is
+        # certified (kernel, then coal) either way, and it is what the controller runs; only
+        # when that fails is the spline certified and refined where it fails (below). Most
+        # splines pass, and their check (~10 % of a request) is saved.
+        profile = _spline_profile(robot, knots, vertex, None, vlim, alim, max_dev, step,
+                                  clear_min, gap_m, rounds, grid_rounds, budget)
+        if profile is not None and _duration(profile) <= max_duration:
+            done = _execute(profile, checker, robot, vlim, alim, clear_min, gap_m,
+                            budget=budget, optimistic=True)
+    if done is None and method == TOPPRA_SPLINE:
         profile = _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step,
                                   clear_min, gap_m, rounds, grid_rounds, budget)
-    if profile is not None:
-        _refuse_slow(profile, max_duration, velocity_scale, acceleration_scale)
-    if budget:
-        _on_time("timing")
-    done = None if profile is None else _execute(profile, checker, robot, vlim, alim,
-                                                 clear_min, gap_m, budget=budget)
+        if profile is not None:
+            _refuse_slow(profile, max_duration, velocity_scale, acceleration_scale)
+        if budget:
+            _on_time("timing")
+        done = None if profile is None else _execute(profile, checker, robot, vlim, alim,
+                                                     clear_min, gap_m, budget=budget)
     if done is None:
         if checker is not None:
             coal = checker.coal_near(path, clear_min)
@@ -992,10 +1008,15 @@ def time_parameterize(
     return traj
 
 
+def _duration(profile: "_Profile") -> float:
+    """Seconds the executed motion of ``profile`` lasts (inf for ever)."""
+    return float(profile.grid_t[-1]) + SMOOTHING_S
+
+
 def _refuse_slow(profile: "_Profile", max_duration: float, vs, acs) -> None:
     """``MotionTooSlowError`` when the profile lasts longer than ``max_duration`` s (or for
     ever: limits scaled to denormals); checked before any point is taken from it."""
-    duration = float(profile.grid_t[-1]) + SMOOTHING_S
+    duration = _duration(profile)
     if math.isfinite(duration) and duration <= max_duration:
         return
     name = "velocity_scale" if float(vs) <= float(acs) else "acceleration_scale"

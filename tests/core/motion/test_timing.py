@@ -427,6 +427,42 @@ def test_a_spline_cutting_a_corner_through_an_obstacle_is_refined(robot):
     check_motion(robot, checked, wp)
 
 
+def test_the_spline_is_certified_only_when_its_executed_motion_fails(robot, monkeypatch):
+    """The spline is timed unchecked first: where its executed motion passes the kernel and
+    coal (Table 6's path), the spline's own certification never runs and the motion is the one
+    the certified spline gives; where it fails (the corner through a leaf), the spline is
+    certified and refined, and the motion keeps clear."""
+    from app.core.motion import timing
+    calls = []
+    real = timing._collision_failures
+    monkeypatch.setattr(timing, "_collision_failures",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    case = paper_table6()
+    res = plan(robot, case.scene, case.start, case.goal)
+    fast = time_parameterize(robot, res.waypoints, scene=case.scene)
+    assert calls == []
+    assert fast.method == TOPPRA_SPLINE
+    # the same spline certified first, as before: no refinement for collision, this motion
+    checker = MotionChecker(robot, case.scene)
+    profile = timing._spline_profile(robot, *timing._densify(res.waypoints, 0.25), checker,
+                                     fast.velocity_limit, fast.acceleration_limit, 0.05, 0.02,
+                                     0.0, 0.001, 8, 2)
+    assert calls and profile.refinements == fast.refinements
+    assert np.array_equal(profile.breaks, fast.breaks)
+    qa = np.array([0.0, -1.2, 1.2, -1.5, -1.57, 0.0])
+    wp = np.array([qa, qa + [1.2, 0, 0, 0, 0, 0], qa + [1.2, 1.2, 0, 0, 0, 0]])
+    loose = dict(max_deviation=0.5, knot_spacing=10.0)
+    _, q, _, _ = time_parameterize(robot, wp, **loose).sample_dense(DT)
+    leaf = Scene.from_primitives([[*robot.tool_pose(q[np.argmax(polyline_distance(q, wp))]
+                                                    ).translation, 0.01]])
+    calls.clear()
+    none = Environment()
+    checked = time_parameterize(robot, wp, checker=MotionChecker(robot, leaf, environment=none),
+                                **loose)
+    assert calls and checked.refinements > 0
+    assert dense_clearance(robot, leaf, checked, environment=none) > 0.0
+
+
 def test_reversed_is_the_same_motion_backwards(robot, timed):
     for name, (scene, wp, traj) in list(timed.items())[:4]:
         back = traj.reversed()
