@@ -161,8 +161,14 @@ class Workspace(NamedTuple):
     qm: np.ndarray
     omid: np.ndarray
     orad: np.ndarray
-    lbs: np.ndarray
+    cap_ub: np.ndarray
+    """(k,) scratch of ``MIN`` mode's broad phase: an upper bound (m) on each capsule's least
+    clearance to the capsule obstacles."""
+    pair_lb: np.ndarray
+    """(k, m) scratch of ``MIN`` mode's broad phase: a lower bound (m) on each capsule's
+    clearance to each capsule obstacle."""
     chalf: np.ndarray
+    """(k,) half length (m) of each capsule's axis."""
     near_min: np.ndarray
     """Capsule obstacles ``MIN`` mode's broad phase keeps (apart from ``near``, so an exact
     evaluation between two of the loop's never spoils its near list)."""
@@ -192,7 +198,8 @@ def workspace(world: World) -> Workspace:
         queue_d=np.empty(_QUEUE, dtype=np.int64), s_mid=np.empty(slots), dq=np.empty(n),
         qm=np.empty(n),
         omid=np.ascontiguousarray(omid), orad=np.ascontiguousarray(orad),
-        lbs=np.empty(max(m, 1)), chalf=np.ascontiguousarray(chalf),
+        cap_ub=np.empty(max(k, 1)), pair_lb=np.empty((max(k, 1), max(m, 1))),
+        chalf=np.ascontiguousarray(chalf),
         near_min=np.zeros(max(m, 1), dtype=np.int64),
         near_box=np.zeros(max(b, 1), dtype=np.int64), q_ref=np.zeros(n),
         self_ref=np.full(max(p, 1), -np.inf),  # nothing skipped before a rebuild
@@ -330,18 +337,25 @@ def place(world, ws, q):
 
 
 @njit(cache=True, inline="always")
-def _broad_phase(ca, cb, rad, obs, skips, omid, orad, chalf, lbs, near):
+def _broad_phase(ca, cb, rad, obs, skips, omid, orad, chalf, cap_ub, pair_lb, near):
     """Near list for ``MIN`` mode into ``near`` (``Workspace.near_min``, never the loop's near
-    list, which NEAR mode relies on): the capsule obstacles that can hold the least clearance.
+    list, which NEAR mode relies on): the capsule obstacles that can hold some capsule's least
+    clearance; ``pair_lb[k, i]`` and ``cap_ub[k]`` for the evaluation's test per pair.
 
-    With bounding spheres about each link axis and each obstacle, ``lb_o`` (the sphere gap)
-    bounds obstacle o's clearance from below and the gap between axis midpoints minus the two
-    radii bounds some clearance from above (``ub``); an obstacle with ``lb_o > ub`` cannot be
-    the nearest. Exact: the minimum is unchanged."""
+    With bounding spheres about each link axis and each obstacle, the gap between axis
+    midpoints less the two radii bounds a pair's clearance from above, and its least over the
+    obstacles, ``cap_ub[k]``, capsule k's least clearance; the gap between the bounding
+    spheres, ``pair_lb[k, i]``, bounds the pair's clearance from below. A pair with
+    ``pair_lb[k, i] > cap_ub[k]`` cannot be capsule k's nearest, and an obstacle with no other
+    pair is left out. Exact per slot, not only for the least clearance: each capsule's slot
+    slack is what the certification's rule adds its travel bound to, and a slot that left out
+    an obstacle nearer to its capsule than the others would overstate it (a bound on the least
+    of all clearances alone, the broad phase before, let a wrist's slot read up to 12 cm too
+    much while the base held the minimum)."""
     ncap = rad.shape[0]
-    ub = np.inf
+    for k in range(ncap):
+        cap_ub[k] = np.inf
     for i in range(obs.shape[0]):
-        lb = np.inf
         skip = skips[i]
         for k in range(ncap):
             if (skip >> k) & 1:
@@ -349,19 +363,18 @@ def _broad_phase(ca, cb, rad, obs, skips, omid, orad, chalf, lbs, near):
             dx = 0.5 * (ca[k, 0] + cb[k, 0]) - omid[i, 0]
             dy = 0.5 * (ca[k, 1] + cb[k, 1]) - omid[i, 1]
             dz = 0.5 * (ca[k, 2] + cb[k, 2]) - omid[i, 2]
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            u = d - rad[k] - obs[i, 6]
-            if u < ub:
-                ub = u
-            v = d - chalf[k] - rad[k] - orad[i]
-            if v < lb:
-                lb = v
-        lbs[i] = lb
+            d = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[k]
+            if d - obs[i, 6] < cap_ub[k]:
+                cap_ub[k] = d - obs[i, 6]
+            pair_lb[k, i] = d - chalf[k] - orad[i]
     count = 0
     for i in range(obs.shape[0]):
-        if lbs[i] <= ub:
-            near[count] = i
-            count += 1
+        skip = skips[i]
+        for k in range(ncap):
+            if not (skip >> k) & 1 and pair_lb[k, i] <= cap_ub[k]:
+                near[count] = i
+                count += 1
+                break
     return count
 
 
@@ -378,7 +391,9 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     reference clearance less its travel since (``slot_weight``: the one motion bound); a pair
     whose bound exceeds ``d_contact_self + SELF_SKIN`` is not computed and counts as that bound
     (a lower bound, so every certificate made of it stays sound; nor can it repel). ``MIN``
-    computes everything, with the exact broad phase for the capsule obstacles. The plane is
+    computes every slot and the least clearance exactly, leaving out the capsule-obstacle
+    pairs that its broad phase shows cannot be their capsule's nearest (so ``ws.kind_min``
+    is exact only in ``ALL`` mode: the per-kind minima read it so). The plane is
     always visited; a box beyond ``BOX_CAP`` counts as that far. Pairs within ``d_contact``
     (self pairs: within ``d_contact_self``; < 0: none) are recorded in ``ws.contacts`` for the
     repulsion; per-kind and per-capsule minima go to ``ws.kind_min`` and ``ws.cap_min``, the
@@ -396,8 +411,8 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
         b(world.slot_weight),
         b(ws.rot), b(ws.pos), b(ws.ca), b(ws.cb), b(ws.counts), b(ws.near), b(ws.near_box),
         b(ws.near_min), b(ws.slot_min), b(ws.cap_min), b(ws.contacts), b(ws.q_ref),
-        b(ws.self_ref), b(ws.kind_min), b(ws.closest), b(ws.omid), b(ws.orad), b(ws.lbs),
-        b(ws.chalf),
+        b(ws.self_ref), b(ws.kind_min), b(ws.closest), b(ws.omid), b(ws.orad), b(ws.cap_ub),
+        b(ws.pair_lb), b(ws.chalf),
         q, mode, d_contact, d_contact_self, d_near)
 
 
@@ -405,7 +420,7 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
 def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, obs, obs_kind,
                     obs_skip, boxes, box_kind, box_skip, plane, plane_skip, pairs, weight,
                     rot, pos, ca, cb, counts, near, near_box, near_min, slot_min, cap_min,
-                    contacts, q_ref, self_ref, kind_min, closest, omid, orad, lbs, chalf,
+                    contacts, q_ref, self_ref, kind_min, closest, omid, orad, cap_ub, pair_lb, chalf,
                     q, mode, d_contact, d_contact_self, d_near):
     """``evaluate`` on the world's and the workspace's arrays, passed one by one (in the
     order ``evaluate`` passes them).
@@ -435,8 +450,10 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
     elif mode == NEAR:
         count = counts[C_NEAR]
     else:
-        count = _broad_phase(ca, cb, rad, obs, obs_skip, omid, orad, chalf, lbs, near_min)
+        count = _broad_phase(ca, cb, rad, obs, obs_skip, omid, orad, chalf, cap_ub, pair_lb,
+                             near_min)
     n_near = 0
+    exact = mode == MIN
     for ii in range(count):
         i = ii if mode == ALL else (near[ii] if mode == NEAR else near_min[ii])
         skip = obs_skip[i]
@@ -444,6 +461,10 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
         omin = np.inf
         for k in range(ncap):
             if (skip >> k) & 1:
+                continue
+            if exact and pair_lb[k, i] > cap_ub[k]:
+                # the broad phase's test per pair: one that cannot be capsule k's nearest is
+                # not computed (nor can it be the least of all, nor a contact: MIN records none)
                 continue
             dist, px, py, pz, qx, qy, qz, nx, ny, nz = segment_pair(
                 ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2],

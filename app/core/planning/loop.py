@@ -268,7 +268,7 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
     slot_min, ws_cap_min, contacts = B(ws.slot_min), B(ws.cap_min), B(ws.contacts)
     q_ref_k, self_ref, kind_min = B(ws.q_ref), B(ws.self_ref), B(ws.kind_min)
     closest, omid, orad = B(ws.closest), B(ws.omid), B(ws.orad)
-    lbs, chalf = B(ws.lbs), B(ws.chalf)
+    cap_ub, pair_lb, chalf = B(ws.cap_ub), B(ws.pair_lb), B(ws.chalf)
     ncap = rad.shape[0]
 
     tau_r = np.zeros(n)
@@ -307,7 +307,7 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
         placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, obs, obs_kind, obs_skip, boxes,
         box_kind, box_skip, plane, plane_skip, pairs, weight, rot, pos, ca, cb, counts, near,
         near_box, near_min, slot_min, ws_cap_min, contacts, q_ref_k, self_ref, kind_min, closest,
-        omid, orad, lbs, chalf,
+        omid, orad, cap_ub, pair_lb, chalf,
         q, K.ALL, d0, prm.self_influence, d_infl)
     _least = _repulse(prm, counts, contacts, cap_joint, rot, pos, joint_type, axis, tau_r, cap_min,
                       ws_cap_min, slot_min, ncap, self_margin, s_cur)
@@ -408,7 +408,7 @@ def run(world, ws, prm, point_joint, point_local, lower, upper, q_start, q_goal,
                 placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, obs, obs_kind,
                 obs_skip, boxes, box_kind, box_skip, plane, plane_skip, pairs, weight, rot, pos,
                 ca, cb, counts, near, near_box, near_min, slot_min, ws_cap_min, contacts,
-                q_ref_k, self_ref, kind_min, closest, omid, orad, lbs, chalf,
+                q_ref_k, self_ref, kind_min, closest, omid, orad, cap_ub, pair_lb, chalf,
                 q_try, mode, d0, prm.self_influence, d_near)
             least = _repulse(prm, counts, contacts, cap_joint, rot, pos, joint_type, axis,
                              tau_r_try, cap_min_try, ws_cap_min, slot_min, ncap, self_margin,

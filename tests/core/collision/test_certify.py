@@ -123,6 +123,31 @@ def test_broad_phase_never_changes_the_minimum(robot, canopy):
         assert K.clearance(model.world, model.ws, q) == pytest.approx(exhaustive, abs=1e-12)
 
 
+def test_broad_phase_keeps_every_slot_exact(robot):
+    """The certification adds each slot's travel bound to that slot's slack, so ``MIN`` mode
+    (``slacks``) must give every capsule's own least clearance, not only the least of all: it
+    equals the exhaustive ``ALL`` evaluation slot by slot on canopies, while it does skip
+    obstacles (the broad phase is not vacuous). A bound on the least clearance alone, the
+    broad phase before, let a capsule's slot leave out its nearest obstacle (29 of these
+    1800 configurations, by up to 12 cm)."""
+    skipped = 0
+    for seed in range(6):
+        model = collision_model(robot, random_canopy(seed, n_spheres=40, n_segments=12).scene,
+                                influence=np.inf)
+        w, ws = model.world, model.ws
+        out = np.empty(K.n_slots(w))
+        rng = np.random.default_rng(seed)
+        for q in rng.uniform(-2.5, 2.5, (300, robot.nq)):
+            ws.near_min[:] = -1  # what the broad phase keeps is written over these
+            K.slacks(w, ws, q, 0.0, out)
+            skipped += int((ws.near_min < 0).sum())
+            K.evaluate(w, ws, q, K.ALL, -1.0, -1.0, -1.0)
+            exhaustive = ws.slot_min.copy()
+            exhaustive[len(w.cap_radius):] -= w.self_margin[0]
+            np.testing.assert_allclose(out, exhaustive, rtol=0, atol=1e-12)
+    assert skipped > 0
+
+
 def test_every_slot_bound_holds_against_dense_sampling(robot):
     """The stated motion bounds: a capsule's points move no farther than its slot's bound, and
     a self pair's distance changes by no more than the relative bound of its slot (the joints
