@@ -62,6 +62,7 @@ from app.core.errors import (
     NonFiniteError,
     ShapeError,
 )
+from app.core.model.kinematics import tool_pose_solve
 from app.core.model.robot import RobotModel
 from app.core.collision.scene import MAX_COORDINATE, Scene
 from app.core.collision.validate import CollisionChecker
@@ -332,32 +333,40 @@ def _pose_error(robot: RobotModel, data: pin.Data, target: pin.SE3,
     return pos, rot
 
 
+@lru_cache(maxsize=8)
+def _tool_frame(robot: RobotModel) -> tuple[int, np.ndarray, np.ndarray]:
+    """(chain index of the joint carrying the tool frame, the frame's rotation (3, 3) and
+    origin (3,) m in that joint's frame), for the compiled solve."""
+    frame = robot.model.frames[robot.tool_frame_id]
+    return (int(frame.parentJoint) - 1, np.ascontiguousarray(frame.placement.rotation),
+            np.ascontiguousarray(frame.placement.translation))
+
+
 def levenberg_marquardt(
-    robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarray, iterations: int, *,
-    damping: float = 1.0, tolerance: float = 1e-12,
+    robot: RobotModel, data: pin.Data | None, target: pin.SE3, q: np.ndarray, iterations: int,
+    *, damping: float = 1.0, tolerance: float = 1e-12,
 ) -> tuple[np.ndarray, float]:
-    """Damped least squares on ``log6(tool^-1 target)`` from ``q``; returns q and the final
-    |error| (the 6-D twist norm, m and rad).
+    """Damped least squares on ``log6(tool^-1 target)`` from ``q``; returns q (a new array) and
+    the last |error| evaluated (the 6-D twist norm, m and rad; with every iteration used, the
+    error before the last step).
 
     Damping ``damping |e|^2 + 1e-12`` (Sugihara's choice at 1): Gauss-Newton near a solution,
     quadratic convergence, and bounded steps far from it and at singularities; a small
     ``damping`` tracks a nearby target (the approach line) almost as plain Gauss-Newton.
+
+    One compiled call (``kinematics.tool_pose_solve``: the chain's kinematics, ``log6``,
+    ``Jlog6`` and the tool's local Jacobian, tested against Pinocchio's): the Pinocchio loop
+    cost ~40 us per iteration in Python calls, and a line's failed solves run 30 each (issue
+    14). ``data`` is not used (kept for the callers' signature).
     """
-    model, fid = robot.model, robot.tool_frame_id
-    q = q.copy()
-    eye = np.eye(6)
-    norm = np.inf
-    for _ in range(iterations):
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, fid)
-        iMd = data.oMf[fid].actInv(target)
-        err = pin.log6(iMd).vector
-        norm = float(np.linalg.norm(err))
-        if norm < tolerance:
-            break
-        J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
-        q -= J.T @ np.linalg.solve(J @ J.T + (damping * norm * norm + 1e-12) * eye, err)
-    return q, norm
+    ch = robot.chain
+    joint, rot, pos = _tool_frame(robot)
+    out = np.array(q, dtype=float)
+    norm = tool_pose_solve(ch.placement, ch.joint_type, ch.axis, joint, rot, pos,
+                           np.ascontiguousarray(target.rotation, dtype=float),
+                           np.ascontiguousarray(target.translation, dtype=float), out,
+                           int(iterations), float(damping), float(tolerance))
+    return out, float(norm)
 
 
 def _numeric_branches(robot: RobotModel, data: pin.Data, target: pin.SE3, start: np.ndarray,

@@ -138,3 +138,220 @@ def tool_positions(chain: Chain, qs: np.ndarray) -> np.ndarray:
     _points_along(chain.placement, chain.joint_type, chain.axis, int(chain.point_joint[-1]),
                   chain.point_local[-1], qs, out)
     return out
+
+
+# -- the tool pose's damped least squares (``ik.levenberg_marquardt``) ----------------------------
+
+_TAYLOR_ANGLE = 1e-4
+"""Radians: below this rotation angle the SO(3)/SE(3) log coefficients are taken from their
+Taylor series (dropped terms ~1e-16 there) instead of their closed forms, which cancel."""
+
+_HALF_TURN_COS = -1.0 + 1e-6
+"""Below this ``cos`` of the rotation angle (within ~1.4 mrad of a half turn) ``log3`` reads
+the axis from the matrix's symmetric part: the antisymmetric part, ``sin`` times the axis,
+vanishes there."""
+
+
+@njit(cache=True)
+def _log3(R, w):
+    """``w`` (3,) := log of the rotation ``R`` (axis times angle, angle in [0, pi]); returns the
+    angle (rad)."""
+    s0 = 0.5 * (R[2, 1] - R[1, 2])
+    s1 = 0.5 * (R[0, 2] - R[2, 0])
+    s2 = 0.5 * (R[1, 0] - R[0, 1])
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    ns = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+    if c >= _HALF_TURN_COS:
+        theta = math.atan2(ns, c)
+        # theta / sin(theta), sin(theta) = ns
+        f = 1.0 + theta * theta / 6.0 if theta < _TAYLOR_ANGLE else theta / ns
+        w[0], w[1], w[2] = f * s0, f * s1, f * s2
+        return theta
+    # near a half turn: the unit quaternion from the largest diagonal entry
+    i0 = 0
+    if R[1, 1] > R[i0, i0]:
+        i0 = 1
+    if R[2, 2] > R[i0, i0]:
+        i0 = 2
+    i1 = (i0 + 1) % 3
+    i2 = (i0 + 2) % 3
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    s = math.sqrt(max(2.0 * R[i0, i0] - tr + 1.0, 0.0) + 1e-300)
+    if R[i2, i1] < R[i1, i2]:
+        s = -s  # the quaternion's scalar part non-negative
+    ax = np.empty(3)
+    ax[i0] = 0.5 * s
+    ax[i1] = (R[i1, i0] + R[i0, i1]) / (2.0 * s)
+    ax[i2] = (R[i2, i0] + R[i0, i2]) / (2.0 * s)
+    qw = (R[i2, i1] - R[i1, i2]) / (2.0 * s)
+    na = math.sqrt(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2])
+    theta = 2.0 * math.atan2(na, qw)
+    for a in range(3):
+        w[a] = theta * ax[a] / na
+    return theta
+
+
+@njit(cache=True)
+def _log6_coefficients(theta):
+    """``(alpha, beta, beta' / theta)`` of SE(3)'s log and its Jacobian at rotation angle
+    ``theta``: ``alpha = theta sin / (2 (1 - cos))``, ``beta = 1/theta^2 - sin / (2 theta
+    (1 - cos))``."""
+    t2 = theta * theta
+    if theta < _TAYLOR_ANGLE:
+        return 1.0 - t2 / 12.0, 1.0 / 12.0 + t2 / 720.0, 1.0 / 360.0 + t2 / 7560.0
+    st = math.sin(theta)
+    half = math.sin(0.5 * theta)
+    omc = 2.0 * half * half  # 1 - cos, without the cancellation
+    inv = 1.0 / (2.0 * omc)
+    beta = 1.0 / t2 - st * inv / theta
+    beta_dot = -2.0 / (t2 * t2) + (1.0 + st / theta) * inv / t2
+    return theta * st * inv, beta, beta_dot
+
+
+@njit(cache=True)
+def _log6(R, p, out):
+    """``out`` (6,) := log of the rigid motion (R, p), linear part first (Pinocchio's order)."""
+    w = np.empty(3)
+    theta = _log3(R, w)
+    alpha, beta, _ = _log6_coefficients(theta)
+    wp = w[0] * p[0] + w[1] * p[1] + w[2] * p[2]
+    c0 = w[1] * p[2] - w[2] * p[1]
+    c1 = w[2] * p[0] - w[0] * p[2]
+    c2 = w[0] * p[1] - w[1] * p[0]
+    out[0] = alpha * p[0] - 0.5 * c0 + beta * wp * w[0]
+    out[1] = alpha * p[1] - 0.5 * c1 + beta * wp * w[1]
+    out[2] = alpha * p[2] - 0.5 * c2 + beta * wp * w[2]
+    out[3], out[4], out[5] = w[0], w[1], w[2]
+
+
+@njit(cache=True)
+def _add_skew(v, scale, M, r0, c0):
+    """``M[r0:r0+3, c0:c0+3] += scale [v]x``."""
+    M[r0, c0 + 1] -= scale * v[2]
+    M[r0, c0 + 2] += scale * v[1]
+    M[r0 + 1, c0] += scale * v[2]
+    M[r0 + 1, c0 + 2] -= scale * v[0]
+    M[r0 + 2, c0] -= scale * v[1]
+    M[r0 + 2, c0 + 1] += scale * v[0]
+
+
+@njit(cache=True)
+def _jlog6(R, p, out):
+    """``out`` (6, 6) := the Jacobian of SE(3)'s log at (R, p) (Pinocchio's ``Jlog6``):
+    ``[[A, B], [0, A]]``, ``A = Jlog3``."""
+    w = np.empty(3)
+    theta = _log3(R, w)
+    st = math.sin(theta)
+    t2 = theta * theta
+    if theta < _TAYLOR_ANGLE:
+        a3 = 1.0 / 12.0 + t2 / 720.0
+        diag = 1.0 - t2 / 12.0
+    else:
+        half = math.sin(0.5 * theta)
+        st_1mct = st / (2.0 * half * half)
+        a3 = 1.0 / t2 - st_1mct / (2.0 * theta)
+        diag = 0.5 * theta * st_1mct
+    _, beta, beta_dot = _log6_coefficients(theta)
+    A = np.empty((3, 3))
+    for a in range(3):
+        for b in range(3):
+            A[a, b] = a3 * w[a] * w[b]
+        A[a, a] += diag
+    _add_skew(w, 0.5, A, 0, 0)
+    wp = w[0] * p[0] + w[1] * p[1] + w[2] * p[2]
+    C = np.empty((3, 3))
+    for a in range(3):
+        v = beta_dot * wp * w[a] - (t2 * beta_dot + 2.0 * beta) * p[a]
+        for b in range(3):
+            C[a, b] = v * w[b] + beta * w[a] * p[b]
+        C[a, a] += wp * beta
+    _add_skew(p, 0.5, C, 0, 0)
+    out[:, :] = 0.0
+    for a in range(3):
+        for b in range(3):
+            out[a, b] = A[a, b]
+            out[a + 3, b + 3] = A[a, b]
+            acc = 0.0
+            for k in range(3):
+                acc += C[a, k] * A[k, b]
+            out[a, b + 3] = acc
+
+
+@njit(cache=True)
+def tool_pose_solve(placement, joint_type, axis, tool_joint, tool_rot, tool_pos, target_rot,
+                    target_pos, q, iterations, damping, tolerance):
+    """Damped least squares on ``log6(tool^-1 target)`` from ``q`` (updated in place); returns
+    the last |error| evaluated (``ik.levenberg_marquardt``, whose Pinocchio version this is
+    tested against). The tool frame is ``(tool_rot, tool_pos)`` in joint ``tool_joint``'s."""
+    n = q.shape[0]
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    Rf = np.empty((3, 3))
+    pf = np.empty(3)
+    Rm = np.empty((3, 3))
+    pm = np.empty(3)
+    Ri = np.empty((3, 3))
+    pi_ = np.empty(3)
+    err = np.empty(6)
+    Jl = np.zeros((6, n))
+    Jlog = np.empty((6, 6))
+    eye = np.eye(6)
+    norm = np.inf
+    for _ in range(iterations):
+        forward(placement, joint_type, axis, q, rot, pos)
+        Rj = rot[tool_joint]
+        for a in range(3):
+            pf[a] = pos[tool_joint, a]
+            for b in range(3):
+                pf[a] += Rj[a, b] * tool_pos[b]
+                acc = 0.0
+                for k in range(3):
+                    acc += Rj[a, k] * tool_rot[k, b]
+                Rf[a, b] = acc
+        # the target in the tool frame: Rm = Rf^T Rt, pm = Rf^T (pt - pf)
+        for a in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += Rf[k, a] * (target_pos[k] - pf[k])
+            pm[a] = acc
+            for b in range(3):
+                acc = 0.0
+                for k in range(3):
+                    acc += Rf[k, a] * target_rot[k, b]
+                Rm[a, b] = acc
+        _log6(Rm, pm, err)
+        norm = math.sqrt((err * err).sum())
+        if norm < tolerance:
+            break
+        # the frame Jacobian in the tool frame (Pinocchio's LOCAL): column j is the tool's
+        # twist per unit q_j, expressed in the tool's axes
+        for j in range(n):
+            for a in range(6):
+                Jl[a, j] = 0.0
+            if j > tool_joint:
+                continue
+            z = rot[j] @ axis[j]
+            if joint_type[j] == REVOLUTE:
+                r = pf - pos[j]
+                lin = np.array([z[1] * r[2] - z[2] * r[1], z[2] * r[0] - z[0] * r[2],
+                                z[0] * r[1] - z[1] * r[0]])
+                for a in range(3):
+                    Jl[a, j] = Rf[0, a] * lin[0] + Rf[1, a] * lin[1] + Rf[2, a] * lin[2]
+                    Jl[a + 3, j] = Rf[0, a] * z[0] + Rf[1, a] * z[1] + Rf[2, a] * z[2]
+            else:
+                for a in range(3):
+                    Jl[a, j] = Rf[0, a] * z[0] + Rf[1, a] * z[1] + Rf[2, a] * z[2]
+        # Jlog6 of the inverse motion (the tool in the target's frame)
+        for a in range(3):
+            acc = 0.0
+            for k in range(3):
+                Ri[a, k] = Rm[k, a]
+                acc -= Rm[k, a] * pm[k]
+            pi_[a] = acc
+        _jlog6(Ri, pi_, Jlog)
+        J = -(Jlog @ Jl)
+        lam = damping * norm * norm + 1e-12
+        step = J.T @ np.linalg.solve(J @ J.T + lam * eye, err)
+        for j in range(n):
+            q[j] -= step[j]
+    return norm

@@ -334,3 +334,78 @@ def test_collision_flags_match_coal_on_the_whole_scene(robot):
         np.testing.assert_array_equal(sol.collision_free, expected)
         mixed += not expected.all()
     assert mixed > 0  # the scene does make some solutions collide
+
+
+def _levenberg_marquardt_pinocchio(robot, target, q, iterations, damping, tolerance):
+    """The Pinocchio loop ``ik.levenberg_marquardt`` compiled (as it was before issue 14)."""
+    model, data, fid = robot.model, robot.model.createData(), robot.tool_frame_id
+    q = q.copy()
+    norm = np.inf
+    for _ in range(iterations):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, fid)
+        iMd = data.oMf[fid].actInv(target)
+        err = pin.log6(iMd).vector
+        norm = float(np.linalg.norm(err))
+        if norm < tolerance:
+            break
+        J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+        q -= J.T @ np.linalg.solve(J @ J.T + (damping * norm * norm + 1e-12) * np.eye(6), err)
+    return q, norm
+
+
+def test_compiled_log6_and_jlog6_match_pinocchio():
+    from app.core.model.kinematics import _jlog6, _log6
+
+    rng = np.random.default_rng(21)
+    # generic rotations, tiny ones (the Taylor branch), near half turns and exact ones
+    angles = np.concatenate([rng.uniform(0.0, math.pi, 60), 10.0 ** rng.uniform(-12, -2, 40),
+                             math.pi - 10.0 ** rng.uniform(-9, -2, 30), [0.0, math.pi]])
+    for theta in angles:
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        M = pin.SE3(pin.exp3(theta * axis), rng.uniform(-0.5, 0.5, 3))
+        R, p = np.ascontiguousarray(M.rotation), np.ascontiguousarray(M.translation)
+        out = np.empty(6)
+        _log6(R, p, out)
+        ref = pin.log6(M).vector
+        if theta > math.pi - 1e-6:  # axis and -axis: the same rotation
+            assert np.allclose(out[3:], ref[3:], atol=1e-7) or np.allclose(out[3:], -ref[3:],
+                                                                            atol=1e-7)
+            continue
+        np.testing.assert_allclose(out, ref, atol=1e-9, rtol=0)
+        J = np.empty((6, 6))
+        _jlog6(R, p, J)
+        if not 1e-4 < theta < 1e-2:
+            np.testing.assert_allclose(J, pin.Jlog6(M), atol=1e-9, rtol=0)
+            continue
+        # there Pinocchio's own Jlog6 loses up to ~5e-6 to cancellation (just above its
+        # Taylor threshold), the compiled one does not: against central differences of
+        # Pinocchio's log6 instead (Jlog6 = d log6(M exp6(v)) / dv at v = 0)
+        h = 1e-6
+        fd = np.column_stack([(pin.log6(M * pin.exp6(h * e)).vector
+                               - pin.log6(M * pin.exp6(-h * e)).vector) / (2.0 * h)
+                              for e in np.eye(6)])
+        np.testing.assert_allclose(J, fd, atol=1e-8, rtol=0)
+
+
+def test_compiled_levenberg_marquardt_matches_pinocchio(robot):
+    """The compiled solve against the Pinocchio loop it replaced: the approach line's light
+    damping from a nearby configuration, and the numeric fallback's from far seeds."""
+    from app.core.model.ik import levenberg_marquardt
+
+    rng = np.random.default_rng(22)
+    for k in range(120):
+        q_true = rng.uniform(np.maximum(robot.lower, -3.0), np.minimum(robot.upper, 3.0))
+        target = robot.tool_pose(q_true)
+        near = k % 2 == 0
+        q0 = q_true + rng.normal(scale=0.02 if near else 0.8, size=robot.nq)
+        its, damping, tol = (30, 1e-6, 1e-13) if near else (60, 1.0, 1e-12)
+        q, err = levenberg_marquardt(robot, None, target, q0, its, damping=damping,
+                                     tolerance=tol)
+        q_ref, err_ref = _levenberg_marquardt_pinocchio(robot, target, q0, its, damping, tol)
+        assert (err < 1e-10) == (err_ref < 1e-10)
+        if err_ref < 1e-10:
+            np.testing.assert_allclose(q, q_ref, atol=1e-9, rtol=0)
+            M = robot.tool_pose(q)
+            assert np.linalg.norm(pin.log6(M.actInv(target)).vector) < 1e-10
