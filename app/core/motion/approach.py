@@ -38,9 +38,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from app.core.errors import (
     FruitUnreachableError,
@@ -49,11 +51,10 @@ from app.core.errors import (
     SettingsError,
 )
 from app.core.defaults import DEFAULT_APPROACH_DISTANCE, DEFAULT_FRUIT_RADIUS, MAX_MOTION_DURATION_S
-from app.core.model.ik import fruit_target, solve_pose
+from app.core.model.ik import _tool_frame, fruit_target, solve_pose
 from app.core.model.robot import REVOLUTE, RobotModel
 from app.core.collision.scene import Scene
-from app.core.model.ik import levenberg_marquardt
-from app.core.model.kinematics import tool_positions
+from app.core.model.kinematics import forward, tool_pose_solve, tool_positions
 from app.core.collision.environment import Environment
 from app.core.motion.quintic import peaks, subdivision
 from app.core.motion.timing import MotionChecker, Trajectory, motion_is_free, time_parameterize
@@ -64,6 +65,30 @@ DEFAULT_MAX_DEVIATION = 0.002
 
 POSE_TOL = 1e-10
 """Metres and radians: each waypoint of a line solves its pose at least this closely."""
+
+SOLVE_ITERATIONS = 30
+"""Gauss-Newton iterations a waypoint's solve may take from the previous waypoint."""
+
+SOLVE_DAMPING = 1e-6
+"""The waypoint solve's damping (``ik.levenberg_marquardt``): light, a nearby target."""
+
+SOLVE_TOL = 1e-13
+"""Metres and radians (twist norm): a waypoint's solve stops below this error."""
+
+ROTATION_STEP = 0.05
+"""Radians of tool rotation per waypoint at most (a line that turns the tool)."""
+
+MIN_LINE_STEP = 1e-5
+"""Metres (or radians) of the line: a waypoint step halved below this gives the line up."""
+
+_TRACE_REASONS = (
+    None,
+    "the pose does not solve near the previous waypoint (singular or out of reach)",
+    "the line leaves the joint limits",
+    "a joint jumps (the line passes near a singularity)",
+    "the joints cannot follow the line within {mm:g} mm",
+)
+"""``_trace_kernel``'s reason codes (0: followed) as ``_trace`` reports them."""
 
 
 def _positive(value, name: str, hi: float, *, lo_open: bool = True) -> float:
@@ -96,9 +121,6 @@ class _Line:
     R0: np.ndarray
     omega: np.ndarray  # R(lam) = R0 exp(lam omega)
 
-    def pose(self, lam: float) -> pin.SE3:
-        return pin.SE3(self.R0 @ pin.exp3(lam * self.omega), self.p0 + lam * (self.p1 - self.p0))
-
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Distance (m) of each point (m, 3) from the segment p0-p1."""
         d = self.p1 - self.p0
@@ -114,26 +136,79 @@ def _tool_positions(robot: RobotModel, data: pin.Data, qs: np.ndarray) -> np.nda
     return tool_positions(robot.chain, qs)
 
 
+@lru_cache(maxsize=8)
 def _curvature(robot: RobotModel) -> np.ndarray:
     """(n, n) ``W[i, j] = reach[max(i, j)]``: ``|d2 p / dq_i dq_j| <= W[i, j]`` for any point
-    ``p`` of the arm (proof: module docstring), so ``|p''| <= |qd|^T W |qd| + reach . |qdd|``."""
+    ``p`` of the arm (proof: module docstring), so ``|p''| <= |qd|^T W |qd| + reach . |qdd|``.
+    Read-only, one per robot (a line's trace asks for it at every waypoint)."""
     if np.any(robot.chain.joint_type != REVOLUTE):
         raise ValueError("the line-deviation bound is proven for revolute joints only")
     idx = np.arange(robot.nq)
-    return robot.chain.reach[np.maximum.outer(idx, idx)]
+    W = np.ascontiguousarray(robot.chain.reach[np.maximum.outer(idx, idx)])
+    W.setflags(write=False)
+    return W
 
 
-def _chord_deviation(robot, data, line: _Line, qa, qb, tolerance: float) -> float:
+@njit(cache=True)
+def _segment_distance(p, p0, p1) -> float:
+    """Distance (m) of the point ``p`` from the segment p0-p1 (``_Line.distance``)."""
+    d0, d1, d2 = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+    r0, r1, r2 = p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]
+    den = d0 * d0 + d1 * d1 + d2 * d2
+    if den > 0.0:
+        t = min(max((r0 * d0 + r1 * d1 + r2 * d2) / den, 0.0), 1.0)
+        r0, r1, r2 = r0 - t * d0, r1 - t * d1, r2 - t * d2
+    return math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+
+
+@njit(cache=True)
+def _chord_deviation_kernel(placement, joint_type, axis, tool_joint, tool_pos, W, p0, p1, qa,
+                            qb, tolerance) -> float:
+    """``_chord_deviation`` in one compiled call (the FK samples included)."""
+    n = qa.shape[0]
+    dq = np.abs(qb - qa)
+    Q = 0.0
+    for k in range(n):
+        v = 0.0
+        for i in range(n):
+            v += dq[i] * W[i, k]
+        Q += v * dq[k]
+    m = max(1, int(math.ceil(math.sqrt(Q / (8.0 * tolerance)))))
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    p = np.empty(3)
+    q = np.empty(n)
+    step = 1.0 / m
+    prev = 0.0
+    worst = -np.inf
+    for i in range(m + 1):
+        f = 1.0 if i == m else i * step  # numpy's linspace(0, 1, m + 1)
+        for j in range(n):
+            q[j] = qa[j] + f * (qb[j] - qa[j])
+        forward(placement, joint_type, axis, q, rot, pos)
+        for a in range(3):
+            p[a] = pos[tool_joint, a] + rot[tool_joint, a, 0] * tool_pos[0] \
+                + rot[tool_joint, a, 1] * tool_pos[1] + rot[tool_joint, a, 2] * tool_pos[2]
+        dist = _segment_distance(p, p0, p1)
+        if i > 0:
+            worst = max(worst, max(prev, dist))
+        prev = dist
+    return worst + Q / (8.0 * m * m)
+
+
+def _chord_deviation(robot, line: _Line, qa, qb, tolerance: float) -> float:
     """Bound (m) on the tool's distance from the line along the straight joint move qa -> qb:
     the tool's path p(lam), lam in [0, 1], has |p''| <= Q = |dq|^T W |dq| (``_curvature``), so
     on m equal pieces it is within Q / (8 m^2) <= ``tolerance`` of the chords between its
-    samples, and on a chord the (convex) distance to the line is at most its ends' larger."""
-    dq = np.abs(qb - qa)
-    Q = float(dq @ _curvature(robot) @ dq)
-    m = max(1, int(math.ceil(math.sqrt(Q / (8.0 * tolerance)))))
-    qs = qa + np.linspace(0.0, 1.0, m + 1)[:, None] * (qb - qa)
-    dist = line.distance(_tool_positions(robot, data, qs))
-    return float(np.maximum(dist[:-1], dist[1:]).max()) + Q / (8.0 * m * m)
+    samples, and on a chord the (convex) distance to the line is at most its ends' larger.
+    One compiled call (``_chord_deviation_kernel``)."""
+    ch = robot.chain
+    joint, _, pos = _tool_frame(robot)
+    return float(_chord_deviation_kernel(
+        ch.placement, ch.joint_type, ch.axis, joint, pos, _curvature(robot),
+        np.ascontiguousarray(line.p0, dtype=float), np.ascontiguousarray(line.p1, dtype=float),
+        np.ascontiguousarray(qa, dtype=float), np.ascontiguousarray(qb, dtype=float),
+        float(tolerance)))
 
 
 def path_line_deviation(robot: RobotModel, path, p0, p1, *, tolerance: float = 5e-5) -> float:
@@ -145,7 +220,7 @@ def path_line_deviation(robot: RobotModel, path, p0, p1, *, tolerance: float = 5
     data = robot.model.createData()
     if len(path) == 1:
         return float(line.distance(_tool_positions(robot, data, path))[0])
-    return max(_chord_deviation(robot, data, line, a, b, tolerance)
+    return max(_chord_deviation(robot, line, a, b, tolerance)
                for a, b in zip(path[:-1], path[1:]))
 
 
@@ -183,49 +258,108 @@ def trajectory_line_deviation(robot: RobotModel, trajectory: Trajectory, p0, p1,
     return max(worst, float(np.max(np.maximum(dist[:-1], dist[1:]) + gap)))
 
 
-def _solve_near(robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarray,
-                iterations: int = 30) -> tuple[np.ndarray, float]:
-    """Lightly damped Gauss-Newton from ``q`` onto a nearby pose of the line; (q, |error|)."""
-    return levenberg_marquardt(robot, data, target, q, iterations, damping=1e-6, tolerance=1e-13)
+@njit(cache=True)
+def _exp3(w, out):
+    """``out`` (3, 3) := the rotation ``exp([w]x)`` (Rodrigues; Taylor below 1e-4 rad)."""
+    t2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+    t = math.sqrt(t2)
+    if t < 1e-4:
+        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+    else:
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    K2 = K @ K
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a * K[i, j] + b * K2[i, j]
+        out[i, i] += 1.0
+
+
+@njit(cache=True)
+def _trace_kernel(placement, joint_type, axis, tool_joint, tool_rot, tool_pos, lower, upper, W,
+                  p0, p1, R0, omega, q_start, length, angle, step, max_joint_step, tolerance,
+                  budget, pose_tol, iterations, damping, solve_tol, rotation_step, min_step):
+    """``_trace``'s loop in one compiled call: (waypoints (K, n), reason code), code 0 when
+    the line is followed (``_TRACE_REASONS``)."""
+    n = q_start.shape[0]
+    cap = 64
+    buf = np.empty((cap, n))
+    buf[0] = q_start
+    k = 1
+    d_lam = min(1.0, step / length if length > 0 else 1.0,
+                rotation_step / angle if angle > 0 else 1.0)
+    lam = 0.0
+    q = q_start.copy()
+    q_new = np.empty(n)
+    Rl = np.empty((3, 3))
+    Rt = np.empty((3, 3))
+    pt = np.empty(3)
+    scale = max(length, angle, 1e-9)
+    while lam < 1.0:
+        nxt = min(1.0, lam + d_lam)
+        _exp3(nxt * omega, Rl)
+        for a in range(3):
+            pt[a] = p0[a] + nxt * (p1[a] - p0[a])
+            for b in range(3):
+                Rt[a, b] = R0[a, 0] * Rl[0, b] + R0[a, 1] * Rl[1, b] + R0[a, 2] * Rl[2, b]
+        q_new[:] = q
+        err = tool_pose_solve(placement, joint_type, axis, tool_joint, tool_rot, tool_pos, Rt,
+                              pt, q_new, iterations, damping, solve_tol)
+        reason = 0
+        if err > pose_tol:
+            reason = 1
+        elif np.any(q_new < lower) or np.any(q_new > upper):
+            reason = 2
+        elif np.max(np.abs(q_new - q)) > max_joint_step:
+            reason = 3
+        elif _chord_deviation_kernel(placement, joint_type, axis, tool_joint, tool_pos, W, p0,
+                                     p1, q, q_new, tolerance) > budget:
+            reason = 4
+        if reason != 0:
+            d_lam *= 0.5
+            if d_lam * scale < min_step:
+                return buf[:k].copy(), reason
+            continue
+        lam = nxt
+        q[:] = q_new
+        if k == cap:
+            grown = np.empty((2 * cap, n))
+            grown[:cap] = buf
+            buf = grown
+            cap *= 2
+        buf[k] = q
+        k += 1
+        d_lam = min(1.5 * d_lam, step / length if length > 0 else 1.0, 1.0)
+    return buf[:k].copy(), 0
 
 
 def _trace(robot: RobotModel, q_start: np.ndarray, target: pin.SE3, max_deviation: float,
            step: float, max_joint_step: float, tolerance: float):
     """(waypoints, None) along the line from the tool at ``q_start`` to ``target``, or
-    (None, reason)."""
-    data = robot.model.createData()
-    M0 = robot.tool_pose(q_start, data)
+    (None, reason).
+
+    Waypoints about ``step`` metres (or ``ROTATION_STEP`` rad) apart, each solving its pose by
+    lightly damped Gauss-Newton from the previous one (``ik.levenberg_marquardt``) within
+    ``POSE_TOL``; a step is halved where the solve fails, leaves the limits, jumps more than
+    ``max_joint_step`` rad or strays (``_chord_deviation`` over half of ``max_deviation``:
+    the other half is the timed motion's); one compiled call (``_trace_kernel``)."""
+    M0 = robot.tool_pose(q_start)
     line = _Line(np.array(M0.translation), np.array(target.translation), np.array(M0.rotation),
                  pin.log3(M0.rotation.T @ target.rotation))
     length = float(np.linalg.norm(line.p1 - line.p0))
     angle = float(np.linalg.norm(line.omega))
-    # about ``step`` metres of tool travel (or 0.05 rad of tool rotation) per waypoint
-    d_lam = min(1.0, step / length if length > 0 else 1.0, 0.05 / angle if angle > 0 else 1.0)
-    lam, q = 0.0, q_start.copy()
-    out = [q.copy()]
-    budget = 0.5 * max_deviation  # the other half is the timed motion's (spline) share
-    while lam < 1.0:
-        nxt = min(1.0, lam + d_lam)
-        q_new, err = _solve_near(robot, data, line.pose(nxt), q)
-        reason = None
-        if err > POSE_TOL:
-            reason = ("the pose does not solve near the previous waypoint"
-                      " (singular or out of reach)")
-        elif np.any(q_new < robot.lower) or np.any(q_new > robot.upper):
-            reason = "the line leaves the joint limits"
-        elif np.max(np.abs(q_new - q)) > max_joint_step:
-            reason = "a joint jumps (the line passes near a singularity)"
-        elif _chord_deviation(robot, data, line, q, q_new, tolerance) > budget:
-            reason = f"the joints cannot follow the line within {max_deviation * 1e3:g} mm"
-        if reason is not None:
-            d_lam *= 0.5
-            if d_lam * max(length, angle, 1e-9) < 1e-5:
-                return None, reason
-            continue
-        lam, q = nxt, q_new
-        out.append(q.copy())
-        d_lam = min(1.5 * d_lam, step / length if length > 0 else 1.0, 1.0)
-    return np.array(out), None
+    ch = robot.chain
+    joint, rot, pos = _tool_frame(robot)
+    path, code = _trace_kernel(
+        ch.placement, ch.joint_type, ch.axis, joint, rot, pos, robot.lower, robot.upper,
+        _curvature(robot), line.p0, line.p1, np.ascontiguousarray(line.R0),
+        np.ascontiguousarray(line.omega, dtype=float),
+        np.ascontiguousarray(q_start, dtype=float), length, angle, float(step),
+        float(max_joint_step), float(tolerance), 0.5 * max_deviation, POSE_TOL,
+        SOLVE_ITERATIONS, SOLVE_DAMPING, SOLVE_TOL, ROTATION_STEP, MIN_LINE_STEP)
+    if code != 0:
+        return None, _TRACE_REASONS[code].format(mm=max_deviation * 1e3)
+    return path, None
 
 
 def cartesian_line(robot: RobotModel, q_pregrasp, target_pose: pin.SE3, *,

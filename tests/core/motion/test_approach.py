@@ -349,3 +349,88 @@ def test_the_deviation_bounds_hold_and_are_tight(robot, plans):
         dense_path = segment_distance(tool_points(robot, dense_joint_segments(path, 2000)),
                                       p0, p1).max()
         assert dense_path <= seg <= dense_path + tol + 1e-9, seed
+
+
+# -- the compiled trace against the Python loop it replaced ---------------------------------------
+
+
+def _chord_deviation_python(robot, p0, p1, qa, qb, tolerance):
+    """``approach._chord_deviation`` as it was in Python (numpy, ``tool_positions``)."""
+    from app.core.model.kinematics import tool_positions
+    from app.core.motion.approach import _curvature
+
+    dq = np.abs(qb - qa)
+    Q = float(dq @ _curvature(robot) @ dq)
+    m = max(1, int(np.ceil(np.sqrt(Q / (8.0 * tolerance)))))
+    qs = qa + np.linspace(0.0, 1.0, m + 1)[:, None] * (qb - qa)
+    dist = segment_distance(tool_positions(robot.chain, qs), p0, p1)
+    return float(np.maximum(dist[:-1], dist[1:]).max()) + Q / (8.0 * m * m)
+
+
+def _trace_python(robot, q_start, target, max_deviation, step, max_joint_step, tolerance):
+    """``approach._trace`` as it was: the loop in Python, a solve per waypoint."""
+    from app.core.model.ik import levenberg_marquardt
+
+    M0 = robot.tool_pose(q_start)
+    p0, p1, R0 = M0.translation.copy(), target.translation.copy(), M0.rotation.copy()
+    omega = pin.log3(R0.T @ target.rotation)
+    length, angle = float(np.linalg.norm(p1 - p0)), float(np.linalg.norm(omega))
+    d_lam = min(1.0, step / length if length > 0 else 1.0, 0.05 / angle if angle > 0 else 1.0)
+    lam, q, out = 0.0, q_start.copy(), [q_start.copy()]
+    while lam < 1.0:
+        nxt = min(1.0, lam + d_lam)
+        pose = pin.SE3(R0 @ pin.exp3(nxt * omega), p0 + nxt * (p1 - p0))
+        q_new, err = levenberg_marquardt(robot, None, pose, q, 30, damping=1e-6,
+                                         tolerance=1e-13)
+        reason = None
+        if err > 1e-10:
+            reason = "solve"
+        elif np.any(q_new < robot.lower) or np.any(q_new > robot.upper):
+            reason = "limits"
+        elif np.max(np.abs(q_new - q)) > max_joint_step:
+            reason = "jump"
+        elif _chord_deviation_python(robot, p0, p1, q, q_new, tolerance) > 0.5 * max_deviation:
+            reason = "deviation"
+        if reason is not None:
+            d_lam *= 0.5
+            if d_lam * max(length, angle, 1e-9) < 1e-5:
+                return None, reason
+            continue
+        lam, q = nxt, q_new
+        out.append(q.copy())
+        d_lam = min(1.5 * d_lam, step / length if length > 0 else 1.0, 1.0)
+    return np.array(out), None
+
+
+def test_compiled_trace_matches_the_python_loop(robot):
+    """Lines into fruits and back out, turning lines and lines through the reach boundary:
+    the same waypoints (1e-9 rad) or the same reason, and the compiled chord bound equals
+    the numpy one."""
+    from app.core.motion.approach import _Line, _chord_deviation, _trace
+
+    short = {"solve": "does not solve", "limits": "joint limits", "jump": "jumps",
+             "deviation": "cannot follow"}
+    rng = np.random.default_rng(31)
+    followed = failed = 0
+    for k in range(40):
+        q0 = rng.uniform(np.maximum(robot.lower, -3.0), np.minimum(robot.upper, 3.0))
+        M = robot.tool_pose(q0)
+        turn = pin.exp3(rng.normal(scale=0.3, size=3)) if k % 4 == 3 else np.eye(3)
+        shift = rng.normal(size=3)
+        shift *= rng.uniform(0.02, 0.4 if k % 5 else 1.0) / np.linalg.norm(shift)
+        target = pin.SE3(M.rotation @ turn, M.translation + shift)
+        got, why = _trace(robot, q0, target, 0.002, 0.01, 0.2, 5e-5)
+        ref, ref_why = _trace_python(robot, q0, target, 0.002, 0.01, 0.2, 5e-5)
+        if ref is None:
+            failed += 1
+            assert got is None and short[ref_why] in why, (k, why, ref_why)
+            continue
+        followed += 1
+        assert got is not None, (k, why)
+        assert got.shape == ref.shape, k
+        np.testing.assert_allclose(got, ref, atol=1e-9, rtol=0)
+        line = _Line(M.translation.copy(), target.translation.copy(), np.eye(3), np.zeros(3))
+        for a, b in zip(ref[:-1], ref[1:]):
+            assert abs(_chord_deviation(robot, line, a, b, 5e-5) - _chord_deviation_python(
+                robot, line.p0, line.p1, a, b, 5e-5)) < 1e-12
+    assert followed >= 10 and failed >= 3, (followed, failed)
