@@ -55,7 +55,9 @@ from app.core.model.ik import _tool_frame, fruit_target, solve_pose
 from app.core.model.robot import REVOLUTE, RobotModel
 from app.core.collision.scene import Scene
 from app.core.model.kinematics import forward, tool_pose_solve, tool_positions
+from app.core.collision import certify as K
 from app.core.collision.environment import Environment
+from app.core.collision.world import DEFAULT_MAX_DEPTH
 from app.core.motion.quintic import peaks, subdivision
 from app.core.motion.timing import MotionChecker, Trajectory, motion_is_free, time_parameterize
 
@@ -527,10 +529,13 @@ def plan_approach(
             rejected.append(f"{label}: no IK solution ({exc.message})")
             continue
         any_solution = True
+        # every branch's grasp clearance in one compiled call (the same kernel evaluation as
+        # ``clearance``); ``collision_free`` counts them too
+        grasp_clear = touching.clearances(configs)
         for branch, q_grasp in enumerate(configs):
             tried += 1
             where = f"{label}, branch {branch}"
-            if touching.clearance(q_grasp) <= clear_min:
+            if grasp_clear[branch] <= clear_min:
                 rejected.append(f"{where}: the grasp configuration touches an obstacle")
                 continue
             back, reason = _trace(robot, q_grasp, pre, dev, 0.01, 0.2, 5e-5)
@@ -543,10 +548,8 @@ def plan_approach(
                 rejected.append(f"{where}: the pre-grasp configuration touches an obstacle")
                 continue
             path = back[::-1].copy()
-            clear = [touching.clearance(q) for q in path]
-            slack = [touching.slacks(q, clear_min) for q in path]
-            if any(touching.certify(a, b, clear_min, ca=ca, cb=cb) is None
-                   for a, b, ca, cb in zip(path[:-1], path[1:], slack[:-1], slack[1:])):
+            clear = touching.clearances(path)
+            if not _line_is_free(touching, path, clear_min):
                 rejected.append(f"{where}: the straight line is blocked")
                 continue
             timed = _time_line(robot, path, touching, pre.translation, target.translation, dev,
@@ -566,11 +569,11 @@ def plan_approach(
                 pregrasp_pose=pre, q_grasp=_frozen(path[-1]), q_pregrasp=_frozen(path[0]),
                 approach_path=path, retreat_path=retreat_path, approach=forward,
                 retreat=backward, line_deviation=line_dev,
-                min_clearance=float(min(min(clear), forward.min_clearance,
+                min_clearance=float(min(clear.min(), forward.min_clearance,
                                         backward.min_clearance)),
                 branch=branch, candidates_tried=tried, rejected=tuple(rejected),
                 configurations=_frozen(configs),
-                collision_free=sum(touching.clearance(q) > clear_min for q in configs),
+                collision_free=int(np.count_nonzero(grasp_clear > clear_min)),
             )
     p = centre
     where = f"fruit at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m"
@@ -582,6 +585,17 @@ def plan_approach(
         f"{where}: every one of the {tried} grasp configurations over {len(directions)}"
         f" approach directions is blocked; first: {rejected[0] if rejected else '-'}",
         field="fruit.position")
+
+
+def _line_is_free(checker: MotionChecker, path: np.ndarray, margin: float) -> bool:
+    """Whether every straight joint move between consecutive rows of ``path`` (K >= 2, n) is
+    certified to keep ``margin`` (m) in ``checker``'s model: its waypoints' slacks and the
+    kernel's certification of each move (``certify.certify_path``, one compiled call; a
+    waypoint that does not keep the margin blocks the moves from and to it)."""
+    m = checker.model
+    slack = np.empty((len(path), m.n_slots))
+    return K.certify_path(m.world, m.ws, np.ascontiguousarray(path, dtype=float), float(margin),
+                          DEFAULT_MAX_DEPTH, slack) == -1
 
 
 def _frozen(a) -> np.ndarray:

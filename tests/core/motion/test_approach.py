@@ -434,3 +434,27 @@ def test_compiled_trace_matches_the_python_loop(robot):
             assert abs(_chord_deviation(robot, line, a, b, 5e-5) - _chord_deviation_python(
                 robot, line.p0, line.p1, a, b, 5e-5)) < 1e-12
     assert followed >= 10 and failed >= 3, (followed, failed)
+
+
+def test_the_line_check_is_the_per_segment_certification(robot, cases):
+    """``_line_is_free`` (one compiled call) against the per-waypoint slacks and per-segment
+    certifications it replaced, on lines through canopies, free and blocked."""
+    from app.core.motion.approach import _line_is_free
+    from app.core.motion.timing import MotionChecker
+
+    rng = np.random.default_rng(41)
+    outcomes = set()
+    for seed, (scene, fruit, approach, start, allowed) in cases.items():
+        checker = MotionChecker(robot, scene, allowed=allowed, influence=0.05)
+        q_goal = solve_pose(robot, fruit_target(fruit, approach), start=start)[0]
+        for _ in range(12):
+            ends = [q_goal, q_goal + rng.normal(scale=0.4, size=robot.nq)]
+            path = np.array(ends[0] + np.linspace(0.0, 1.0, 6)[:, None] * (ends[1] - ends[0]))
+            for margin in (0.0, 0.01):
+                slack = [checker.slacks(q, margin) for q in path]
+                expected = all(checker.certify(a, b, margin, ca=ca, cb=cb) is not None
+                               for a, b, ca, cb in zip(path[:-1], path[1:], slack[:-1],
+                                                       slack[1:]))
+                assert _line_is_free(checker, path, margin) == expected, seed
+                outcomes.add(expected)
+    assert outcomes == {True, False}
