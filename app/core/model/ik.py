@@ -110,6 +110,15 @@ class PickingSolution:
 # -- the target ---------------------------------------------------------------------------------
 
 
+def cross3(a, b) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, bit for bit (each component ``a_i b_j - a_k b_l``, as
+    numpy computes it): numpy 2's ``cross`` spends ~80 us on axis handling for 3 numbers, and
+    a fruit's IK and approach directions take several."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def vector3(value, field: str) -> np.ndarray:
     """``value`` as 3 finite floats (a copy), or ``ShapeError``/``NonFiniteError`` naming ``field``."""
     try:
@@ -160,7 +169,7 @@ def fruit_target(position, approach=None) -> pin.SE3:
     if np.linalg.norm(x) < 1e-9:
         x = np.array([1.0, 0.0, 0.0]) - z[0] * z
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     return pin.SE3(np.column_stack([x, y, z]), p)
 
 
@@ -289,7 +298,7 @@ def _closed_form_branches(cf: _ClosedForm, target: pin.SE3, q6_free: float):
             shortfalls.append(0.0)
             continue
         if cf.k5 > 1.0 - 1e-12:
-            b = math.atan2(float(np.linalg.norm(np.cross(z6, axis2))), float(z6 @ axis2))
+            b = math.atan2(float(np.linalg.norm(cross3(z6, axis2))), float(z6 @ axis2))
             wrist = (b, -b) if b > 0.0 else (b,)
         else:
             wrist = _acos_pair(cos5)
@@ -395,22 +404,28 @@ def _numeric_branches(robot: RobotModel, data: pin.Data, target: pin.SE3, start:
 
 def _into_limits(robot: RobotModel, q: np.ndarray, start: np.ndarray) -> np.ndarray | None:
     """``q`` moved by whole turns per joint into the limits, nearest to ``start``; None if a
-    joint has no equivalent within its limits."""
-    out = np.empty_like(q)
-    for j in range(len(q)):
-        lo, hi = robot.lower[j] - _LIMIT_SLACK, robot.upper[j] + _LIMIT_SLACK
-        k_lo = math.ceil((lo - q[j]) / _TWO_PI)
-        k_hi = math.floor((hi - q[j]) / _TWO_PI)
-        if k_lo > k_hi:
-            return None
-        k = min(max(round((start[j] - q[j]) / _TWO_PI), k_lo), k_hi)
-        out[j] = min(max(q[j] + k * _TWO_PI, robot.lower[j]), robot.upper[j])
-    return out
+    joint has no equivalent within its limits. (numpy over the joints: ``np.round`` rounds
+    half to even as Python's ``round`` did in the per-joint loop, so the turns are the same.)"""
+    lo, hi = robot.lower - _LIMIT_SLACK, robot.upper + _LIMIT_SLACK
+    k_lo = np.ceil((lo - q) / _TWO_PI)
+    k_hi = np.floor((hi - q) / _TWO_PI)
+    if np.any(k_lo > k_hi):
+        return None
+    k = np.minimum(np.maximum(np.round((start - q) / _TWO_PI), k_lo), k_hi)
+    return np.minimum(np.maximum(q + k * _TWO_PI, robot.lower), robot.upper)
 
 
 def _same_modulo_turns(a: np.ndarray, b: np.ndarray) -> bool:
     d = np.remainder(a - b + math.pi, _TWO_PI) - math.pi
     return bool(np.abs(d).max() < _DUPLICATE)
+
+
+def _duplicate(q: np.ndarray, kept: list[np.ndarray]) -> bool:
+    """Whether ``q`` is ``_same_modulo_turns`` as any row of ``kept`` (one numpy pass)."""
+    if not kept:
+        return False
+    d = np.remainder(q - np.asarray(kept) + math.pi, _TWO_PI) - math.pi
+    return bool((np.abs(d).max(axis=1) < _DUPLICATE).any())
 
 
 def _limit_violation(robot: RobotModel, q: np.ndarray) -> str:
@@ -451,7 +466,7 @@ def solve_pose(robot: RobotModel, target: pin.SE3, *, start=None, seed: int = 0,
     violations: list[str] = []
     inaccurate = 0
     for q in raw:
-        if any(_same_modulo_turns(q, k) for k in kept):
+        if _duplicate(q, kept):
             continue
         wrapped = _into_limits(robot, q, start)
         if wrapped is None:
@@ -467,7 +482,7 @@ def solve_pose(robot: RobotModel, target: pin.SE3, *, start=None, seed: int = 0,
         if pos > POSITION_TOL or rot > ROTATION_TOL:
             inaccurate += 1
             continue
-        if any(_same_modulo_turns(wrapped, k) for k in kept):
+        if _duplicate(wrapped, kept):
             continue
         kept.append(wrapped)
 
@@ -603,7 +618,7 @@ def branches_outside_limits(robot: RobotModel, target: pin.SE3, *, start=None) -
         if _into_limits(robot, q, start) is not None:
             continue  # within the limits: solve_pose's
         wrapped = np.remainder(q + math.pi, _TWO_PI) - math.pi
-        if any(_same_modulo_turns(wrapped, k) for k in out):
+        if _duplicate(wrapped, out):
             continue
         pos, rot = _pose_error(robot, data, target, wrapped)
         if pos <= POSITION_TOL and rot <= ROTATION_TOL:

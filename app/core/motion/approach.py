@@ -51,7 +51,7 @@ from app.core.errors import (
     SettingsError,
 )
 from app.core.defaults import DEFAULT_APPROACH_DISTANCE, DEFAULT_FRUIT_RADIUS, MAX_MOTION_DURATION_S
-from app.core.model.ik import _tool_frame, fruit_target, solve_pose
+from app.core.model.ik import _tool_frame, cross3, fruit_target, solve_pose
 from app.core.model.robot import REVOLUTE, RobotModel
 from app.core.collision.scene import Scene
 from app.core.model.kinematics import forward, tool_pose_solve, tool_positions
@@ -441,7 +441,7 @@ def _directions(requested: np.ndarray, tilts_deg, azimuths: int) -> list[np.ndar
     ref = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
     e1 = ref - (ref @ z) * z
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(z, e1)
+    e2 = cross3(z, e1)
     out = [z]
     for tilt in tilts_deg:
         t = math.radians(tilt)

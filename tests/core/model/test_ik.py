@@ -409,3 +409,49 @@ def test_compiled_levenberg_marquardt_matches_pinocchio(robot):
             np.testing.assert_allclose(q, q_ref, atol=1e-9, rtol=0)
             M = robot.tool_pose(q)
             assert np.linalg.norm(pin.log6(M.actInv(target)).vector) < 1e-10
+
+
+def test_cross3_is_numpys_cross_bit_for_bit():
+    from app.core.model.ik import cross3
+
+    rng = np.random.default_rng(23)
+    for _ in range(2000):
+        a, b = rng.normal(size=3) * 10.0 ** rng.uniform(-8, 3), rng.normal(size=3)
+        np.testing.assert_array_equal(cross3(a, b), np.cross(a, b))
+
+
+def test_vectorised_limits_and_duplicates_match_the_per_joint_loops(robot):
+    """``_into_limits`` and ``_duplicate`` (numpy over the joints / the kept rows) against
+    the per-joint loop and the per-row test they replaced, on the wraps a branch meets:
+    several turns off, exact half turns from ``start`` (rounding half to even) and limits."""
+    from app.core.model.ik import _LIMIT_SLACK, _duplicate, _into_limits, _same_modulo_turns
+
+    def into_limits_loop(q, start):
+        out = np.empty_like(q)
+        for j in range(len(q)):
+            lo, hi = robot.lower[j] - _LIMIT_SLACK, robot.upper[j] + _LIMIT_SLACK
+            k_lo = math.ceil((lo - q[j]) / TWO_PI)
+            k_hi = math.floor((hi - q[j]) / TWO_PI)
+            if k_lo > k_hi:
+                return None
+            k = min(max(round((start[j] - q[j]) / TWO_PI), k_lo), k_hi)
+            out[j] = min(max(q[j] + k * TWO_PI, robot.lower[j]), robot.upper[j])
+        return out
+
+    rng = np.random.default_rng(24)
+    none = 0
+    for i in range(3000):
+        q = rng.uniform(-3.0, 3.0, robot.nq) * TWO_PI / 2.0 + rng.integers(-3, 4, robot.nq) * TWO_PI
+        start = rng.uniform(robot.lower, robot.upper)
+        if i % 3 == 0:
+            start = q + rng.integers(-2, 3, robot.nq) * (TWO_PI / 2.0)  # half turns away
+        got, ref = _into_limits(robot, q, start), into_limits_loop(q, start)
+        if ref is None:
+            none += 1
+            assert got is None
+        else:
+            np.testing.assert_array_equal(got, ref)
+        kept = [q + rng.integers(-1, 2, robot.nq) * TWO_PI + rng.normal(scale=1e-6, size=robot.nq)
+                for _ in range(int(rng.integers(0, 4)))]
+        assert _duplicate(q, kept) == any(_same_modulo_turns(q, k) for k in kept)
+    assert none > 0
