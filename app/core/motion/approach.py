@@ -479,8 +479,9 @@ def plan_approach(
     parts. Candidates are tried in order: every collision-free IK branch at the requested
     direction, then the same at each alternative direction (``alternative_tilts_deg`` from the
     requested one, ``alternative_azimuths`` around it; ``()`` for none). A candidate is taken
-    when its grasp configuration, its straight line (every segment certified to keep
-    ``min_clearance``) and its pre-grasp configuration are free of the scene, the robot's
+    when its grasp configuration (also with the fruit held: checked before its line is
+    traced), its straight line (every segment certified to keep ``min_clearance``) and its
+    pre-grasp configuration are free of the scene, the robot's
     surroundings (``environment``, default the robot's) and its own links, the line can be
     followed within ``max_deviation`` m, the timed motions stay within it too, and the retreat
     is free with the fruit held in the gripper.
@@ -537,6 +538,14 @@ def plan_approach(
             where = f"{label}, branch {branch}"
             if grasp_clear[branch] <= clear_min:
                 rejected.append(f"{where}: the grasp configuration touches an obstacle")
+                continue
+            # the retreat starts here with the fruit held: where that touches, its check
+            # (``motion_is_free`` with ``holding``, the kernel's slacks at the motion's points)
+            # fails at its first point, after the line's trace and timing; one evaluation
+            # tells it before them (canopy 19's 65 timed lines all failed so)
+            if holding.slack(q_grasp, clear_min) <= 0.0:
+                rejected.append(f"{where}: the fruit held at the grasp configuration touches"
+                                " an obstacle (the retreat cannot start)")
                 continue
             back, reason = _trace(robot, q_grasp, pre, dev, 0.01, 0.2, 5e-5)
             if back is None:

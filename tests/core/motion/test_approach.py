@@ -458,3 +458,34 @@ def test_the_line_check_is_the_per_segment_certification(robot, cases):
                 assert _line_is_free(checker, path, margin) == expected, seed
                 outcomes.add(expected)
     assert outcomes == {True, False}
+
+
+def test_a_grasp_where_the_held_fruit_touches_is_refused_before_its_line(robot):
+    """Canopy 19's fruit cannot be held at any grasp (the held fruit touches a branch): every
+    candidate is refused by one evaluation at the grasp, where the timed line's retreat check
+    with the fruit held (which fails at its first point) used to refuse it after its trace
+    and timing."""
+    from app.core.motion.timing import MotionChecker, motion_is_free, time_parameterize
+
+    scene, fruit, approach, start, allowed = fruit_case(19)
+    with pytest.raises(GoalInCollisionError) as err:
+        plan_approach(robot, scene, fruit, approach, start, allowed=allowed)
+    assert "fruit held at the grasp configuration touches" in str(err.value)
+    calyx = np.flatnonzero(scene.inside_sphere(fruit, 0.04)).tolist()
+    touching = MotionChecker(robot, scene, allowed=allowed, ignored=calyx, influence=0.05)
+    holding = MotionChecker(robot, scene, allowed=allowed, ignored=calyx, influence=0.05,
+                            held_radius=0.04)
+    pre = approach_pose(fruit, approach)
+    timed = 0
+    for q in solve_pose(robot, fruit_target(fruit, approach), start=start):
+        if touching.clearance(q) <= 0.0:
+            continue
+        assert holding.slack(q) <= 0.0
+        try:
+            path = cartesian_line(robot, q, pre)[::-1].copy()
+            motion = time_parameterize(robot, path, checker=touching, max_deviation=1e-3)
+        except Exception:  # noqa: BLE001  (a line that cannot be followed or timed)
+            continue
+        timed += 1
+        assert not motion_is_free(motion, holding)  # the old order's verdict, the same
+    assert timed > 0
