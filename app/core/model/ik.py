@@ -53,6 +53,7 @@ from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from app.core.defaults import DEFAULT_FRUIT_RADIUS  # noqa: F401  (re-exported: ik's default)
 from app.core.errors import (
@@ -402,17 +403,44 @@ def _numeric_branches(robot: RobotModel, data: pin.Data, target: pin.SE3, start:
 # -- limits, deduplication, sorting --------------------------------------------------------------
 
 
+@njit(cache=True)
+def _into_limits_kernel(q, start, lower, upper, slack, out) -> bool:
+    """``_into_limits`` into ``out``; False when a joint has no equivalent in its limits.
+    ``np.rint`` rounds half to even, as Python's ``round`` did in the Python loop."""
+    for j in range(q.shape[0]):
+        lo, hi = lower[j] - slack, upper[j] + slack
+        k_lo = math.ceil((lo - q[j]) / _TWO_PI)
+        k_hi = math.floor((hi - q[j]) / _TWO_PI)
+        if k_lo > k_hi:
+            return False
+        k = min(max(np.rint((start[j] - q[j]) / _TWO_PI), k_lo), k_hi)
+        out[j] = min(max(q[j] + k * _TWO_PI, lower[j]), upper[j])
+    return True
+
+
+@njit(cache=True)
+def _duplicate_kernel(q, kept, count, tol) -> bool:
+    """Whether ``q`` is within ``tol`` (rad, every joint, modulo whole turns) of one of the
+    first ``count`` rows of ``kept``; float ``%`` is Python's (numpy's ``remainder``)."""
+    for r in range(count):
+        worst = 0.0
+        for j in range(q.shape[0]):
+            d = abs((q[j] - kept[r, j] + math.pi) % _TWO_PI - math.pi)
+            if d > worst:
+                worst = d
+        if worst < tol:
+            return True
+    return False
+
+
 def _into_limits(robot: RobotModel, q: np.ndarray, start: np.ndarray) -> np.ndarray | None:
     """``q`` moved by whole turns per joint into the limits, nearest to ``start``; None if a
-    joint has no equivalent within its limits. (numpy over the joints: ``np.round`` rounds
-    half to even as Python's ``round`` did in the per-joint loop, so the turns are the same.)"""
-    lo, hi = robot.lower - _LIMIT_SLACK, robot.upper + _LIMIT_SLACK
-    k_lo = np.ceil((lo - q) / _TWO_PI)
-    k_hi = np.floor((hi - q) / _TWO_PI)
-    if np.any(k_lo > k_hi):
-        return None
-    k = np.minimum(np.maximum(np.round((start - q) / _TWO_PI), k_lo), k_hi)
-    return np.minimum(np.maximum(q + k * _TWO_PI, robot.lower), robot.upper)
+    joint has no equivalent within its limits (one compiled call, ``_into_limits_kernel``:
+    the per-joint Python loop was a fifth of ``solve_pose``)."""
+    out = np.empty(len(q))
+    ok = _into_limits_kernel(np.asarray(q, dtype=float), np.asarray(start, dtype=float),
+                             robot.lower, robot.upper, _LIMIT_SLACK, out)
+    return out if ok else None
 
 
 def _same_modulo_turns(a: np.ndarray, b: np.ndarray) -> bool:
@@ -420,12 +448,13 @@ def _same_modulo_turns(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.abs(d).max() < _DUPLICATE)
 
 
-def _duplicate(q: np.ndarray, kept: list[np.ndarray]) -> bool:
-    """Whether ``q`` is ``_same_modulo_turns`` as any row of ``kept`` (one numpy pass)."""
-    if not kept:
+def _duplicate(q: np.ndarray, kept) -> bool:
+    """Whether ``q`` is ``_same_modulo_turns`` as any row of ``kept`` (a list of rows or an
+    array; one compiled call, ``_duplicate_kernel``)."""
+    if len(kept) == 0:
         return False
-    d = np.remainder(q - np.asarray(kept) + math.pi, _TWO_PI) - math.pi
-    return bool((np.abs(d).max(axis=1) < _DUPLICATE).any())
+    rows = np.asarray(kept, dtype=float).reshape(len(kept), -1)
+    return bool(_duplicate_kernel(np.asarray(q, dtype=float), rows, len(rows), _DUPLICATE))
 
 
 def _limit_violation(robot: RobotModel, q: np.ndarray) -> str:
@@ -462,11 +491,12 @@ def solve_pose(robot: RobotModel, target: pin.SE3, *, start=None, seed: int = 0,
         raw = _numeric_branches(robot, data, target, start, np.random.default_rng(seed), 40)
         shortfalls = []
 
-    kept: list[np.ndarray] = []
+    kept = np.empty((len(raw), robot.nq))  # the first ``count`` rows
+    count = 0
     violations: list[str] = []
     inaccurate = 0
     for q in raw:
-        if _duplicate(q, kept):
+        if _duplicate_kernel(q, kept, count, _DUPLICATE):
             continue
         wrapped = _into_limits(robot, q, start)
         if wrapped is None:
@@ -482,16 +512,17 @@ def solve_pose(robot: RobotModel, target: pin.SE3, *, start=None, seed: int = 0,
         if pos > POSITION_TOL or rot > ROTATION_TOL:
             inaccurate += 1
             continue
-        if _duplicate(wrapped, kept):
+        if _duplicate_kernel(wrapped, kept, count, _DUPLICATE):
             continue
-        kept.append(wrapped)
+        kept[count] = wrapped
+        count += 1
 
-    if not kept:
+    if not count:
         raise FruitUnreachableError(
             _unreachable_message(robot, target, shortfalls, violations, inaccurate, cf is None),
             field="fruit.position",
         )
-    configs = np.array(kept)
+    configs = kept[:count].copy()
     order = np.argsort(np.linalg.norm(configs - start, axis=1), kind="stable")
     return configs[order]
 
