@@ -84,7 +84,9 @@ def old_module(rev: str, path: str, name: str) -> types.ModuleType:
     motion.checks = _old_source_module(rev, "app/core/motion/checks.py", name + "_checks",
                                        nocache=True)
     try:
-        return _old_source_module(rev, path, name)
+        # uncached too: a module of ``rev`` with cached kernels (approach.py's since issue 14's
+        # compiled trace) is no file numba can cache beside
+        return _old_source_module(rev, path, name, nocache=True)
     finally:
         motion.checks = saved
 

@@ -344,7 +344,7 @@ def _pose_error(robot: RobotModel, data: pin.Data, target: pin.SE3,
 
 
 @lru_cache(maxsize=8)
-def _tool_frame(robot: RobotModel) -> tuple[int, np.ndarray, np.ndarray]:
+def tool_frame(robot: RobotModel) -> tuple[int, np.ndarray, np.ndarray]:
     """(chain index of the joint carrying the tool frame, the frame's rotation (3, 3) and
     origin (3,) m in that joint's frame), for the compiled solve."""
     frame = robot.model.frames[robot.tool_frame_id]
@@ -370,7 +370,7 @@ def levenberg_marquardt(
     14). ``data`` is not used (kept for the callers' signature).
     """
     ch = robot.chain
-    joint, rot, pos = _tool_frame(robot)
+    joint, rot, pos = tool_frame(robot)
     out = np.array(q, dtype=float)
     norm = tool_pose_solve(ch.placement, ch.joint_type, ch.axis, joint, rot, pos,
                            np.ascontiguousarray(target.rotation, dtype=float),

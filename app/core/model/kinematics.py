@@ -176,6 +176,8 @@ def _log3(R, w):
     i1 = (i0 + 1) % 3
     i2 = (i0 + 2) % 3
     tr = R[0, 0] + R[1, 1] + R[2, 2]
+    # the largest quaternion component near a half turn is at least 1/sqrt(3): s is far
+    # from 0, the floor only guards round-off
     s = math.sqrt(max(2.0 * R[i0, i0] - tr + 1.0, 0.0) + 1e-300)
     if R[i2, i1] < R[i1, i2]:
         s = -s  # the quaternion's scalar part non-negative

@@ -51,7 +51,7 @@ from app.core.errors import (
     SettingsError,
 )
 from app.core.defaults import DEFAULT_APPROACH_DISTANCE, DEFAULT_FRUIT_RADIUS, MAX_MOTION_DURATION_S
-from app.core.model.ik import _tool_frame, cross3, fruit_target, solve_pose
+from app.core.model.ik import tool_frame, cross3, fruit_target, solve_pose
 from app.core.model.robot import REVOLUTE, RobotModel
 from app.core.collision.scene import Scene
 from app.core.model.kinematics import forward, tool_pose_solve, tool_positions
@@ -205,7 +205,7 @@ def _chord_deviation(robot, line: _Line, qa, qb, tolerance: float) -> float:
     samples, and on a chord the (convex) distance to the line is at most its ends' larger.
     One compiled call (``_chord_deviation_kernel``)."""
     ch = robot.chain
-    joint, _, pos = _tool_frame(robot)
+    joint, _, pos = tool_frame(robot)
     return float(_chord_deviation_kernel(
         ch.placement, ch.joint_type, ch.axis, joint, pos, _curvature(robot),
         np.ascontiguousarray(line.p0, dtype=float), np.ascontiguousarray(line.p1, dtype=float),
@@ -260,12 +260,20 @@ def trajectory_line_deviation(robot: RobotModel, trajectory: Trajectory, p0, p1,
     return max(worst, float(np.max(np.maximum(dist[:-1], dist[1:]) + gap)))
 
 
+_EXP3_TAYLOR = 1e-4
+"""Radians: below this angle ``_exp3`` takes ``sin t / t`` and ``(1 - cos t) / t^2`` from
+their Taylor series (dropped terms ~1e-17), which the closed forms lose to cancellation."""
+
+_TRACE_ROWS = 64
+"""Waypoint rows ``_trace_kernel`` allocates first (doubled when a line needs more)."""
+
+
 @njit(cache=True)
 def _exp3(w, out):
-    """``out`` (3, 3) := the rotation ``exp([w]x)`` (Rodrigues; Taylor below 1e-4 rad)."""
+    """``out`` (3, 3) := the rotation ``exp([w]x)`` (Rodrigues; ``_EXP3_TAYLOR``)."""
     t2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
     t = math.sqrt(t2)
-    if t < 1e-4:
+    if t < _EXP3_TAYLOR:
         a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
     else:
         a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
@@ -284,7 +292,7 @@ def _trace_kernel(placement, joint_type, axis, tool_joint, tool_rot, tool_pos, l
     """``_trace``'s loop in one compiled call: (waypoints (K, n), reason code), code 0 when
     the line is followed (``_TRACE_REASONS``)."""
     n = q_start.shape[0]
-    cap = 64
+    cap = _TRACE_ROWS
     buf = np.empty((cap, n))
     buf[0] = q_start
     k = 1
@@ -351,7 +359,7 @@ def _trace(robot: RobotModel, q_start: np.ndarray, target: pin.SE3, max_deviatio
     length = float(np.linalg.norm(line.p1 - line.p0))
     angle = float(np.linalg.norm(line.omega))
     ch = robot.chain
-    joint, rot, pos = _tool_frame(robot)
+    joint, rot, pos = tool_frame(robot)
     path, code = _trace_kernel(
         ch.placement, ch.joint_type, ch.axis, joint, rot, pos, robot.lower, robot.upper,
         _curvature(robot), line.p0, line.p1, np.ascontiguousarray(line.R0),
