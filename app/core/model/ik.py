@@ -53,6 +53,7 @@ from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from app.core.defaults import DEFAULT_FRUIT_RADIUS  # noqa: F401  (re-exported: ik's default)
 from app.core.errors import (
@@ -62,6 +63,7 @@ from app.core.errors import (
     NonFiniteError,
     ShapeError,
 )
+from app.core.model.kinematics import tool_pose_solve
 from app.core.model.robot import RobotModel
 from app.core.collision.scene import MAX_COORDINATE, Scene
 from app.core.collision.validate import CollisionChecker
@@ -107,6 +109,15 @@ class PickingSolution:
 
 
 # -- the target ---------------------------------------------------------------------------------
+
+
+def cross3(a, b) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, bit for bit (each component ``a_i b_j - a_k b_l``, as
+    numpy computes it): numpy 2's ``cross`` spends ~80 us on axis handling for 3 numbers, and
+    a fruit's IK and approach directions take several."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def vector3(value, field: str) -> np.ndarray:
@@ -159,7 +170,7 @@ def fruit_target(position, approach=None) -> pin.SE3:
     if np.linalg.norm(x) < 1e-9:
         x = np.array([1.0, 0.0, 0.0]) - z[0] * z
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     return pin.SE3(np.column_stack([x, y, z]), p)
 
 
@@ -288,7 +299,7 @@ def _closed_form_branches(cf: _ClosedForm, target: pin.SE3, q6_free: float):
             shortfalls.append(0.0)
             continue
         if cf.k5 > 1.0 - 1e-12:
-            b = math.atan2(float(np.linalg.norm(np.cross(z6, axis2))), float(z6 @ axis2))
+            b = math.atan2(float(np.linalg.norm(cross3(z6, axis2))), float(z6 @ axis2))
             wrist = (b, -b) if b > 0.0 else (b,)
         else:
             wrist = _acos_pair(cos5)
@@ -332,32 +343,40 @@ def _pose_error(robot: RobotModel, data: pin.Data, target: pin.SE3,
     return pos, rot
 
 
+@lru_cache(maxsize=8)
+def tool_frame(robot: RobotModel) -> tuple[int, np.ndarray, np.ndarray]:
+    """(chain index of the joint carrying the tool frame, the frame's rotation (3, 3) and
+    origin (3,) m in that joint's frame), for the compiled solve."""
+    frame = robot.model.frames[robot.tool_frame_id]
+    return (int(frame.parentJoint) - 1, np.ascontiguousarray(frame.placement.rotation),
+            np.ascontiguousarray(frame.placement.translation))
+
+
 def levenberg_marquardt(
-    robot: RobotModel, data: pin.Data, target: pin.SE3, q: np.ndarray, iterations: int, *,
-    damping: float = 1.0, tolerance: float = 1e-12,
+    robot: RobotModel, data: pin.Data | None, target: pin.SE3, q: np.ndarray, iterations: int,
+    *, damping: float = 1.0, tolerance: float = 1e-12,
 ) -> tuple[np.ndarray, float]:
-    """Damped least squares on ``log6(tool^-1 target)`` from ``q``; returns q and the final
-    |error| (the 6-D twist norm, m and rad).
+    """Damped least squares on ``log6(tool^-1 target)`` from ``q``; returns q (a new array) and
+    the last |error| evaluated (the 6-D twist norm, m and rad; with every iteration used, the
+    error before the last step).
 
     Damping ``damping |e|^2 + 1e-12`` (Sugihara's choice at 1): Gauss-Newton near a solution,
     quadratic convergence, and bounded steps far from it and at singularities; a small
     ``damping`` tracks a nearby target (the approach line) almost as plain Gauss-Newton.
+
+    One compiled call (``kinematics.tool_pose_solve``: the chain's kinematics, ``log6``,
+    ``Jlog6`` and the tool's local Jacobian, tested against Pinocchio's): the Pinocchio loop
+    cost ~40 us per iteration in Python calls, and a line's failed solves run 30 each (issue
+    14). ``data`` is not used (kept for the callers' signature).
     """
-    model, fid = robot.model, robot.tool_frame_id
-    q = q.copy()
-    eye = np.eye(6)
-    norm = np.inf
-    for _ in range(iterations):
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, fid)
-        iMd = data.oMf[fid].actInv(target)
-        err = pin.log6(iMd).vector
-        norm = float(np.linalg.norm(err))
-        if norm < tolerance:
-            break
-        J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
-        q -= J.T @ np.linalg.solve(J @ J.T + (damping * norm * norm + 1e-12) * eye, err)
-    return q, norm
+    ch = robot.chain
+    joint, rot, pos = tool_frame(robot)
+    out = np.array(q, dtype=float)
+    norm = tool_pose_solve(ch.placement, ch.joint_type, ch.axis, joint, rot, pos,
+                           np.ascontiguousarray(target.rotation, dtype=float),
+                           np.ascontiguousarray(target.translation, dtype=float), out,
+                           int(iterations), float(damping), float(tolerance))
+    return out, float(norm)
 
 
 def _numeric_branches(robot: RobotModel, data: pin.Data, target: pin.SE3, start: np.ndarray,
@@ -384,24 +403,58 @@ def _numeric_branches(robot: RobotModel, data: pin.Data, target: pin.SE3, start:
 # -- limits, deduplication, sorting --------------------------------------------------------------
 
 
-def _into_limits(robot: RobotModel, q: np.ndarray, start: np.ndarray) -> np.ndarray | None:
-    """``q`` moved by whole turns per joint into the limits, nearest to ``start``; None if a
-    joint has no equivalent within its limits."""
-    out = np.empty_like(q)
-    for j in range(len(q)):
-        lo, hi = robot.lower[j] - _LIMIT_SLACK, robot.upper[j] + _LIMIT_SLACK
+@njit(cache=True)
+def _into_limits_kernel(q, start, lower, upper, slack, out) -> bool:
+    """``_into_limits`` into ``out``; False when a joint has no equivalent in its limits.
+    ``np.rint`` rounds half to even, as Python's ``round`` did in the Python loop."""
+    for j in range(q.shape[0]):
+        lo, hi = lower[j] - slack, upper[j] + slack
         k_lo = math.ceil((lo - q[j]) / _TWO_PI)
         k_hi = math.floor((hi - q[j]) / _TWO_PI)
         if k_lo > k_hi:
-            return None
-        k = min(max(round((start[j] - q[j]) / _TWO_PI), k_lo), k_hi)
-        out[j] = min(max(q[j] + k * _TWO_PI, robot.lower[j]), robot.upper[j])
-    return out
+            return False
+        k = min(max(np.rint((start[j] - q[j]) / _TWO_PI), k_lo), k_hi)
+        out[j] = min(max(q[j] + k * _TWO_PI, lower[j]), upper[j])
+    return True
+
+
+@njit(cache=True)
+def _duplicate_kernel(q, kept, count, tol) -> bool:
+    """Whether ``q`` is within ``tol`` (rad, every joint, modulo whole turns) of one of the
+    first ``count`` rows of ``kept``; float ``%`` is Python's (numpy's ``remainder``)."""
+    for r in range(count):
+        worst = 0.0
+        for j in range(q.shape[0]):
+            d = abs((q[j] - kept[r, j] + math.pi) % _TWO_PI - math.pi)
+            if d > worst:
+                worst = d
+        if worst < tol:
+            return True
+    return False
+
+
+def _into_limits(robot: RobotModel, q: np.ndarray, start: np.ndarray) -> np.ndarray | None:
+    """``q`` moved by whole turns per joint into the limits, nearest to ``start``; None if a
+    joint has no equivalent within its limits (one compiled call, ``_into_limits_kernel``:
+    the per-joint Python loop was a fifth of ``solve_pose``)."""
+    out = np.empty(len(q))
+    ok = _into_limits_kernel(np.asarray(q, dtype=float), np.asarray(start, dtype=float),
+                             robot.lower, robot.upper, _LIMIT_SLACK, out)
+    return out if ok else None
 
 
 def _same_modulo_turns(a: np.ndarray, b: np.ndarray) -> bool:
     d = np.remainder(a - b + math.pi, _TWO_PI) - math.pi
     return bool(np.abs(d).max() < _DUPLICATE)
+
+
+def _duplicate(q: np.ndarray, kept) -> bool:
+    """Whether ``q`` is ``_same_modulo_turns`` as any row of ``kept`` (a list of rows or an
+    array; one compiled call, ``_duplicate_kernel``)."""
+    if len(kept) == 0:
+        return False
+    rows = np.asarray(kept, dtype=float).reshape(len(kept), -1)
+    return bool(_duplicate_kernel(np.asarray(q, dtype=float), rows, len(rows), _DUPLICATE))
 
 
 def _limit_violation(robot: RobotModel, q: np.ndarray) -> str:
@@ -438,11 +491,12 @@ def solve_pose(robot: RobotModel, target: pin.SE3, *, start=None, seed: int = 0,
         raw = _numeric_branches(robot, data, target, start, np.random.default_rng(seed), 40)
         shortfalls = []
 
-    kept: list[np.ndarray] = []
+    kept = np.empty((len(raw), robot.nq))  # the first ``count`` rows
+    count = 0
     violations: list[str] = []
     inaccurate = 0
     for q in raw:
-        if any(_same_modulo_turns(q, k) for k in kept):
+        if _duplicate_kernel(q, kept, count, _DUPLICATE):
             continue
         wrapped = _into_limits(robot, q, start)
         if wrapped is None:
@@ -458,16 +512,17 @@ def solve_pose(robot: RobotModel, target: pin.SE3, *, start=None, seed: int = 0,
         if pos > POSITION_TOL or rot > ROTATION_TOL:
             inaccurate += 1
             continue
-        if any(_same_modulo_turns(wrapped, k) for k in kept):
+        if _duplicate_kernel(wrapped, kept, count, _DUPLICATE):
             continue
-        kept.append(wrapped)
+        kept[count] = wrapped
+        count += 1
 
-    if not kept:
+    if not count:
         raise FruitUnreachableError(
             _unreachable_message(robot, target, shortfalls, violations, inaccurate, cf is None),
             field="fruit.position",
         )
-    configs = np.array(kept)
+    configs = kept[:count].copy()
     order = np.argsort(np.linalg.norm(configs - start, axis=1), kind="stable")
     return configs[order]
 
@@ -594,7 +649,7 @@ def branches_outside_limits(robot: RobotModel, target: pin.SE3, *, start=None) -
         if _into_limits(robot, q, start) is not None:
             continue  # within the limits: solve_pose's
         wrapped = np.remainder(q + math.pi, _TWO_PI) - math.pi
-        if any(_same_modulo_turns(wrapped, k) for k in out):
+        if _duplicate(wrapped, out):
             continue
         pos, rot = _pose_error(robot, data, target, wrapped)
         if pos <= POSITION_TOL and rot <= ROTATION_TOL:
