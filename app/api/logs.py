@@ -67,12 +67,14 @@ class RepeatFilter(logging.Filter):
     ``window_s`` seconds and count it; the first one after the window carries the count
     (``repeated`` in its JSON, and in its message). Identical: same logger, level, message
     and exception type. Issue 15: with descriptors exhausted, the accept loop wrote the same
-    traceback 190 000 times (77 MB) in minutes."""
+    traceback 190 000 times (77 MB) in minutes. ``clock``: seconds, monotonic (a test's own)."""
 
-    def __init__(self, window_s: float = 10.0, max_lines: int = 1024) -> None:
+    def __init__(self, window_s: float = 10.0, max_lines: int = 1024,
+                 clock=time.monotonic) -> None:
         super().__init__()
         self.window_s = window_s
         self.max_lines = max_lines
+        self._clock = clock
         self._seen: dict[tuple, list] = {}  # key -> [window start, held back]
 
     def filter(self, record: logging.LogRecord) -> bool:
@@ -82,7 +84,7 @@ class RepeatFilter(logging.Filter):
         except Exception:  # a malformed record: let the handler report it
             return True
         key = (record.name, record.levelno, text, exc)
-        now = time.monotonic()
+        now = self._clock()
         seen = self._seen.get(key)
         if seen is not None and now - seen[0] < self.window_s:
             seen[1] += 1

@@ -200,7 +200,8 @@ def test_identical_log_lines_are_held_back_and_counted():
     from app.api.logs import RepeatFilter
 
     records = _Records()
-    records.addFilter(RepeatFilter(window_s=0.2))
+    now = [0.0]  # the filter's clock, so a slow machine cannot close the window mid-flood
+    records.addFilter(RepeatFilter(window_s=0.2, clock=lambda: now[0]))
     log = logging.getLogger("tests.repeat")
     log.propagate = False
     log.addHandler(records)
@@ -208,8 +209,9 @@ def test_identical_log_lines_are_held_back_and_counted():
         exc = (OSError, OSError(errno.EMFILE, "Too many open files"), None)
         for _ in range(10_000):
             log.error("socket.accept() out of system resource", exc_info=exc)
+            now[0] += 1e-6
         log.error("a different line")
-        time.sleep(0.25)
+        now[0] += 0.25
         log.error("socket.accept() out of system resource", exc_info=exc)
     finally:
         log.removeHandler(records)
