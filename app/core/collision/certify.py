@@ -420,8 +420,8 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
 def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, obs, obs_kind,
                     obs_skip, boxes, box_kind, box_skip, plane, plane_skip, pairs, weight,
                     rot, pos, ca, cb, counts, near, near_box, near_min, slot_min, cap_min,
-                    contacts, q_ref, self_ref, kind_min, closest, omid, orad, cap_ub, pair_lb, chalf,
-                    q, mode, d_contact, d_contact_self, d_near):
+                    contacts, q_ref, self_ref, kind_min, closest, omid, orad, cap_ub, pair_lb,
+                    chalf, q, mode, d_contact, d_contact_self, d_near):
     """``evaluate`` on the world's and the workspace's arrays, passed one by one (in the
     order ``evaluate`` passes them).
 

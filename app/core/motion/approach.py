@@ -54,7 +54,7 @@ from app.core.defaults import DEFAULT_APPROACH_DISTANCE, DEFAULT_FRUIT_RADIUS, M
 from app.core.model.ik import tool_frame, cross3, fruit_target, solve_pose
 from app.core.model.robot import REVOLUTE, RobotModel
 from app.core.collision.scene import Scene
-from app.core.model.kinematics import forward, tool_pose_solve, tool_positions
+from app.core.model.kinematics import forward, to_world, tool_pose_solve, tool_positions
 from app.core.collision import certify as K
 from app.core.collision.environment import Environment
 from app.core.collision.world import DEFAULT_MAX_DEPTH
@@ -188,9 +188,7 @@ def _chord_deviation_kernel(placement, joint_type, axis, tool_joint, tool_pos, W
         for j in range(n):
             q[j] = qa[j] + f * (qb[j] - qa[j])
         forward(placement, joint_type, axis, q, rot, pos)
-        for a in range(3):
-            p[a] = pos[tool_joint, a] + rot[tool_joint, a, 0] * tool_pos[0] \
-                + rot[tool_joint, a, 1] * tool_pos[1] + rot[tool_joint, a, 2] * tool_pos[2]
+        to_world(rot, pos, tool_joint, tool_pos, p)
         dist = _segment_distance(p, p0, p1)
         if i > 0:
             worst = max(worst, max(prev, dist))

@@ -30,9 +30,9 @@ piece, so its maximum is at an end). Knots are inserted along the waypoint segme
 within ``max_deviation`` of the polyline. With a scene the spline is timed unchecked first:
 its executed motion (3. below) is certified anyway, and when that passes the spline's own
 check would add nothing. Only when it fails does the kernel certify the spline, a piece that
-fails is split and the spline refitted, and the result is timed again. After ``max_refinements`` rounds the motion
-falls back to stopping at every waypoint (straight segments, each a synchronised trapezoid:
-always as safe as the path itself).
+fails is split and the spline refitted, and the result is timed again. After
+``max_refinements`` rounds the motion falls back to stopping at every waypoint (straight
+segments, each a synchronised trapezoid: always as safe as the path itself).
 
 **3. What the controller executes is what is checked.** The controller gets points with
 positions, velocities and accelerations and moves on the quintic between each two
@@ -939,25 +939,28 @@ def time_parameterize(
 
     knots, vertex = _densify(path, spacing)
     profile = done = None
-    if method == TOPPRA_SPLINE and checker is not None:
-        # optimistic: the spline timed without certifying it first. Its executed motion is
+    if method == TOPPRA_SPLINE:
+        # optimistic first: the spline timed without certifying it. Its executed motion is
         # certified (kernel, then coal) either way, and it is what the controller runs; only
-        # when that fails is the spline certified and refined where it fails (below). Most
-        # splines pass, and their check (~10 % of a request) is saved.
-        profile = _spline_profile(robot, knots, vertex, None, vlim, alim, max_dev, step,
-                                  clear_min, gap_m, rounds, grid_rounds, budget)
-        if profile is not None and _duration(profile) <= max_duration:
+        # when that fails is the spline certified and refined where it fails (the second
+        # pass). Most splines pass, and their check (~10 % of a request) is saved. Without a
+        # scene there is nothing to certify: one pass.
+        for spline_checker in ((None, checker) if checker is not None else (None,)):
+            last = spline_checker is checker
+            profile = _spline_profile(robot, knots, vertex, spline_checker, vlim, alim, max_dev,
+                                      step, clear_min, gap_m, rounds, grid_rounds, budget)
+            if profile is None:
+                continue
+            if last:
+                _refuse_slow(profile, max_duration, velocity_scale, acceleration_scale)
+            elif _duration(profile) > max_duration:
+                continue  # the certified pass decides, and refuses it if it is as slow
+            if budget:
+                _on_time("timing")
             done = _execute(profile, checker, robot, vlim, alim, clear_min, gap_m,
-                            budget=budget, optimistic=True)
-    if done is None and method == TOPPRA_SPLINE:
-        profile = _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step,
-                                  clear_min, gap_m, rounds, grid_rounds, budget)
-        if profile is not None:
-            _refuse_slow(profile, max_duration, velocity_scale, acceleration_scale)
-        if budget:
-            _on_time("timing")
-        done = None if profile is None else _execute(profile, checker, robot, vlim, alim,
-                                                     clear_min, gap_m, budget=budget)
+                            budget=budget, optimistic=not last)
+            if done is not None:
+                break
     if done is None:
         if checker is not None:
             coal = checker.coal_near(path, clear_min)
