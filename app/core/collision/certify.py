@@ -44,6 +44,20 @@ every slot:
 otherwise the midpoint is evaluated and both halves are certified in turn, coarse to fine, up
 to ``max_depth`` halvings. The margin holds along the whole motion, not only at the evaluated
 configurations.
+
+**Lever arms.** ``R[k, j]`` is the farthest capsule k's points can ever be from joint j's
+axis; at a given configuration they are usually much nearer (a folded arm, a wrist turned
+towards the base). A point p moves at ``|p'| <= sum_j r_j |qd_j|``, r_j its distance from axis
+j, and that distance changes only with the joints after j (the joints before move p and the
+axis together, joint j turns p about it), by at most ``E_j = sum_{i>j} R[k, i] |dq_i|`` over
+the move. So along a piece whose ends have lever arms ``r_j(a)``, ``r_j(b)`` (``axis_radii``:
+the larger of the capsule's two axis ends, distance to a line being convex along a segment),
+``r_j <= min(R[k, j], (r_j(a) + r_j(b) + E_j) / 2)`` everywhere on it, and that replaces
+``R[k, j]`` in ``B_k`` (``piece_bound_radii``; a self pair's slot takes its later link's arms,
+over the joints between the two). The ends' arms cost a placement each, no distance; a move
+whose whole-arm bound already passes never computes them. On random moves of the EC63 the
+bound is about half the weights' on the wrist and the gripper (``tests/core/collision/
+test_certify.py``), so a certification near the canopy needs about half the evaluations.
 """
 
 from __future__ import annotations
@@ -178,6 +192,14 @@ class Workspace(NamedTuple):
     """(n,) where the near lists were last built (``evaluate``)."""
     self_ref: np.ndarray
     """(p,) each self pair's clearance (m) at ``q_ref`` (-inf: not built yet)."""
+    queue_r: np.ndarray
+    """(_QUEUE, 2, k, n) lever arms (``axis_radii``) at the ends of the pieces waiting."""
+    r_mid: np.ndarray
+    """(k, n) lever arms at the last midpoint evaluated."""
+    slot_cap: np.ndarray
+    """(k + p,) int64: the capsule whose motion each slot's weights bound (its own for a
+    capsule slot; for a self pair the later link on the chain, which moves relative to the
+    other)."""
 
 
 def workspace(world: World) -> Workspace:
@@ -203,7 +225,17 @@ def workspace(world: World) -> Workspace:
         near_min=np.zeros(max(m, 1), dtype=np.int64),
         near_box=np.zeros(max(b, 1), dtype=np.int64), q_ref=np.zeros(n),
         self_ref=np.full(max(p, 1), -np.inf),  # nothing skipped before a rebuild
+        queue_r=np.empty((_QUEUE, 2, max(k, 1), n)), r_mid=np.empty((max(k, 1), n)),
+        slot_cap=_slot_capsules(world),
     )
+
+
+def _slot_capsules(world: World) -> np.ndarray:
+    """``Workspace.slot_cap``: capsule k for slot k, then each self pair's later link."""
+    k = len(world.cap_radius)
+    later = [int(b) if world.cap_joint[b] >= world.cap_joint[a] else int(a)
+             for a, b in world.self_pairs]
+    return np.array(list(range(k)) + later, dtype=np.int64)
 
 
 @intrinsic
@@ -667,6 +699,72 @@ def piece_bound_arrays(weight, sa, sb, dq):
     return low
 
 
+@njit(cache=True, inline="always")
+def axis_radii(joint_type, axis, cap_joint, rot, pos, ca, cb, out):
+    """Per capsule k and joint j, the larger distance (m) of capsule k's two axis ends from
+    joint j's axis, at the placement in ``rot``/``pos``/``ca``/``cb`` (the last ``place`` or
+    evaluation), into ``out`` (k, n): the lever arm with which joint j moves the capsule
+    there (distance to a line is convex along a segment, so the ends hold its largest). inf
+    where the joint does not turn the capsule (prismatic, or after it): the weight alone
+    bounds those."""
+    for j in range(joint_type.shape[0]):
+        revolute = joint_type[j] == REVOLUTE
+        ux, uy, uz = axis[j, 0], axis[j, 1], axis[j, 2]
+        wx = rot[j, 0, 0] * ux + rot[j, 0, 1] * uy + rot[j, 0, 2] * uz
+        wy = rot[j, 1, 0] * ux + rot[j, 1, 1] * uy + rot[j, 1, 2] * uz
+        wz = rot[j, 2, 0] * ux + rot[j, 2, 1] * uy + rot[j, 2, 2] * uz
+        ox, oy, oz = pos[j, 0], pos[j, 1], pos[j, 2]
+        for k in range(cap_joint.shape[0]):
+            if not revolute or cap_joint[k] < j:
+                out[k, j] = np.inf
+                continue
+            arm = 0.0
+            for e in range(2):
+                if e == 0:
+                    vx, vy, vz = ca[k, 0] - ox, ca[k, 1] - oy, ca[k, 2] - oz
+                else:
+                    vx, vy, vz = cb[k, 0] - ox, cb[k, 1] - oy, cb[k, 2] - oz
+                cx, cy, cz = vy * wz - vz * wy, vz * wx - vx * wz, vx * wy - vy * wx
+                d = math.sqrt(cx * cx + cy * cy + cz * cz)
+                if d > arm:
+                    arm = d
+            out[k, j] = arm
+
+
+@njit(cache=True, inline="always")
+def _radii_at(world, ws, q, out):
+    """``axis_radii`` at ``q`` (kinematics only, no distance), into ``out``."""
+    place(world, ws, q)
+    axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot, ws.pos, ws.ca, ws.cb, out)
+
+
+@njit(cache=True, inline="always")
+def piece_bound_radii(weight, slot_cap, sa, sb, ra, rb, dq):
+    """``piece_bound_arrays`` with each joint's lever arm taken from the piece's ends instead
+    of the whole arm's (``ra``, ``rb``: ``axis_radii`` there): never looser, and about half
+    the travel bound of a wrist capsule (see the module docstring, "Lever arms")."""
+    n = dq.shape[0]
+    low = np.inf
+    for s in range(weight.shape[0]):
+        c = slot_cap[s]
+        tail = 0.0  # sum over the joints after j of W[s, i] |dq_i|
+        bound = 0.0
+        for j in range(n - 1, -1, -1):
+            w = weight[s, j]
+            if w == 0.0:
+                continue
+            a = abs(dq[j])
+            arm = 0.5 * (ra[c, j] + rb[c, j] + tail)
+            if arm > w:
+                arm = w
+            bound += a * arm
+            tail += w * a
+        v = 0.5 * (sa[s] + sb[s] - bound)
+        if v < low:
+            low = v
+    return low
+
+
 @njit(cache=True)
 def certify(world, ws, qa, sa, qb, sb, margin, max_depth):
     """Certified lower bound (m) on every pair's slack along the straight move ``qa -> qb``,
@@ -683,12 +781,14 @@ def certify(world, ws, qa, sa, qb, sb, margin, max_depth):
             return -np.inf
     n = qa.shape[0]
     qt, qc, qd, dq, qm, sm = ws.queue_t, ws.queue_c, ws.queue_d, ws.dq, ws.qm, ws.s_mid
+    qr, rm, weight, slot_cap = ws.queue_r, ws.r_mid, world.slot_weight, ws.slot_cap
     qt[0, 0], qt[0, 1] = 0.0, 1.0
     for k in range(slots):
         qc[0, 0, k], qc[0, 1, k] = sa[k], sb[k]
     qd[0] = 0
     head, size = 0, 1
     lowest = np.inf
+    arms = False  # the lever arms are known at the ends of every piece waiting
     while size > 0:
         h = head
         head = (head + 1) % _QUEUE
@@ -697,7 +797,18 @@ def certify(world, ws, qa, sa, qb, sb, margin, max_depth):
         depth = qd[h]
         for j in range(n):
             dq[j] = (t1 - t0) * (qb[j] - qa[j])
-        lb = piece_bound(world, qc[h, 0], qc[h, 1], dq)
+        if arms:
+            lb = piece_bound_radii(weight, slot_cap, qc[h, 0], qc[h, 1], qr[h, 0], qr[h, 1], dq)
+        else:
+            # the whole move, by the whole arm's lever arms first: a short move in open space
+            # passes without kinematics; else its ends' own (two placements, no distance)
+            lb = piece_bound(world, qc[h, 0], qc[h, 1], dq)
+            if not lb > 0.0:
+                _radii_at(world, ws, qa, qr[h, 0])
+                _radii_at(world, ws, qb, qr[h, 1])
+                arms = True
+                lb = piece_bound_radii(weight, slot_cap, qc[h, 0], qc[h, 1], qr[h, 0],
+                                       qr[h, 1], dq)
         if lb > 0.0:
             if lb < lowest:
                 lowest = lb
@@ -709,6 +820,8 @@ def certify(world, ws, qa, sa, qb, sb, margin, max_depth):
             qm[j] = qa[j] + tm * (qb[j] - qa[j])
         if not slacks(world, ws, qm, margin, sm) > 0.0:
             return -np.inf
+        axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot, ws.pos, ws.ca, ws.cb,
+                   rm)
         # both halves to the back of the queue (coarse to fine); the first half is written
         # first, since the second may reuse the popped piece's place
         ta = (head + size) % _QUEUE
@@ -717,12 +830,16 @@ def certify(world, ws, qa, sa, qb, sb, margin, max_depth):
         for k in range(slots):
             qc[ta, 0, k] = qc[h, 0, k]
             qc[ta, 1, k] = sm[k]
+        qr[ta, 0] = qr[h, 0]
+        qr[ta, 1] = rm
         tb = (ta + 1) % _QUEUE
         qt[tb, 0], qt[tb, 1] = tm, t1
         qd[tb] = depth + 1
         for k in range(slots):
             qc[tb, 1, k] = qc[h, 1, k]
             qc[tb, 0, k] = sm[k]
+        qr[tb, 1] = qr[h, 1]
+        qr[tb, 0] = rm
         size += 2
     return lowest
 

@@ -75,21 +75,26 @@ def interval_travel(coef, h):
 
 
 @njit(cache=True)
-def _interval_free(world, ws, coef, i, h, sa, sb, margin, max_depth, st_t, st_d, st_s, qm, sm,
-                   dq, tmp):
-    """Whether interval ``i`` (of length ``h`` s, end slacks ``sa``, ``sb``) is certified,
-    halving it in time (depth first, ``max_depth`` halvings at most). ``st_*``: the stack's
-    buffers (``max_depth + 2`` rows)."""
+def _interval_free(world, ws, coef, i, h, sa, sb, ra, rb, margin, max_depth, st_t, st_d, st_s,
+                   st_r, qm, sm, dq, tmp, tmp_r):
+    """Whether interval ``i`` (of length ``h`` s, end slacks ``sa``, ``sb``, lever arms
+    ``ra``, ``rb``: ``certify.axis_radii``) is certified, halving it in time (depth first,
+    ``max_depth`` halvings at most). ``st_*``: the stack's buffers (``max_depth + 2``
+    rows)."""
+    weight, slot_cap = world.slot_weight, ws.slot_cap
     st_t[0, 0], st_t[0, 1] = 0.0, h
     st_d[0] = 0
     st_s[0, 0] = sa
     st_s[0, 1] = sb
+    st_r[0, 0] = ra
+    st_r[0, 1] = rb
     size = 1
     while size > 0:
         top = size - 1
         t0, t1, depth = st_t[top, 0], st_t[top, 1], st_d[top]
         _travel(coef, i, t0, t1, dq)
-        if K.piece_bound_arrays(world.slot_weight, st_s[top, 0], st_s[top, 1], dq) > 0.0:
+        if K.piece_bound_radii(weight, slot_cap, st_s[top, 0], st_s[top, 1], st_r[top, 0],
+                               st_r[top, 1], dq) > 0.0:
             size -= 1
             continue
         if depth >= max_depth:
@@ -98,13 +103,19 @@ def _interval_free(world, ws, coef, i, h, sa, sb, margin, max_depth, st_t, st_d,
         _at(coef, i, tm, qm)
         if not K.slacks(world, ws, qm, margin, sm) > 0.0:
             return False
+        K.axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot, ws.pos, ws.ca,
+                     ws.cb, ws.r_mid)
         # the popped piece's place takes its second half, the next its first (done first)
         tmp[:] = st_s[top, 0]
+        tmp_r[:] = st_r[top, 0]
         st_t[top, 0], st_d[top] = tm, depth + 1
         st_s[top, 0] = sm
+        st_r[top, 0] = ws.r_mid
         st_t[size, 0], st_t[size, 1], st_d[size] = t0, tm, depth + 1
         st_s[size, 0] = tmp
         st_s[size, 1] = sm
+        st_r[size, 0] = tmp_r
+        st_r[size, 1] = ws.r_mid
         size += 1
     return True
 
@@ -119,14 +130,19 @@ def _kernel_failures(world, ws, t, q, coef, margin, max_depth, failed):
     for i in range(npts - 1):
         h[i] = t[i + 1] - t[i]
     _full, pre = interval_travel(coef, h)
+    ncap = world.cap_radius.shape[0]
     slack = np.empty((npts, slots))
+    arms = np.empty((npts, ncap, n))  # each point's lever arms (certify.axis_radii)
     good = np.zeros(npts, dtype=np.int8)  # 0 not evaluated, 1 free, -1 not
     bad = np.zeros(npts - 1, dtype=np.bool_)
     stack = np.empty((2 * npts + 2, 2), dtype=np.int64)
     st_t = np.empty((max_depth + 2, 2))
     st_d = np.empty(max_depth + 2, dtype=np.int64)
     st_s = np.empty((max_depth + 2, 2, slots))
+    st_r = np.empty((max_depth + 2, 2, ncap, n))
     qm, sm, dq, tmp = np.empty(n), np.empty(slots), np.empty(n), np.empty(slots)
+    tmp_r = np.empty((ncap, n))
+    weight, slot_cap = world.slot_weight, ws.slot_cap
     stack[0, 0], stack[0, 1] = 0, npts - 1
     size = 1
     while size > 0:
@@ -135,15 +151,18 @@ def _kernel_failures(world, ws, t, q, coef, margin, max_depth, failed):
         for k in (a, b):
             if good[k] == 0:
                 good[k] = 1 if K.slacks(world, ws, q[k], margin, slack[k]) > 0.0 else -1
+                K.axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot, ws.pos,
+                             ws.ca, ws.cb, arms[k])
         if good[a] > 0 and good[b] > 0:
             for j in range(n):
                 dq[j] = pre[b, j] - pre[a, j]
-            if K.piece_bound_arrays(world.slot_weight, slack[a], slack[b], dq) > 0.0:
+            if K.piece_bound_radii(weight, slot_cap, slack[a], slack[b], arms[a], arms[b],
+                                   dq) > 0.0:
                 continue
             if b == a + 1:
                 bad[a] = not _interval_free(world, ws, coef, a, h[a], slack[a], slack[b],
-                                            margin, max_depth, st_t, st_d, st_s, qm, sm, dq,
-                                            tmp)
+                                            arms[a], arms[b], margin, max_depth, st_t, st_d,
+                                            st_s, st_r, qm, sm, dq, tmp, tmp_r)
                 continue
         elif b == a + 1:
             bad[a] = True  # a point of it is not free

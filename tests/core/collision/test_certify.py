@@ -174,6 +174,65 @@ def test_every_slot_bound_holds_against_dense_sampling(robot):
     assert tight > 0.3, "the relative bound is not vacuous"
 
 
+def _lever_arm_bounds(model, qa, qb, dq):
+    """Each slot's travel bound along a move of per-joint travel ``|dq|`` between ``qa`` and
+    ``qb`` by the lever arms at the two ends (``certify.piece_bound_radii``, read slot by slot:
+    with every other slot's slack huge, the bound returns ``-B_slot / 2``)."""
+    w, ws = model.world, model.ws
+    ra, rb = np.empty_like(ws.r_mid), np.empty_like(ws.r_mid)
+    K._radii_at(w, ws, qa, ra)
+    K._radii_at(w, ws, qb, rb)
+    slots = w.slot_weight.shape[0]
+    out = np.empty(slots)
+    for s in range(slots):
+        sa = np.full(slots, 1e9)
+        sa[s] = 0.0
+        out[s] = -2.0 * K.piece_bound_radii(w.slot_weight, ws.slot_cap, sa, sa, ra, rb,
+                                            np.abs(dq))
+    return out
+
+
+def test_lever_arm_bounds_hold_against_dense_sampling(robot):
+    """The certification's tighter bound (each joint's lever arm at the move's two ends,
+    grown by what the joints after it can change it): a capsule's points move no farther, and
+    a self pair's distance changes by no more, than its slot's bound, on random straight moves
+    sampled 200 times each, with the fruit held too; and it is tighter than the whole arm's
+    weights (about half on the wrist), or it would not be worth its kinematics."""
+    ratios = []
+    for held in (None, 0.04):
+        model = collision_model(robot, Scene.empty(), influence=np.inf, held_radius=held)
+        w = model.world
+        ncap = len(w.cap_radius)
+        rng = np.random.default_rng(12)
+        for _ in range(40):
+            qa = rng.uniform(robot.lower, robot.upper)
+            dq = rng.normal(0.0, 0.3, robot.nq)
+            ends0 = _ends(model, qa)
+            d0 = _pair_distances(model, qa)
+            bound_full = _lever_arm_bounds(model, qa, qa + dq, dq)
+            weights = w.slot_weight @ np.abs(dq)
+            live = weights > 0
+            ratios += list(bound_full[live] / weights[live])
+            assert np.all(bound_full <= weights + 1e-12)
+            for t in np.linspace(0.0, 1.0, 200)[1:]:
+                q = qa + t * dq
+                # the bound of the part qa -> q (its own far end's lever arms)
+                bound = _lever_arm_bounds(model, qa, q, t * dq)
+                ca, cb = _ends(model, q)
+                moved = np.maximum(np.linalg.norm(ca - ends0[0], axis=1),
+                                   np.linalg.norm(cb - ends0[1], axis=1))
+                assert np.all(moved <= bound[:ncap] + 1e-12)
+                change = np.abs(_pair_distances(model, q) - d0)
+                assert np.all(change <= bound[ncap:] + 1e-12)
+    assert np.median(ratios) < 0.8, "the lever arms should be tighter than the weights"
+
+
+def _ends(model, q):
+    """The capsule axis ends (world, m) of ``model``'s arm at ``q``, held fruit included."""
+    K.place(model.world, model.ws, np.asarray(q, dtype=float))
+    return model.ws.ca.copy(), model.ws.cb.copy()
+
+
 def _pair_distances(model, q):
     K.evaluate(model.world, model.ws, q, K.ALL, -1.0, -1.0, -1.0)
     return model.ws.slot_min[len(model.world.cap_radius):].copy()
