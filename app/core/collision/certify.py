@@ -176,8 +176,8 @@ class Workspace(NamedTuple):
     omid: np.ndarray
     orad: np.ndarray
     cap_ub: np.ndarray
-    """(k,) scratch of ``MIN`` mode's broad phase: an upper bound (m) on each capsule's least
-    clearance to the capsule obstacles."""
+    """(k, 2) scratch of ``MIN`` mode's broad phase: an upper bound (m) on each capsule's least
+    clearance to the scene's capsule obstacles (column 0) and the surroundings' (1)."""
     pair_lb: np.ndarray
     """(k, m) scratch of ``MIN`` mode's broad phase: a lower bound (m) on each capsule's
     clearance to each capsule obstacle."""
@@ -220,7 +220,7 @@ def workspace(world: World) -> Workspace:
         queue_d=np.empty(_QUEUE, dtype=np.int64), s_mid=np.empty(slots), dq=np.empty(n),
         qm=np.empty(n),
         omid=np.ascontiguousarray(omid), orad=np.ascontiguousarray(orad),
-        cap_ub=np.empty(max(k, 1)), pair_lb=np.empty((max(k, 1), max(m, 1))),
+        cap_ub=np.empty((max(k, 1), 2)), pair_lb=np.empty((max(k, 1), max(m, 1))),
         chalf=np.ascontiguousarray(chalf),
         near_min=np.zeros(max(m, 1), dtype=np.int64),
         near_box=np.zeros(max(b, 1), dtype=np.int64), q_ref=np.zeros(n),
@@ -369,26 +369,31 @@ def place(world, ws, q):
 
 
 @njit(cache=True, inline="always")
-def _broad_phase(ca, cb, rad, obs, skips, omid, orad, chalf, cap_ub, pair_lb, near):
+def _broad_phase(ca, cb, rad, obs, skips, kinds, omid, orad, chalf, cap_ub, pair_lb, near):
     """Near list for ``MIN`` mode into ``near`` (``Workspace.near_min``, never the loop's near
     list, which NEAR mode relies on): the capsule obstacles that can hold some capsule's least
     clearance; ``pair_lb[k, i]`` and ``cap_ub[k]`` for the evaluation's test per pair.
 
     With bounding spheres about each link axis and each obstacle, the gap between axis
     midpoints less the two radii bounds a pair's clearance from above, and its least over the
-    obstacles, ``cap_ub[k]``, capsule k's least clearance; the gap between the bounding
-    spheres, ``pair_lb[k, i]``, bounds the pair's clearance from below. A pair with
-    ``pair_lb[k, i] > cap_ub[k]`` cannot be capsule k's nearest, and an obstacle with no other
-    pair is left out. Exact per slot, not only for the least clearance: each capsule's slot
+    obstacles of one kind, ``cap_ub[k, kind]``, capsule k's least clearance to that kind; the
+    gap between the bounding spheres, ``pair_lb[k, i]``, bounds the pair's clearance from
+    below. A pair with ``pair_lb[k, i] > cap_ub[k, kind_i]`` cannot be capsule k's nearest of
+    its kind, and an obstacle with no other pair is left out. Per kind, so that the per-kind
+    minima (``Workspace.kind_min``) are exact as well as the slots (the timed motion's report
+    reads them so): the scene's and the surroundings' capsules are kept apart, and the
+    surroundings have one or two. Exact per slot, not only for the least clearance: each capsule's slot
     slack is what the certification's rule adds its travel bound to, and a slot that left out
     an obstacle nearer to its capsule than the others would overstate it (a bound on the least
     of all clearances alone, the broad phase before, let a wrist's slot read up to 12 cm too
     much while the base held the minimum)."""
     ncap = rad.shape[0]
     for k in range(ncap):
-        cap_ub[k] = np.inf
+        cap_ub[k, 0] = np.inf
+        cap_ub[k, 1] = np.inf
     for i in range(obs.shape[0]):
         skip = skips[i]
+        c = 0 if kinds[i] == SCENE else 1
         for k in range(ncap):
             if (skip >> k) & 1:
                 continue
@@ -396,14 +401,15 @@ def _broad_phase(ca, cb, rad, obs, skips, omid, orad, chalf, cap_ub, pair_lb, ne
             dy = 0.5 * (ca[k, 1] + cb[k, 1]) - omid[i, 1]
             dz = 0.5 * (ca[k, 2] + cb[k, 2]) - omid[i, 2]
             d = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[k]
-            if d - obs[i, 6] < cap_ub[k]:
-                cap_ub[k] = d - obs[i, 6]
+            if d - obs[i, 6] < cap_ub[k, c]:
+                cap_ub[k, c] = d - obs[i, 6]
             pair_lb[k, i] = d - chalf[k] - orad[i]
     count = 0
     for i in range(obs.shape[0]):
         skip = skips[i]
+        c = 0 if kinds[i] == SCENE else 1
         for k in range(ncap):
-            if not (skip >> k) & 1 and pair_lb[k, i] <= cap_ub[k]:
+            if not (skip >> k) & 1 and pair_lb[k, i] <= cap_ub[k, c]:
                 near[count] = i
                 count += 1
                 break
@@ -424,8 +430,8 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     whose bound exceeds ``d_contact_self + SELF_SKIN`` is not computed and counts as that bound
     (a lower bound, so every certificate made of it stays sound; nor can it repel). ``MIN``
     computes every slot and the least clearance exactly, leaving out the capsule-obstacle
-    pairs that its broad phase shows cannot be their capsule's nearest (so ``ws.kind_min``
-    is exact only in ``ALL`` mode: the per-kind minima read it so). The plane is
+    pairs that its broad phase shows cannot be their capsule's nearest of their kind (so the
+    per-kind minima ``ws.kind_min`` are exact too). The plane is
     always visited; a box beyond ``BOX_CAP`` counts as that far. Pairs within ``d_contact``
     (self pairs: within ``d_contact_self``; < 0: none) are recorded in ``ws.contacts`` for the
     repulsion; per-kind and per-capsule minima go to ``ws.kind_min`` and ``ws.cap_min``, the
@@ -482,21 +488,23 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
     elif mode == NEAR:
         count = counts[C_NEAR]
     else:
-        count = _broad_phase(ca, cb, rad, obs, obs_skip, omid, orad, chalf, cap_ub, pair_lb,
-                             near_min)
+        count = _broad_phase(ca, cb, rad, obs, obs_skip, obs_kind, omid, orad, chalf, cap_ub,
+                             pair_lb, near_min)
     n_near = 0
     exact = mode == MIN
     for ii in range(count):
         i = ii if mode == ALL else (near[ii] if mode == NEAR else near_min[ii])
         skip = obs_skip[i]
         scene = obs_kind[i] == SCENE
+        c = 0 if scene else 1
         omin = np.inf
         for k in range(ncap):
             if (skip >> k) & 1:
                 continue
-            if exact and pair_lb[k, i] > cap_ub[k]:
-                # the broad phase's test per pair: one that cannot be capsule k's nearest is
-                # not computed (nor can it be the least of all, nor a contact: MIN records none)
+            if exact and pair_lb[k, i] > cap_ub[k, c]:
+                # the broad phase's test per pair: one that cannot be capsule k's nearest of
+                # its kind is not computed (nor can it be the least of all, nor a contact: MIN
+                # records none)
                 continue
             dist, px, py, pz, qx, qy, qz, nx, ny, nz = segment_pair(
                 ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2],

@@ -25,11 +25,13 @@ def clearances(world, ws, qs, out):
 @njit(cache=True)
 def kind_minima(world, ws, qs, out):
     """Least clearance per kind (``certify.KIND_NAMES``) over the rows of ``qs`` into ``out``
-    (3,), metres; the same evaluation as ``CollisionModel.clearance_by_kind``."""
+    (3,), metres; the values of ``CollisionModel.clearance_by_kind``, by the exact evaluation
+    with its broad phase (``MIN``: its per-kind minima are exact, at about half the cost of
+    visiting every pair)."""
     for k in range(3):
         out[k] = np.inf
     for i in range(qs.shape[0]):
-        K.evaluate(world, ws, qs[i], K.ALL, -1.0, -1.0, -1.0)
+        K.evaluate(world, ws, qs[i], K.MIN, -1.0, -1.0, -1.0)
         for k in range(3):
             if ws.kind_min[k] < out[k]:
                 out[k] = ws.kind_min[k]

@@ -14,6 +14,7 @@ import pinocchio as pin
 import pytest
 
 from app.core.collision import certify as K
+from app.core.collision.environment import Environment
 from app.core.collision.geometry import capsule_box, capsule_plane, link_segments
 from app.core.collision.scene import Scene
 from app.core.collision.validate import CollisionChecker
@@ -129,11 +130,20 @@ def test_broad_phase_keeps_every_slot_exact(robot):
     equals the exhaustive ``ALL`` evaluation slot by slot on canopies, while it does skip
     obstacles (the broad phase is not vacuous). A bound on the least clearance alone, the
     broad phase before, let a capsule's slot leave out its nearest obstacle (29 of these
-    1800 configurations, by up to 12 cm)."""
+    1800 configurations, by up to 12 cm). The per-kind minima are exact too (the timed
+    motion's report reads them in this mode): the surroundings' capsule is kept apart from the
+    scene's, which a bound over both would let hide it."""
     skipped = 0
+    # the surroundings as capsules only (the camera mast, and a rail along the deck), so that
+    # their capsules hold the surroundings' minimum and the canopy is often nearer
+    mast = Environment.parse([
+        {"name": "camera_mast", "type": "capsule", "a": [-0.25, 0.4, -0.02],
+         "b": [-0.25, 0.4, 0.9], "radius": 0.03},
+        {"name": "rail", "type": "capsule", "a": [0.2, -0.45, 0.0], "b": [0.6, -0.45, 0.0],
+         "radius": 0.02}])
     for seed in range(6):
         model = collision_model(robot, random_canopy(seed, n_spheres=40, n_segments=12).scene,
-                                influence=np.inf)
+                                mast if seed % 2 else None, influence=np.inf)
         w, ws = model.world, model.ws
         out = np.empty(K.n_slots(w))
         rng = np.random.default_rng(seed)
@@ -141,10 +151,12 @@ def test_broad_phase_keeps_every_slot_exact(robot):
             ws.near_min[:] = -1  # what the broad phase keeps is written over these
             K.slacks(w, ws, q, 0.0, out)
             skipped += int((ws.near_min < 0).sum())
+            kinds = ws.kind_min.copy()
             K.evaluate(w, ws, q, K.ALL, -1.0, -1.0, -1.0)
             exhaustive = ws.slot_min.copy()
             exhaustive[len(w.cap_radius):] -= w.self_margin[0]
             np.testing.assert_allclose(out, exhaustive, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(kinds, ws.kind_min, rtol=0, atol=1e-12)
     assert skipped > 0
 
 
