@@ -14,6 +14,8 @@ import os
 import time
 from types import SimpleNamespace
 
+import pydantic_core
+
 from app.api import convert
 from app.api.jobs import Answer, CycleJob, PlanJob
 from app.core import clock
@@ -26,7 +28,7 @@ from app.core.planning.planner import plan
 from app.core.scenarios import paper_table6
 from app.core.settings import apf_defaults, iapf_defaults
 from app.core.defaults import CLAMP_TOL
-from app.models import PlanRequest, PlanResponse
+from app.models import PlanRequest
 from app.models.cycle import CycleRequest, CycleResponse
 from app.models.examples import CYCLE_EXAMPLE, PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 
@@ -105,25 +107,34 @@ def plan_job(job: PlanJob) -> dict:
 
 
 def plan_answer(job: PlanJob) -> Answer:
-    """``plan_job`` as the service sends it: validated as a ``PlanResponse`` and serialised
-    here, in the worker (``app.api.jobs.Answer`` says why). ``worker_time_ms`` includes the
-    validation; the serialisation that follows it (~0.2 ms for the paper scene) is not in it."""
+    """``plan_job`` as the service sends it: serialised here, in the worker
+    (``app.api.jobs.Answer`` says why), and with ``diagnostics`` only when asked for.
+
+    The JSON is written from the plain types ``_plan_out`` builds, by pydantic's serialiser
+    (``pydantic_core.to_json``: the same writer ``model_dump_json`` uses), not validated into
+    a ``PlanResponse`` first: that validation built ~700 objects for a timed motion's points
+    and cost ~1 ms of the paper scene's ~20, for an answer whose every field our own code
+    writes. That the bytes are exactly a ``PlanResponse`` (nothing left out, added or of
+    another type) is what ``tests/api/test_request_path.py`` checks on every kind of answer,
+    and the contract suite on the served ones. ``worker_time_ms`` is the whole job up to the
+    bytes less their writing (~0.4 ms for the paper scene)."""
     _ready(job.robot)
     t0 = time.perf_counter()
-    response = PlanResponse.model_validate(_plan_out(job))
-    response.metrics.worker_time_ms = (time.perf_counter() - t0) * 1e3
-    sent = response if job.request.wants_diagnostics else \
-        response.model_copy(update={"diagnostics": None})
-    d = response.diagnostics
+    out = _plan_out(job)
+    worker_ms = (time.perf_counter() - t0) * 1e3
+    out["metrics"]["worker_time_ms"] = worker_ms
+    d = out.get("diagnostics")
     summary = SimpleNamespace(
-        status=response.status, reason=response.reason,
-        metrics=SimpleNamespace(planning_time_ms=response.metrics.planning_time_ms,
-                                worker_time_ms=response.metrics.worker_time_ms),
+        status=out["status"], reason=out["reason"],
+        metrics=SimpleNamespace(planning_time_ms=out["metrics"]["planning_time_ms"],
+                                worker_time_ms=worker_ms),
         # every stage time the metrics may read, also when the answer leaves them out
         diagnostics=None if d is None else SimpleNamespace(**{
-            k: v for k, v in d if isinstance(v, (int, float)) and not isinstance(v, bool)}),
+            k: v for k, v in d.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}),
     )
-    return Answer(sent.model_dump_json().encode(), summary)
+    if not job.request.wants_diagnostics:
+        out = {**out, "diagnostics": None}
+    return Answer(pydantic_core.to_json(out, inf_nan_mode="null"), summary)
 
 
 def _plan_out(job: PlanJob) -> dict:

@@ -91,6 +91,35 @@ def test_the_worker_time_covers_the_job():
     assert (answer.summary.status, answer.summary.reason) == (body["status"], body["reason"])
 
 
+def test_the_answer_is_exactly_its_validated_response():
+    """The worker writes the answer's JSON from plain types, unvalidated (``plan_answer``):
+    the bytes must be exactly a ``PlanResponse``, every field there, none added, each of its
+    type, on every kind of answer: a goal, a fruit (approach and retreat), diagnostics and
+    samples asked for, and one that is not reached."""
+    import copy
+    import json
+
+    from app.api.jobs import job_from_request
+    from app.api.worker import plan_answer
+    from app.models import PlanRequest, PlanResponse
+    from app.models.examples import PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
+
+    with_diagnostics = copy.deepcopy(PAPER_TABLE6_EXAMPLE)
+    with_diagnostics["diagnostics"] = True
+    sampled = copy.deepcopy(SMALL_TREE_EXAMPLE)
+    sampled["motion"] = {"sample_dt": 0.05}
+    short = copy.deepcopy(PAPER_TABLE6_EXAMPLE)
+    short["planner"] = {"time_budget_ms": 0.5}  # spent before the field is through
+    statuses = set()
+    for payload in (PAPER_TABLE6_EXAMPLE, with_diagnostics, SMALL_TREE_EXAMPLE, sampled, short):
+        request = PlanRequest.model_validate(payload)
+        body = json.loads(plan_answer(job_from_request(request, TEST_SETTINGS)).content)
+        assert body == PlanResponse.model_validate(body).model_dump(mode="json")
+        assert (body["diagnostics"] is not None) == request.wants_diagnostics
+        statuses.add(body["status"])
+    assert statuses == {"reached", "not_reached"}
+
+
 def _reference_json_safe(value):
     """The element-wise walk (the definition)."""
     if isinstance(value, dict):
