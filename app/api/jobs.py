@@ -72,9 +72,10 @@ class CycleJob(_Job):
 
 @dataclass(frozen=True, slots=True)
 class Answer:
-    """A job's answer as its worker sends it back: validated against the route's response model
-    and serialised there (``app.api.worker.plan_answer``), so the web process only forwards
-    bytes.
+    """A job's answer as its worker sends it back: serialised there as the route's response
+    model (``app.api.worker.plan_answer`` writes a plan's from its plain types, which the
+    tests hold to be exactly a ``PlanResponse``; ``cycle_answer`` validates a cycle's), so the
+    web process only forwards bytes.
 
     Why in the worker (issue 14): the answer as plain JSON types (tens of thousands of floats
     for a timed motion) was pickled by the worker, unpickled on the event loop, validated and
@@ -84,8 +85,9 @@ class Answer:
     """
 
     content: bytes
-    """The JSON body, as the response model serialises it (``model_dump_json``); a plan's
-    ``diagnostics`` only when the request asked for them."""
+    """The JSON body, as pydantic's serialiser writes the response model (``model_dump_json``,
+    or ``pydantic_core.to_json`` on the same plain types); a plan's ``diagnostics`` only when
+    the request asked for them."""
     summary: SimpleNamespace
     """What the route logs and counts (``app.api.logs.note``, ``app.api.metrics.observe``),
     under the response model's names: a plan's ``status``, ``reason``, ``metrics``
