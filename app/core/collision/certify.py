@@ -707,7 +707,7 @@ def piece_bound_arrays(weight, sa, sb, dq):
     return low
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def axis_radii(joint_type, axis, cap_joint, rot, pos, ca, cb, out):
     """Per capsule k and joint j, the larger distance (m) of capsule k's two axis ends from
     joint j's axis, at the placement in ``rot``/``pos``/``ca``/``cb`` (the last ``place`` or
@@ -739,14 +739,14 @@ def axis_radii(joint_type, axis, cap_joint, rot, pos, ca, cb, out):
             out[k, j] = arm
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _radii_at(world, ws, q, out):
     """``axis_radii`` at ``q`` (kinematics only, no distance), into ``out``."""
     place(world, ws, q)
     axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot, ws.pos, ws.ca, ws.cb, out)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def piece_bound_radii(weight, slot_cap, sa, sb, ra, rb, dq):
     """``piece_bound_arrays`` with each joint's lever arm taken from the piece's ends instead
     of the whole arm's (``ra``, ``rb``: ``axis_radii`` there): never looser, and about half
