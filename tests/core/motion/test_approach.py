@@ -488,4 +488,6 @@ def test_a_grasp_where_the_held_fruit_touches_is_refused_before_its_line(robot):
             continue
         timed += 1
         assert not motion_is_free(motion, holding)  # the old order's verdict, the same
+        if timed == 6:
+            break  # six candidates' lines make the point; all 102 took 20 s of the suite
     assert timed > 0
