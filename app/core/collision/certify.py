@@ -57,7 +57,8 @@ the larger of the capsule's two axis ends, distance to a line being convex along
 over the joints between the two). The ends' arms cost a placement each, no distance; a move
 whose whole-arm bound already passes never computes them. On random moves of the EC63 the
 bound is about half the weights' on the wrist and the gripper (``tests/core/collision/
-test_certify.py``), so a certification near the canopy needs about half the evaluations.
+test_certify.py``); over the paper scene and 20 hard canopies the evaluations went 27 %
+down (``docs/planner.md``).
 """
 
 from __future__ import annotations

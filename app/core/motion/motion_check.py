@@ -12,6 +12,10 @@ for ``0 <= ta <= tb <= h``: a bound that needs no roots and, on the ~13 ms betwe
 trajectory points, is within a few per cent of the true travel. A stretch of the motion whose
 end slacks ``s_a``, ``s_b`` satisfy ``(s_a + s_b - B_slot) / 2 > 0`` in every slot keeps every
 margin all along it, exactly as a straight move does (``collision.certify``'s docstring).
+The kernel's tighter form, each joint's lever arm at the stretch's two ends in place of
+``W[slot, j]`` (``certify.piece_bound_radii``), holds the same way: the arm changes only with
+the later joints' travel, which adds up over time as well; each evaluated point keeps its
+arms beside its slacks. Coal's check keeps the weights.
 
 So the motion is certified on its own points, coarse to fine: stretches of many intervals
 first (the bounds add up), split at the middle point when they do not pass, an interval that
@@ -151,8 +155,9 @@ def _kernel_failures(world, ws, t, q, coef, margin, max_depth, failed):
         for k in (a, b):
             if good[k] == 0:
                 good[k] = 1 if K.slacks(world, ws, q[k], margin, slack[k]) > 0.0 else -1
-                K.axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot, ws.pos,
-                             ws.ca, ws.cb, arms[k])
+                if good[k] > 0:  # a point that is not free bounds nothing
+                    K.axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot,
+                                 ws.pos, ws.ca, ws.cb, arms[k])
         if good[a] > 0 and good[b] > 0:
             for j in range(n):
                 dq[j] = pre[b, j] - pre[a, j]
