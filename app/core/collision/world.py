@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.core.arrays import kernel_array
 from app.core.collision import certify as K
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import relevant_obstacles
@@ -52,11 +53,11 @@ class CollisionModel:
 
     def clearance(self, q) -> float:
         """Least clearance (m) at ``q`` over every checked pair (inf: nothing checked)."""
-        return float(K.clearance(self.world, self.ws, np.asarray(q, dtype=float)))
+        return float(K.clearance(self.world, self.ws, kernel_array(q)))
 
     def clearance_by_kind(self, q) -> dict[str, float]:
         """Least clearance (m) per kind (``scene``, ``environment``, ``self``) at ``q``."""
-        K.evaluate(self.world, self.ws, np.asarray(q, dtype=float), K.ALL, -1.0, -1.0, -1.0)
+        K.evaluate(self.world, self.ws, kernel_array(q), K.ALL, -1.0, -1.0, -1.0)
         return {name: float(self.ws.kind_min[i]) for i, name in enumerate(K.KIND_NAMES)}
 
     @property
@@ -67,7 +68,7 @@ class CollisionModel:
         """Each slot's slack (m) at ``q``: clearance less margin (``certify``'s module
         docstring); all positive when free."""
         out = np.empty(self.n_slots)
-        K.slacks(self.world, self.ws, np.asarray(q, dtype=float), margin, out)
+        K.slacks(self.world, self.ws, kernel_array(q), margin, out)
         return out
 
     def slack(self, q, margin: float = 0.0) -> float:
@@ -80,14 +81,14 @@ class CollisionModel:
         """Certified lower bound (> 0, m) on every pair's slack along the straight move
         ``qa -> qb`` with ``margin``, or None when the move is not free with it. ``sa``/``sb``:
         the end slack vectors (``slacks``) with the same margin, when known."""
-        qa = np.asarray(qa, dtype=float)
-        qb = np.asarray(qb, dtype=float)
+        qa = kernel_array(qa)
+        qb = kernel_array(qb)
         if sa is None and sb is None:
             sa, sb = np.empty(self.n_slots), np.empty(self.n_slots)
             lb = K.certify_ends(self.world, self.ws, qa, qb, margin, max_depth, sa, sb)
             return None if lb == -np.inf else float(lb)
-        sa = self.slacks(qa, margin) if sa is None else np.asarray(sa, dtype=float)
-        sb = self.slacks(qb, margin) if sb is None else np.asarray(sb, dtype=float)
+        sa = self.slacks(qa, margin) if sa is None else kernel_array(sa)
+        sb = self.slacks(qb, margin) if sb is None else kernel_array(sb)
         lb = K.certify(self.world, self.ws, qa, sa, qb, sb, margin, max_depth)
         return None if lb == -np.inf else float(lb)
 
@@ -104,7 +105,7 @@ class CollisionModel:
 
     def closest(self, q) -> tuple[float, str, str, str]:
         """``(clearance, body, other, kind)`` of the closest pair at ``q`` (names)."""
-        d = float(K.evaluate(self.world, self.ws, np.asarray(q, dtype=float), K.ALL, -1.0, -1.0, -1.0))
+        d = float(K.evaluate(self.world, self.ws, kernel_array(q), K.ALL, -1.0, -1.0, -1.0))
         kind, k, other, what = (int(v) for v in self.ws.closest)
         if not np.isfinite(d):
             return d, "", "", ""

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
+from app.core.arrays import kernel_array
 from app.core.model.robot import REVOLUTE, Chain
 
 
@@ -98,7 +99,7 @@ def frames(chain: Chain, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = chain.nq
     rot = np.empty((n, 3, 3))
     pos = np.empty((n, 3))
-    forward(chain.placement, chain.joint_type, chain.axis, np.asarray(q, dtype=float), rot, pos)
+    forward(chain.placement, chain.joint_type, chain.axis, kernel_array(q), rot, pos)
     return rot, pos
 
 
@@ -133,7 +134,7 @@ def tool_positions(chain: Chain, qs: np.ndarray) -> np.ndarray:
     One compiled call for all of them: sampling a path densely through Pinocchio costs a
     Python call per sample (~2 us each, thousands per approach line).
     """
-    qs = np.ascontiguousarray(qs, dtype=float).reshape(-1, chain.nq)
+    qs = kernel_array(np.reshape(qs, (-1, chain.nq)))
     out = np.empty((len(qs), 3))
     _points_along(chain.placement, chain.joint_type, chain.axis, int(chain.point_joint[-1]),
                   chain.point_local[-1], qs, out)

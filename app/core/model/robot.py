@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from app.core.arrays import kernel_array
 from app.core.collision.environment import Environment
 from app.core.defaults import ROBOTS_DIR  # requests choose among the robots there by name
 from app.core.errors import JointLimitError, NonFiniteError, ShapeError
@@ -321,7 +322,7 @@ class RobotModel:
         if arr.shape != (self.nq,):
             raise ShapeError(f"expected {self.nq} joint values, got shape {arr.shape}", field=field)
         out = np.empty(self.nq)
-        j = _check_limits(np.ascontiguousarray(arr), self.lower, self.upper, float(clamp_tol), out)
+        j = _check_limits(kernel_array(arr), self.lower, self.upper, float(clamp_tol), out)
         if j == _OK:
             return out
         if j == _NON_FINITE:

@@ -52,7 +52,7 @@ def shortcut(world, ws, path, slack, margin, max_depth, resolution, keep):
     have = np.zeros(n, dtype=np.bool_)
     keep[0] = 0
     count = 1
-    i = 0
+    i = np.int64(0)  # not the literal 0: a literal index compiled _free a second time (~9 s)
     while i < n - 1:
         if _free(world, ws, path, slack, have, margin, max_depth, i, n - 1):
             keep[count] = n - 1

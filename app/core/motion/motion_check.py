@@ -34,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from app.core.arrays import kernel_array
 from app.core.collision import certify as K
 from app.core.collision.validate import CollisionChecker
 from app.core.collision.world import DEFAULT_MAX_DEPTH
@@ -194,10 +195,8 @@ def kernel_failures(model, t, q, coef, margin: float,
     if len(t) < 2:
         return [] if model.slack(q[0], margin) > 0.0 else [0]
     failed = np.empty(len(t) - 1, dtype=np.int64)
-    count = _kernel_failures(model.world, model.ws, np.ascontiguousarray(t, dtype=float),
-                             np.ascontiguousarray(q, dtype=float),
-                             np.ascontiguousarray(coef, dtype=float), float(margin),
-                             int(max_depth), failed)
+    count = _kernel_failures(model.world, model.ws, kernel_array(t), kernel_array(q),
+                             kernel_array(coef), float(margin), int(max_depth), failed)
     return failed[:count].tolist()
 
 

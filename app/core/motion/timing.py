@@ -67,6 +67,7 @@ from typing import NamedTuple
 import numpy as np
 
 from app.core import clock
+from app.core.arrays import kernel_array
 from app.core.collision import certify as K
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import chain_arrays
@@ -624,7 +625,7 @@ def kind_minima(checker: MotionChecker, points) -> dict:
     """Least clearance per kind over ``points`` (configurations), metres (one compiled call)."""
     out = np.empty(3)
     checks.kind_minima(checker.model.world, checker.model.ws,
-                       np.ascontiguousarray(np.atleast_2d(points), dtype=float), out)
+                       kernel_array(np.atleast_2d(points)), out)
     return {"scene": float(out[0]), "environment": float(out[1]), "self": float(out[2])}
 
 
