@@ -105,8 +105,12 @@ class WorkerError(PoolError):
 # -- the worker process -------------------------------------------------------------------------
 
 
-def _worker_main(conn: Connection, robot: str, warmup: bool, cancel=None) -> None:
+def _worker_main(conn: Connection, robot: str, warmup: bool, cancel=None, index: int = 0) -> None:
     """Entry point of a worker process: initialise, then run jobs until told to stop.
+
+    ``index``: the worker's number; odd ones warm the motion's kernels first
+    (``initialize(motion_first=True)``), so that on a fresh machine two workers compile the
+    two halves side by side instead of the same kernels twice.
 
     ``cancel``: a shared integer the parent sets to a job's number when nobody waits for that
     job any more; the job's clock (``app.core.clock``) reads it, so the compiled loops stop at
@@ -118,7 +122,7 @@ def _worker_main(conn: Connection, robot: str, warmup: bool, cancel=None) -> Non
     try:
         from app.api.worker import initialize
 
-        info = initialize(robot, warmup=warmup)
+        info = initialize(robot, warmup=warmup, motion_first=index % 2 == 1)
         # what the start-up built lives as long as the process: out of the collector's sight,
         # so a full collection during a request scans the request's objects only (measured:
         # a full collection of a warm worker's ~270 000 objects took 100-200 ms)
@@ -309,7 +313,7 @@ class WorkerPool:
             cancel = self._ctx.RawValue("q", 0)
             process = self._ctx.Process(
                 target=_worker_main,
-                args=(child, self.robot, self.warmup, cancel),
+                args=(child, self.robot, self.warmup, cancel, index),
                 name=f"citrus-planner-worker-{index}",
                 daemon=True,
             )

@@ -14,6 +14,7 @@ import os
 import time
 from types import SimpleNamespace
 
+import numpy as np
 import pydantic_core
 
 from app.api import convert
@@ -23,7 +24,7 @@ from app.core.collision.scene import Scene
 from app.core.fruit import Fruit
 from app.core.model.ik import picking_configuration
 from app.core.model.robot import load_robot
-from app.core.motion.pipeline import plan_motion
+from app.core.motion.pipeline import MotionOptions, plan_motion, time_path
 from app.core.planning.planner import plan
 from app.core.scenarios import paper_table6
 from app.core.settings import apf_defaults, iapf_defaults
@@ -37,17 +38,38 @@ _WARMUP_FRUIT = (0.5, 0.02, 0.4)
 """A fruit the EC63 reaches horizontally (IK warm-up, in an empty scene)."""
 
 
-def initialize(robot_name: str, *, warmup: bool = True) -> dict:
-    """Load the robot and (``warmup``) plan the paper's example and one fruit once, then the
-    service's two examples (``examples/``) and its cycle example as requests.
+def warm_motion(robot_name: str) -> None:
+    """Call the motion's kernels once: a timed motion (the smoothing, TOPP-RA, the quintic's
+    kernel and coal checks) in an empty scene, and a fruit's IK.
 
-    The compiled kernels load (or, on a fresh machine, compile: ~8 s) on their first call;
+    On a fresh machine numba compiles them into its cache (about a third of the whole
+    compile), in this process's one thread. ``initialize(motion_first=True)`` starts with
+    them, so that of two processes warming up side by side (the pool's workers, the test
+    suite and its helper) one compiles the planner's kernels while the other compiles these,
+    and each then loads the other's half from the cache: measured 200 s alone, 130 s side by
+    side. Where both compile the same kernel at once, nothing breaks: one more compile."""
+    robot = load_robot(robot_name)
+    case = paper_table6()
+    path = np.array([case.start, 0.5 * (case.start + case.goal), case.goal])
+    time_path(robot, Scene.empty(), path, MotionOptions())
+    picking_configuration(robot, Scene.empty(), _WARMUP_FRUIT, start=case.start)
+
+
+def initialize(robot_name: str, *, warmup: bool = True, motion_first: bool = False) -> dict:
+    """Load the robot and (``warmup``) plan the paper's example and one fruit once, then the
+    service's two examples (``examples/``) and its cycle example as requests; with
+    ``motion_first``, ``warm_motion`` before all of it (a second worker's order on a fresh
+    machine).
+
+    The compiled kernels load (or, on a fresh machine, compile: minutes) on their first call;
     doing it here means no request pays for it. Returns what the worker reports as ready.
     """
     t0 = time.perf_counter()
     robot = load_robot(robot_name)
     if warmup:
         _warm.add(robot_name)
+        if motion_first:
+            warm_motion(robot_name)
         case = paper_table6()
         result = plan(robot, case.scene, case.start, case.goal, iapf_defaults())
         if not result.reached:
