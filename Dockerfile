@@ -51,8 +51,9 @@ RUN pip install --no-deps ./clients/python . \
 USER 10001:10001
 # Compile the numba kernels into the image's cache (and prove the robot loads). The cache stays
 # writable by the service's UID: numba keys its entries to the CPU, so on a CPU unlike the
-# build machine's it compiles again at the first start (35-80 s) and stores the result beside;
-# /readyz and the health check's start period allow for it.
+# build machine's it compiles again at the first start (169 s with two workers on a 2-core
+# machine) and stores the result beside; /readyz and the health check's start period allow for
+# it.
 RUN citrus-planner plan examples/paper_table6.json --compact > /dev/null \
     && citrus-planner plan examples/small_tree.json --compact > /dev/null
 
@@ -62,6 +63,6 @@ ENV CITRUS_HOST=0.0.0.0 \
     CITRUS_WORKERS=2
 EXPOSE 8000
 # On the port the service actually listens on (CITRUS_PORT), /health: 200 once it can plan.
-HEALTHCHECK --interval=15s --timeout=5s --start-period=180s --retries=3 \
+HEALTHCHECK --interval=15s --timeout=5s --start-period=300s --retries=3 \
     CMD ["python3", "-c", "import os, sys, urllib.request as u; port = os.environ.get('CITRUS_PORT', '8000'); sys.exit(0 if u.urlopen(f'http://127.0.0.1:{port}/health', timeout=4).status == 200 else 1)"]
 CMD ["citrus-planner", "serve"]

@@ -2,8 +2,8 @@
 server already listens, and every step is logged as JSON.
 
 Why in the background: uvicorn binds its socket only after the lifespan's start-up has
-returned, and warming the workers takes ~1 s from numba's cache but 35-80 s on a fresh machine
-or a new CPU (the kernels compile). Blocking the lifespan meant "connection refused" all that
+returned, and warming the workers takes ~1 s from numba's cache but minutes on a fresh machine
+or a new CPU (the kernels compile: 169 s for two workers on a 2-core machine). Blocking the lifespan meant "connection refused" all that
 time, which an orchestrator reads as a dead process. Now the socket is open at once, and until
 every worker is warm ``/readyz`` and ``/health`` answer 503 and planning routes answer 503
 ``unavailable`` with ``Retry-After`` (which the client retries).
@@ -59,7 +59,7 @@ async def start_pool(app: FastAPI, pool: WorkerPool, timeout_s: float) -> None:
     """Warm the pool up (a task of the lifespan); record and log how it went."""
     state = lifecycle_of(app)
     log.info("compiling kernels... (starting %d planning workers: each loads the robot and "
-             "plans the examples once; ~1 s from numba's cache, 35-80 s when it compiles)",
+             "plans the examples once; ~1 s from numba's cache, minutes when it compiles)",
              pool.size, extra=fields(event="warmup_start", workers=pool.size))
     t0 = time.monotonic()
     try:

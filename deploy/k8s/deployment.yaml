@@ -78,7 +78,8 @@ spec:
             # unlike the build machine's the kernels compile again at start and are stored there
             readOnlyRootFilesystem: false
           # The socket opens within seconds; the workers warm up behind it (~1 s from the
-          # image's numba cache, 35-80 s when a new CPU makes them compile).
+          # image's numba cache, minutes when a new CPU makes them compile: 169 s for two
+          # workers on a 2-core machine).
           startupProbe:           # holds the liveness probe off until the process answers
             httpGet:
               path: /livez
