@@ -320,9 +320,37 @@ def _obstacle_object(name: str, row: np.ndarray) -> pin.GeometryObject:
     return pin.GeometryObject(name, 0, placement, coal.Capsule(r, length))
 
 
+_BOXES: dict = {}
+"""Coal's box and plane objects by name and row (``_box_object``, ``_plane_object``): a
+GeometryObject is copied into each model it is added to and its shape is shared, so one
+serves every checker."""
+
+
 def _box_object(name: str, row: np.ndarray) -> pin.GeometryObject:
-    rot = row[3:12].reshape(3, 3)
-    return pin.GeometryObject(name, 0, pin.SE3(rot, row[0:3].copy()), coal.Box(2.0 * row[12:15]))
+    """The box of ``row`` (``certify.World.boxes``: centre, rotation, half extents, m) as a
+    coal object, built once per name and row: the surroundings' boxes are the same in every
+    request, and building one cost ~10 us (six of them, a tenth of a Table 6 checker)."""
+    key = (name, row.tobytes())
+    obj = _BOXES.get(key)
+    if obj is None:
+        rot = row[3:12].reshape(3, 3)
+        obj = pin.GeometryObject(name, 0, pin.SE3(rot, row[0:3].copy()),
+                                 coal.Box(2.0 * row[12:15]))
+        if len(_BOXES) > 256:  # a scene's own boxes come and go
+            _BOXES.clear()
+        _BOXES[key] = obj
+    return obj
+
+
+def _plane_object(name: str, height: float) -> pin.GeometryObject:
+    """The mounting plane ``z = height`` (m) as a coal half-space object, built once per name
+    and height (as ``_box_object``)."""
+    key = (name, height)
+    obj = _BOXES.get(key)
+    if obj is None:
+        plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), height)
+        obj = _BOXES[key] = pin.GeometryObject(name, 0, pin.SE3.Identity(), plane)
+    return obj
 
 
 _ARM_SIDE: dict = {}
@@ -485,9 +513,8 @@ class CollisionChecker:
                 others.append((_box_object(name, row), int(skip) | masked[m + nb + c],
                                K.ENVIRONMENT))
         if np.isfinite(w.plane[0]):
-            plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), float(w.plane[0]))
-            others.append((pin.GeometryObject(model.plane_name or "plane", 0, pin.SE3.Identity(),
-                                              plane), int(w.plane_skip[0]), K.ENVIRONMENT))
+            others.append((_plane_object(model.plane_name or "plane", float(w.plane[0])),
+                           int(w.plane_skip[0]), K.ENVIRONMENT))
         # The obstacles go into several GeometryModels of at most _CHUNK objects each, every
         # one with its own copy of the arm: pinocchio's addGeometryObject resizes an N x N pair
         # mapping on every call, so one model of N obstacles costs O(N^3) to build (2000
