@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml clients/python/pyproject.toml
 	$(PY) -m pip install --quiet --upgrade pip
 	@echo "setup: [3/3] installing the client, the service and the test tools (numba, Pinocchio, coal: a few minutes on a fresh machine)"
 	$(PY) -m pip install --progress-bar off -e ./clients/python -e '.[test]'
-	@echo "setup: done; the first start compiles the planning kernels (about a minute, once)"
+	@echo "setup: done; the first start compiles the planning kernels (a few minutes, once)"
 	touch $@
 
 setup: $(VENV)/.installed
