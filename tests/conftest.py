@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import warnings
@@ -36,6 +37,9 @@ def kernels_compiled() -> None:
     one's warm-up reaches it, this one compiles itself, so the helper only ever saves time."""
     from app.api.worker import initialize
 
+    if (os.cpu_count() or 1) < 2:  # side by side on one core: only more work
+        initialize("ec63m")
+        return
     helper = subprocess.Popen([sys.executable, "-c", _WARM_MOTION], cwd=ROOT,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
