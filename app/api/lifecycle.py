@@ -3,10 +3,11 @@ server already listens, and every step is logged as JSON.
 
 Why in the background: uvicorn binds its socket only after the lifespan's start-up has
 returned, and warming the workers takes ~1 s from numba's cache but minutes on a fresh machine
-or a new CPU (the kernels compile: 169 s for two workers on a 2-core machine). Blocking the lifespan meant "connection refused" all that
-time, which an orchestrator reads as a dead process. Now the socket is open at once, and until
-every worker is warm ``/readyz`` and ``/health`` answer 503 and planning routes answer 503
-``unavailable`` with ``Retry-After`` (which the client retries).
+or a new CPU (the kernels compile: 169 s for two workers on a 2-core machine). Blocking the
+lifespan meant "connection refused" all that time, which an orchestrator reads as a dead
+process. Now the socket is open at once, and until every worker is warm ``/readyz`` and
+``/health`` answer 503 and planning routes answer 503 ``unavailable`` with ``Retry-After``
+(which the client retries).
 
 A pool that cannot start at all (a worker fails to load the robot, or the start-up timeout
 passes) is fatal: it is logged, ``/livez`` turns 503, and ``citrus-planner serve`` exits with
