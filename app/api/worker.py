@@ -75,7 +75,8 @@ def initialize(robot_name: str, *, warmup: bool = True, motion_first: bool = Fal
         if not result.reached:
             raise RuntimeError(f"warm-up plan of {case.name} did not reach: {result.reason}")
         plan(robot, case.scene, case.start, case.goal, apf_defaults())
-        picking_configuration(robot, Scene.empty(), _WARMUP_FRUIT, start=case.start)
+        if not motion_first:  # else warm_motion did
+            picking_configuration(robot, Scene.empty(), _WARMUP_FRUIT, start=case.start)
         # the approach line, the smoothing and TOPP-RA: their first call costs ~0.5 s
         plan_motion(robot, Scene.empty(), case.start, fruit=Fruit(_WARMUP_FRUIT))
         # a request's whole path once, as the service runs it (issue 14: the first request

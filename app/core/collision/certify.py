@@ -438,8 +438,6 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     repulsion; per-kind and per-capsule minima go to ``ws.kind_min`` and ``ws.cap_min``, the
     closest pair to ``ws.closest``. ``inf`` when nothing is checked.
     """
-    # ``mode`` as a plain int64: the constants ``ALL``/``MIN`` passed from compiled code are
-    # literals to numba, and each literal compiled evaluate_arrays anew (~8 s each)
     # borrowed (no reference counts: see ``borrowed``). Sound because a World and a Workspace
     # are only ever made in Python (``collision_model``, ``workspace``) and reach compiled code
     # as arguments, so their Python objects own the arrays for the whole call
@@ -454,6 +452,8 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
         b(ws.near_min), b(ws.slot_min), b(ws.cap_min), b(ws.contacts), b(ws.q_ref),
         b(ws.self_ref), b(ws.kind_min), b(ws.closest), b(ws.omid), b(ws.orad), b(ws.cap_ub),
         b(ws.pair_lb), b(ws.chalf),
+        # ``mode`` as a plain int64: the constants ``ALL``/``MIN`` passed from compiled code
+        # are literals to numba, and each literal compiled evaluate_arrays anew (~8 s each)
         q, np.int64(mode), d_contact, d_contact_self, d_near)
 
 

@@ -320,37 +320,34 @@ def _obstacle_object(name: str, row: np.ndarray) -> pin.GeometryObject:
     return pin.GeometryObject(name, 0, placement, coal.Capsule(r, length))
 
 
-_BOXES: dict = {}
-"""Coal's box and plane objects by name and row (``_box_object``, ``_plane_object``): a
-GeometryObject is copied into each model it is added to and its shape is shared, so one
-serves every checker."""
+_FIXED: dict = {}
+"""Coal's box and plane objects by what defines them (``_fixed``): a GeometryObject is copied
+into each model it is added to and its shape is shared, so one serves every checker."""
+
+
+def _fixed(key: tuple, make) -> pin.GeometryObject:
+    """The object ``make()`` builds for ``key``, built once: the surroundings' boxes and plane
+    are the same in every request, and building one cost ~10 us (seven of them, a tenth of a
+    Table 6 checker)."""
+    obj = _FIXED.get(key)
+    if obj is None:
+        if len(_FIXED) > 256:  # a scene's own boxes come and go
+            _FIXED.clear()
+        obj = _FIXED[key] = make()
+    return obj
 
 
 def _box_object(name: str, row: np.ndarray) -> pin.GeometryObject:
     """The box of ``row`` (``certify.World.boxes``: centre, rotation, half extents, m) as a
-    coal object, built once per name and row: the surroundings' boxes are the same in every
-    request, and building one cost ~10 us (six of them, a tenth of a Table 6 checker)."""
-    key = (name, row.tobytes())
-    obj = _BOXES.get(key)
-    if obj is None:
-        rot = row[3:12].reshape(3, 3)
-        obj = pin.GeometryObject(name, 0, pin.SE3(rot, row[0:3].copy()),
-                                 coal.Box(2.0 * row[12:15]))
-        if len(_BOXES) > 256:  # a scene's own boxes come and go
-            _BOXES.clear()
-        _BOXES[key] = obj
-    return obj
+    coal object."""
+    return _fixed((name, row.tobytes()), lambda: pin.GeometryObject(
+        name, 0, pin.SE3(row[3:12].reshape(3, 3), row[0:3].copy()), coal.Box(2.0 * row[12:15])))
 
 
 def _plane_object(name: str, height: float) -> pin.GeometryObject:
-    """The mounting plane ``z = height`` (m) as a coal half-space object, built once per name
-    and height (as ``_box_object``)."""
-    key = (name, height)
-    obj = _BOXES.get(key)
-    if obj is None:
-        plane = coal.Halfspace(np.array([0.0, 0.0, 1.0]), height)
-        obj = _BOXES[key] = pin.GeometryObject(name, 0, pin.SE3.Identity(), plane)
-    return obj
+    """The mounting plane ``z = height`` (m) as a coal half-space object."""
+    return _fixed((name, height), lambda: pin.GeometryObject(
+        name, 0, pin.SE3.Identity(), coal.Halfspace(np.array([0.0, 0.0, 1.0]), height)))
 
 
 _ARM_SIDE: dict = {}
