@@ -38,6 +38,7 @@ from app.core.arrays import kernel_array
 from app.core.collision import certify as K
 from app.core.collision.validate import CollisionChecker
 from app.core.collision.world import DEFAULT_MAX_DEPTH
+from app.core.motion.quintic import positions_at
 
 
 @njit(cache=True, inline="always")
@@ -211,13 +212,6 @@ def piece_bounds(weight, coef, interval, ta, tb, slack, ra, rb, out):
         out[p] = K.piece_bound_arrays(weight, slack[ra[p]], slack[rb[p]], dq)
 
 
-@njit(cache=True)
-def points(coef, interval, tau, out):
-    """The configurations (rad) at ``tau[p]`` s into interval ``interval[p]`` into ``out``."""
-    for p in range(interval.shape[0]):
-        _at(coef, interval[p], tau[p], out[p])
-
-
 def coal_failures(checker: CollisionChecker, qu, margin: float,
                   max_depth: int = DEFAULT_MAX_DEPTH) -> tuple[list[int], float, np.ndarray, np.ndarray]:
     """``kernel_failures`` on coal's distances: the intervals coal cannot certify with
@@ -254,7 +248,7 @@ def coal_failures(checker: CollisionChecker, qu, margin: float,
         iv, ta, tb, ra, rb = iv[open_], ta[open_], tb[open_], ra[open_], rb[open_]
         tm = 0.5 * (ta + tb)
         qm = np.empty((len(iv), n))
-        points(coef, iv, tm, qm)
+        positions_at(coef, iv, tm, qm)
         sm, least = checker.path_slacks(qm, margin)
         lowest = min(lowest, least)
         mids.append(qm)
@@ -272,4 +266,4 @@ def coal_failures(checker: CollisionChecker, qu, margin: float,
     return sorted(failed), lowest, qs, (np.concatenate(mid_t) if mid_t else np.zeros(0))
 
 
-__all__ = ["coal_failures", "interval_travel", "kernel_failures", "piece_bounds", "points"]
+__all__ = ["coal_failures", "interval_travel", "kernel_failures", "piece_bounds"]

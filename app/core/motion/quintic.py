@@ -41,6 +41,8 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
+from app.core.arrays import kernel_array
+
 
 @dataclass(frozen=True, eq=False)
 class Quintic:
@@ -66,10 +68,10 @@ class Quintic:
                              f"qd {qd.shape}, qdd {qdd.shape}")
         if len(t) > 1 and not np.all(np.diff(t) > 0.0):
             raise ValueError("point times must be strictly increasing")
+        coef = _coefficients(t, q, qd, qdd)  # before the freeze: no copy for the kernel
         for name, a in zip(("t", "q", "qd", "qdd"), arrays):
             a.setflags(write=False)
             object.__setattr__(self, name, a)
-        coef = _coefficients(t, q, qd, qdd)
         coef.setflags(write=False)
         object.__setattr__(self, "coef", coef)
 
@@ -220,24 +222,48 @@ def _path_length(t, coef, per_interval):
 
 
 def _coefficients(t, q, qd, qdd) -> np.ndarray:
+    """(6, K-1, n) coefficients of the quintic on each interval between the points (module
+    docstring; one compiled pass: numpy's two dozen temporaries cost ~0.2 ms a motion, and a
+    request builds several)."""
     K, n = q.shape
-    if K < 2:
-        return np.zeros((6, 0, n))
-    return interval_coefficients(np.diff(t), q[:-1], q[1:], qd[:-1], qd[1:], qdd[:-1], qdd[1:])
+    out = np.empty((6, max(K - 1, 0), n))
+    if K >= 2:
+        _interval_coefficients(kernel_array(t), kernel_array(q), kernel_array(qd),
+                               kernel_array(qdd), out)
+    return out
 
 
-def interval_coefficients(h, p0, p1, v0, v1, a0, a1) -> np.ndarray:
-    """(6, M, n) quintic coefficients of M intervals of lengths ``h`` (M,) between the states
-    ``(p0, v0, a0)`` and ``(p1, v1, a1)``, (M, n) each (module docstring)."""
-    h = np.asarray(h, dtype=float)[:, None]
-    P = p1 - p0 - v0 * h - 0.5 * a0 * h * h
-    V = (v1 - v0 - a0 * h) * h
-    A = (a1 - a0) * h * h
-    h3 = h * h * h
-    c3 = (10.0 * P - 4.0 * V + 0.5 * A) / h3
-    c4 = (-15.0 * P + 7.0 * V - A) / (h3 * h)
-    c5 = (6.0 * P - 3.0 * V + 0.5 * A) / (h3 * h * h)
-    return np.ascontiguousarray(np.stack([p0, v0, 0.5 * a0, c3, c4, c5]))
+@njit(cache=True)
+def _interval_coefficients(t, q, qd, qdd, out):
+    """``c0..c5`` of each interval between the points ``(t, q, qd, qdd)`` into ``out``."""
+    for i in range(q.shape[0] - 1):
+        h = t[i + 1] - t[i]
+        h3 = h * h * h
+        for j in range(q.shape[1]):
+            p0, v0, a0 = q[i, j], qd[i, j], qdd[i, j]
+            P = q[i + 1, j] - p0 - v0 * h - 0.5 * a0 * h * h
+            V = (qd[i + 1, j] - v0 - a0 * h) * h
+            A = (qdd[i + 1, j] - a0) * h * h
+            out[0, i, j] = p0
+            out[1, i, j] = v0
+            out[2, i, j] = 0.5 * a0
+            out[3, i, j] = (10.0 * P - 4.0 * V + 0.5 * A) / h3
+            out[4, i, j] = (-15.0 * P + 7.0 * V - A) / (h3 * h)
+            out[5, i, j] = (6.0 * P - 3.0 * V + 0.5 * A) / (h3 * h * h)
+
+
+@njit(cache=True)
+def positions_at(coef, interval, tau, out):
+    """The configurations (rad) at ``tau[p]`` s into interval ``interval[p]`` of the piecewise
+    polynomial ``coef`` (d + 1, M, n), lowest power first, into ``out`` (P, n) (Horner)."""
+    d = coef.shape[0] - 1
+    for p in range(interval.shape[0]):
+        i, t = interval[p], tau[p]
+        for j in range(coef.shape[2]):
+            v = coef[d, i, j]
+            for k in range(d - 1, -1, -1):
+                v = coef[k, i, j] + t * v
+            out[p, j] = v
 
 
 # -- exact peaks ----------------------------------------------------------------------------------
@@ -518,12 +544,13 @@ def chord_samples(qu: Quintic, reach: np.ndarray, gap: float,
     G = acc_max @ np.asarray(reach, dtype=float)
     m = np.maximum(1, np.ceil(h * np.sqrt(np.maximum(G, 0.0) / (8.0 * gap)))).astype(np.int64)
     owner, frac = subdivision(m)
-    times = np.append(qu.t[:-1][owner] + frac * h[owner], qu.t[-1])
-    qs = qu.sample(times)[0]
+    qs = np.empty((len(owner) + 1, qu.q.shape[1]))
+    positions_at(qu.coef, owner, frac * h[owner], qs[:-1])  # each on its own interval
     qs[-1] = qu.q[-1]
     g = G[owner] * (h[owner] / m[owner]) ** 2 / 8.0
     return qs, owner, g
 
 
-__all__ = ["Quintic", "chord_samples", "subdivision", "interval_coefficients", "interval_peaks", "overshoot",
+__all__ = ["Quintic", "chord_samples", "subdivision", "interval_peaks", "overshoot",
+           "positions_at",
            "peaks", "position_violations"]

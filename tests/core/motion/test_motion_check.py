@@ -15,7 +15,7 @@ from app.core.collision.geometry import link_segments
 from app.core.collision.scene import Scene
 from app.core.collision.validate import CollisionChecker
 from app.core.motion import motion_check
-from app.core.motion.quintic import Quintic, chord_samples
+from app.core.motion.quintic import Quintic, chord_samples, positions_at
 from app.core.motion.timing import MotionChecker, time_parameterize
 from app.core.planning.planner import plan
 from app.core.scenarios import paper_table6, random_canopy
@@ -41,7 +41,7 @@ def test_the_travel_bound_covers_the_sampled_travel_and_is_tight_on_short_interv
         pieces = [(0.0, h), (0.3 * h, 0.7 * h), (0.5 * h, h)]
         for ta, tb in pieces:
             out = np.empty((1, 6))
-            motion_check.points(qu.coef, np.array([0]), np.array([tb]), out)
+            positions_at(qu.coef, np.array([0]), np.array([tb]), out)
             assert np.allclose(out[0], qu.sample(tb)[0], atol=1e-12)
             bound = np.empty(1)
             # the bound itself, read back through a one-slot weight per joint
