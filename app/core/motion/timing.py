@@ -104,9 +104,21 @@ go 32 217 -> 19 390 for 0.03 % more joint travel (115.64 -> 115.68 rad in all); 
 durations 0.998-1.021 of the exact bisection's (median 1.000). 0.1 rad halved the evaluations
 but made one motion 5.6 % longer."""
 
+_COAL_SKIN = 0.01
+"""Metres beyond what a motion needs at which ``MotionChecker.coal_near`` still gives coal a
+pair. Coal's verdict needs none (the filter is conservative); the skin lets a later motion
+near the first (a refinement round, the retreat) reuse the checker. Each pair coal reads costs
+~0.2 us an evaluation: on Table 6 a 5 cm skin gave coal 39 obstacle pairs, this one 25, and
+its check of the executed motion took 7.0 -> 5.0 ms."""
+
+_KINDS_REACH = K.BOX_CAP
+"""Metres: the kernel's world of a motion (``MotionChecker.kernel_near``: its verdict and the
+least clearance per kind) keeps every obstacle that can come this near (or ``margin`` +
+``_FILTER_SKIN``, if more), so that each kind's figure is exact wherever the response reports
+one (``collision.certify.BOX_CAP``: beyond it a figure is a cap and reported as none)."""
+
 _FILTER_SKIN = 0.05
-"""Metres beyond what a motion needs at which ``MotionChecker.coal_near`` still gives coal an
-obstacle (the validator's skin, ``collision.validate``)."""
+"""Metres beyond a motion's margin that the kernel's world keeps at least (``_KINDS_REACH``)."""
 
 _FILTER_HOP = 0.02
 """Metres of arm travel (``sum_j reach_j |dq_j|``) between the configurations the near filter
@@ -161,6 +173,7 @@ class MotionChecker:
         self._kernel_near: MotionChecker | None = None
         self._last_near: tuple = (None, None)
         self._coal_masks: tuple | None = None
+        self._kernel_masks: tuple | None = None
         self.coal_builds = 0
         """How many near-motion coal checkers were built (``coal_near``)."""
 
@@ -197,14 +210,15 @@ class MotionChecker:
         return self._coal
 
     def coal_near(self, qs, margin: float) -> CollisionChecker:
-        """Coal's checker of the same pairs for motions along ``qs`` (S, n): every obstacle
-        (capsule, box, covered box) that the arm could come within ``margin`` + 5 cm of on the
-        straight joint moves between consecutive rows (``validate.swept_filter``, the
-        validator's pre-filter; the arm's capsules cover its coal geometry). One checker per
-        ``MotionChecker``: it is rebuilt, on the union of what it had and what ``qs`` needs,
-        only when ``qs`` brings the arm near an obstacle it lacks. Coal decides on every
-        obstacle kept; one left out is farther than ``margin`` + 5 cm from the arm all along
-        ``qs`` (so clearances coal reports are exact up to that, as the validator's are).
+        """Coal's checker of the same pairs for motions along ``qs`` (S, n): every pair (arm
+        capsule against capsule obstacle, box or covered box; self pair) that can come within
+        ``margin`` + ``_COAL_SKIN`` of the arm on the straight joint moves between consecutive
+        rows (``validate.swept_masks``, the validator's pre-filter; the arm's capsules are its
+        coal geometry). One checker per ``MotionChecker``: it is rebuilt, on the union of what
+        it had and what ``qs`` needs, only when ``qs`` brings the arm near a pair it lacks.
+        Coal decides on every pair kept; one left out is farther than ``margin`` +
+        ``_COAL_SKIN`` from the arm all along ``qs`` (so clearances coal reports are exact up
+        to that).
         """
         self._grow(qs, margin)
         if self._coal_near is None:
@@ -217,13 +231,14 @@ class MotionChecker:
 
     def kernel_near(self, qs, margin: float) -> "MotionChecker":
         """The kernel's checker of the same pairs for motions along ``qs``: this model's world
-        with only the obstacles and boxes ``coal_near`` keeps (the same masks: the filter is
-        the kernel's own capsules, so for the kernel it is exact). Every obstacle left out is
-        farther than ``margin`` + 5 cm from the arm along ``qs``: a motion the sub-world
-        certifies within that margin is certified in the whole world."""
+        with only the obstacles and boxes that can come within ``_KINDS_REACH`` (0.1 m, or
+        ``margin`` + ``_FILTER_SKIN`` if more) of the arm along ``qs`` (the same filter as
+        ``coal_near``, wider: it is the kernel's own capsules, so for the kernel it is exact).
+        A motion the sub-world certifies within ``margin`` is certified in the whole world,
+        and its least clearance per kind is exact up to that reach."""
         self._grow(qs, margin)
         if self._kernel_near is None:
-            keep, boxes = self._coal_masks[:2]
+            keep, boxes = self._kernel_masks[:2]
             w = self.model.world
             sub = w._replace(obstacles=np.ascontiguousarray(w.obstacles[keep]),
                              obstacle_kind=np.ascontiguousarray(w.obstacle_kind[keep]),
@@ -254,15 +269,14 @@ class MotionChecker:
         if len(qs) > 1 and m.max() > 1:
             owner, frac = subdivision(m)
             qs = np.vstack([qs[owner] + frac[:, None] * (qs[owner + 1] - qs[owner]), qs[-1:]])
-        masks = self._near(qs, float(margin) + _FILTER_SKIN)
-        built = self._coal_masks
-        if built is not None and all(np.all(new <= old) for new, old in zip(masks, built)):
-            return
-        if built is not None:
-            masks = tuple(new | old for new, old in zip(masks, built))
-        self._coal_masks = masks
-        self._coal_near = None
-        self._kernel_near = None
+        tight = self._near(qs, float(margin) + _COAL_SKIN)
+        wide = self._near(qs, max(float(margin) + _FILTER_SKIN, _KINDS_REACH))
+        self._coal_masks, grown = _joined(self._coal_masks, tight)
+        if grown:
+            self._coal_near = None
+        self._kernel_masks, grown = _joined(self._kernel_masks, wide)
+        if grown:
+            self._kernel_near = None
 
     def _near(self, qs: np.ndarray, margin: float):
         """What can come within ``margin`` of the arm along ``qs``: masks of the obstacles,
@@ -284,6 +298,15 @@ class MotionChecker:
         out = np.empty(len(qs))
         checks.clearances(self.model.world, self.model.ws, qs, out)
         return out
+
+
+def _joined(built: tuple | None, masks: tuple) -> tuple[tuple, bool]:
+    """``built`` masks joined with ``masks`` (element-wise or), and whether that added any."""
+    if built is None:
+        return masks, True
+    if all(np.all(new <= old) for new, old in zip(masks, built)):
+        return built, False
+    return tuple(new | old for new, old in zip(masks, built)), True
 
 
 # -- input checks ---------------------------------------------------------------------------------
@@ -408,10 +431,11 @@ class Trajectory:
     """rad: no configuration of the motion is farther (joint-space Euclidean) from the polyline
     through ``waypoints`` than this (0 for ``stop_and_go``)."""
     min_clearance: float
-    """m: the smallest coal clearance at the motion's ends among the obstacles coal was given
-    (those near the motion: exact up to ``min_clearance + gap + 0.05`` m, as the validator's
-    figure; inf without a scene); the check certifies more than ``time_parameterize``'s
-    ``min_clearance`` everywhere along the motion."""
+    """m: the smallest clearance at the configurations where the executed motion was
+    certified: coal's, over the pairs near the motion, and the least of ``clearance_by_kind``
+    (the same capsules; exact up to 0.1 m, ``_KINDS_REACH``; inf without a scene); the check
+    certifies more than ``time_parameterize``'s ``min_clearance`` everywhere along the
+    motion."""
     method: str
     """``toppra_spline`` or ``stop_and_go`` (the fallback: straight segments, rest at each
     waypoint)."""
@@ -428,8 +452,9 @@ class Trajectory:
     grid_piece: np.ndarray = field(repr=False)
     clearance_by_kind: dict | None = None
     """m per kind (``scene``, ``environment``, ``self``): the least clearance at the
-    configurations where the executed motion was certified, over the obstacles near it (exact
-    up to ``min_clearance + gap + 0.05`` m; ``None`` without a check)."""
+    configurations where the executed motion was certified, by the kernel over every obstacle
+    that can come within 0.1 m of it (``_KINDS_REACH``: exact up to that; ``None`` without a
+    check)."""
 
     executed: Quintic | None = field(default=None, repr=False)
     """The motion the controller runs: points and the quintic between each two
@@ -745,6 +770,9 @@ def _execute(prof, checker, robot: RobotModel, vlim, alim, min_clearance: float,
                 failed, lowest, qs = quintic_failures(checker.coal_near(rows, near), qu,
                                                       min_clearance)
                 kinds = kind_minima(kernel, qs)
+                # the same capsules at the same configurations: coal's figure is exact up to
+                # its narrower reach, the kernel's per kind up to _KINDS_REACH
+                lowest = min(lowest, min(kinds.values()))
             if failed and optimistic:
                 return None
             bad = set(failed)

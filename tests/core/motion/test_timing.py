@@ -501,7 +501,7 @@ def test_coal_near_the_motion_judges_as_coal_on_everything(robot, timed):
     checker's wherever that is below the margin, every chord verdict is the same, and on a
     big scene it holds a small part of the obstacles."""
     from app.core.motion.quintic import chord_samples
-    from app.core.motion.timing import quintic_failures
+    from app.core.motion.timing import _COAL_SKIN, quintic_failures
 
     margin = 0.001
     for name, (scene, wp, traj) in list(timed.items())[:6]:
@@ -513,7 +513,7 @@ def test_coal_near_the_motion_judges_as_coal_on_everything(robot, timed):
         for q in qs[:: max(1, len(qs) // 40)]:
             c_full, c_near = full.clearance(q), near.clearance(q)
             assert c_near >= c_full - 1e-12
-            if c_full < margin + 0.05:  # what the filter's margin and skin promise
+            if c_full < margin + _COAL_SKIN:  # what the filter's margin and skin promise
                 assert c_near == pytest.approx(c_full, abs=1e-12), name
         for c in (near, full):
             assert quintic_failures(c, traj.executed, 0.0)[0] == [], name
@@ -610,3 +610,27 @@ def test_the_shortcut_resolution_saves_certifications_not_length(robot):
     assert length <= 1.01 * exact_len
     for a, b in zip(path[:-1], path[1:]):
         assert checker.certify(a, b, 0.005) is not None
+
+
+def test_the_clearance_per_kind_is_exact_wherever_the_response_reports_one(robot):
+    """The response gives each kind's least clearance below 0.1 m (``api.convert``): the
+    kernel's world of the motion keeps every obstacle that can come that near, however narrow
+    coal's own filter. A sphere 8-9 cm from the upper arm, the scene's only obstacle: coal's
+    dense check (every millisecond of the executed motion, every pair) finds the same figure.
+    (A 5 cm filter left such a sphere out and reported no scene clearance at all.)"""
+    from app.core.collision.geometry import link_segments
+
+    qa = np.array([1.047, -1.571, 1.047, 0.0, 0.0, 0.0])
+    qb = np.array([1.25, -1.45, 1.15, 0.2, 0.1, 0.1])
+    ca, cb = link_segments(robot.chain, 0.5 * (qa + qb))
+    upper = 1  # the upper arm's capsule
+    centre = 0.5 * (ca[upper] + cb[upper])
+    centre[0] -= robot.chain.cap_radius[upper] + 0.085 + 0.02
+    scene = Scene.from_primitives(np.array([[*centre, 0.02]]))
+    traj = time_parameterize(robot, np.stack([qa, qb]),
+                             checker=MotionChecker(robot, scene, influence=0.06))
+    t = np.arange(0.0, traj.duration, 0.001)
+    dense = min(CollisionChecker(robot, scene).clearance_by_kind(q)["scene"]
+                for q in traj.executed.sample(t)[0])
+    assert 0.05 < dense < 0.1
+    assert traj.clearance_by_kind["scene"] == pytest.approx(dense, abs=1e-3)
