@@ -234,9 +234,10 @@ def workspace(world: World) -> Workspace:
 def _slot_capsules(world: World) -> np.ndarray:
     """``Workspace.slot_cap``: capsule k for slot k, then each self pair's later link."""
     k = len(world.cap_radius)
-    later = [int(b) if world.cap_joint[b] >= world.cap_joint[a] else int(a)
-             for a, b in world.self_pairs]
-    return np.array(list(range(k)) + later, dtype=np.int64)
+    a, b = world.self_pairs[:, 0], world.self_pairs[:, 1]
+    # one array expression: numpy scalars compared pair by pair cost ~40 us a workspace
+    later = np.where(world.cap_joint[b] >= world.cap_joint[a], b, a)
+    return np.concatenate([np.arange(k, dtype=np.int64), later.astype(np.int64)])
 
 
 @intrinsic
