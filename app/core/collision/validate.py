@@ -150,20 +150,21 @@ def _self_pairs_near(ca, cb, cap_radius, pairs, travel, margin, keep):
 
 
 @njit(cache=True)
-def swept_near(ch, cap_radius, reach, path, rows, pairs, margin, keep, keep_self):
-    """The pairs that may come near along ``path``, per pair, in one pass: ``keep[i, k]`` when
-    row i's box (rows as ``swept_filter`` reads them) comes within reach of capsule k's box,
-    inflated by its radius, ``margin`` and the travel to the neighbouring waypoints, at some
-    waypoint; ``keep_self[p]`` when the boxes of self pair p's two capsules, each grown by its
-    radius and that travel (and one by ``margin``), overlap at some waypoint.
+def swept_near(ch, cap_radius, reach, path, rows, pairs, margins, keep, keep_self):
+    """The pairs that may come near along ``path``, per pair, in one pass, for each margin
+    ``margins[m]`` (m): ``keep[m, i, k]`` when row i's box (rows as ``swept_filter`` reads
+    them) comes within reach of capsule k's box, inflated by its radius, the margin and the
+    travel to the neighbouring waypoints, at some waypoint; ``keep_self[m, p]`` when the boxes
+    of self pair p's two capsules, each grown by its radius and that travel (and one by the
+    margin), overlap at some waypoint.
 
     The arm's coal geometry is these very capsules (the URDF's), so a pair left out is farther
-    than ``margin`` plus the travel to the neighbouring waypoints at every waypoint: it cannot
+    than the margin plus the travel to the neighbouring waypoints at every waypoint: it cannot
     touch anywhere along the path (each end moves at most that travel), and coal still decides
     on every pair that can. One pass for capsule obstacles and boxes alike, per capsule, so
     that a base column far from the foliage does not bring every sphere's pair with it; the
-    capsules are placed once per waypoint for both kinds (the forward kinematics was half of
-    two separate filters' time on Table 6)."""
+    capsules are placed once per waypoint for both kinds and every margin (the forward
+    kinematics was half of two separate filters' time on Table 6)."""
     placement, joint_type, axis, cap_joint, cap_a, cap_b = ch
     n = path.shape[1]
     ncap = cap_radius.shape[0]
@@ -173,6 +174,7 @@ def swept_near(ch, cap_radius, reach, path, rows, pairs, margin, keep, keep_self
     cb = np.empty((ncap, 3))
     lo = np.empty((ncap, 3))
     hi = np.empty((ncap, 3))
+    arm_lo, arm_hi = np.empty(3), np.empty(3)
     olo = np.empty((rows.shape[0], 3))
     ohi = np.empty((rows.shape[0], 3))
     for i in range(rows.shape[0]):
@@ -185,19 +187,30 @@ def swept_near(ch, cap_radius, reach, path, rows, pairs, margin, keep, keep_self
         K._frames(placement, joint_type, axis, path[w], rot, pos)
         K._capsule_ends(rot, pos, cap_joint, cap_a, cap_b, ca, cb)
         travel = _neighbour_travel(reach, path, w)
-        _inflated_boxes(ca, cb, cap_radius, travel + margin, lo, hi)
-        for i in range(rows.shape[0]):
-            for k in range(ncap):
-                if keep[i, k]:
-                    continue
-                inside = True
+        for m in range(margins.shape[0]):
+            _inflated_boxes(ca, cb, cap_radius, travel + margins[m], lo, hi)
+            for a in range(3):  # the whole arm's box: most rows are outside it
+                arm_lo[a], arm_hi[a] = lo[:, a].min(), hi[:, a].max()
+            for i in range(rows.shape[0]):
+                apart = False
                 for a in range(3):
-                    if ohi[i, a] < lo[k, a] or olo[i, a] > hi[k, a]:
-                        inside = False
+                    if ohi[i, a] < arm_lo[a] or olo[i, a] > arm_hi[a]:
+                        apart = True
                         break
-                if inside:
-                    keep[i, k] = True
-        _self_pairs_near(ca, cb, cap_radius, pairs, travel, margin, keep_self)
+                if apart:
+                    continue
+                for k in range(ncap):
+                    if keep[m, i, k]:
+                        continue
+                    inside = True
+                    for a in range(3):
+                        if ohi[i, a] < lo[k, a] or olo[i, a] > hi[k, a]:
+                            inside = False
+                            break
+                    if inside:
+                        keep[m, i, k] = True
+        for m in range(margins.shape[0]):
+            _self_pairs_near(ca, cb, cap_radius, pairs, travel, margins[m], keep_self[m])
 
 
 @njit(cache=True)
@@ -227,6 +240,12 @@ def swept_masks(model: CollisionModel, path: np.ndarray, margin: float
     """``swept_near`` of every obstacle of ``model`` along ``path`` (W, n) with ``margin`` (m):
     the (R, capsules) pair mask over its capsule obstacles, boxes and covered boxes in turn
     (``CollisionChecker``'s ``pair_mask`` rows), and the mask over its self pairs."""
+    return swept_masks_at(model, path, (margin,))[0]
+
+
+def swept_masks_at(model: CollisionModel, path: np.ndarray, margins
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``swept_masks`` for each of ``margins`` (m), in one pass along ``path``."""
     w = model.world
     m, nb, nc = len(w.obstacles), len(w.boxes), len(model.covered)
     rows = np.empty((m + nb + nc, 7))
@@ -235,13 +254,14 @@ def swept_masks(model: CollisionModel, path: np.ndarray, margin: float
     if nc:
         _box_rows_into(np.array([row for _name, row, _skip in model.covered]).reshape(-1, 15),
                        rows[m + nb:])
-    near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
-    near_self = np.zeros(len(w.self_pairs), dtype=bool)
+    margins = np.array(margins, dtype=float).reshape(-1)
+    near = np.zeros((len(margins), len(rows), len(w.cap_radius)), dtype=bool)
+    near_self = np.zeros((len(margins), len(w.self_pairs)), dtype=bool)
     if len(rows) or len(w.self_pairs):
         arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
         swept_near(arm, w.cap_radius, w.reach, np.ascontiguousarray(path, dtype=float), rows,
-                   w.self_pairs, margin, near, near_self)
-    return near, near_self
+                   w.self_pairs, margins, near, near_self)
+    return [(near[i], near_self[i]) for i in range(len(margins))]
 
 
 @njit(cache=True)

@@ -72,7 +72,7 @@ from app.core.collision import certify as K
 from app.core.collision.environment import Environment
 from app.core.collision.geometry import chain_arrays
 from app.core.collision.scene import Scene
-from app.core.collision.validate import CollisionChecker, swept_filter, swept_masks
+from app.core.collision.validate import CollisionChecker, swept_filter, swept_masks_at
 from app.core.collision.world import DEFAULT_MAX_DEPTH, CollisionModel, collision_model
 from app.core.defaults import MAX_MOTION_DURATION_S
 from app.core.errors import MotionTooSlowError, PlannerInputError, SettingsError, ShapeError
@@ -213,7 +213,7 @@ class MotionChecker:
         """Coal's checker of the same pairs for motions along ``qs`` (S, n): every pair (arm
         capsule against capsule obstacle, box or covered box; self pair) that can come within
         ``margin`` + ``_COAL_SKIN`` of the arm on the straight joint moves between consecutive
-        rows (``validate.swept_masks``, the validator's pre-filter; the arm's capsules are its
+        rows (``validate.swept_masks_at``, the validator's pre-filter; the arm's capsules are its
         coal geometry). One checker per ``MotionChecker``: it is rebuilt, on the union of what
         it had and what ``qs`` needs, only when ``qs`` brings the arm near a pair it lacks.
         Coal decides on every pair kept; one left out is farther than ``margin`` +
@@ -269,8 +269,8 @@ class MotionChecker:
         if len(qs) > 1 and m.max() > 1:
             owner, frac = subdivision(m)
             qs = np.vstack([qs[owner] + frac[:, None] * (qs[owner + 1] - qs[owner]), qs[-1:]])
-        tight = self._near(qs, float(margin) + _COAL_SKIN)
-        wide = self._near(qs, max(float(margin) + _FILTER_SKIN, _KINDS_REACH))
+        tight, wide = self._near(qs, (float(margin) + _COAL_SKIN,
+                                      max(float(margin) + _FILTER_SKIN, _KINDS_REACH)))
         self._coal_masks, grown = _joined(self._coal_masks, tight)
         if grown:
             self._coal_near = None
@@ -278,17 +278,19 @@ class MotionChecker:
         if grown:
             self._kernel_near = None
 
-    def _near(self, qs: np.ndarray, margin: float):
-        """What can come within ``margin`` of the arm along ``qs``: masks of the obstacles,
-        boxes and covered boxes (for the kernel's sub-world and coal's objects), of each of
-        their pairs with each capsule (rows in that order, as the validator's ``pair_mask``)
-        and of the self pairs (``validate.swept_masks``): coal reads only the
-        pairs that can come near, as the validator does."""
+    def _near(self, qs: np.ndarray, margins) -> list[tuple]:
+        """What can come within each of ``margins`` (m) of the arm along ``qs``: masks of the
+        obstacles, boxes and covered boxes (for the kernel's sub-world and coal's objects), of
+        each of their pairs with each capsule (rows in that order, as the validator's
+        ``pair_mask``) and of the self pairs (``validate.swept_masks_at``, one pass for all
+        margins): coal reads only the pairs that can come near, as the validator does."""
         w = self.model.world
-        pairs, own = swept_masks(self.model, qs, margin)
         m, nb = len(w.obstacles), len(w.boxes)
-        near = pairs.any(axis=1)
-        return near[:m], near[m:m + nb], near[m + nb:], pairs, own
+        out = []
+        for pairs, own in swept_masks_at(self.model, qs, margins):
+            near = pairs.any(axis=1)
+            out.append((near[:m], near[m:m + nb], near[m + nb:], pairs, own))
+        return out
 
     # -- many configurations in one compiled call (``motion.checks``) -----------------------
 

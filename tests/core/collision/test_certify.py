@@ -370,9 +370,10 @@ def test_near_mode_bounds_every_slot_from_below(robot, canopy):
 
 
 def test_validation_leaves_out_only_pairs_that_stay_far(robot, canopy):
-    """The validator's per-pair pre-filter (``swept_near``): every pair it leaves out keeps
-    more than its margin along the whole path, by coal sampled densely, and it does leave some
-    out."""
+    """The validator's per-pair pre-filter (``swept_near``), at two margins in one pass: every
+    pair it leaves out keeps more than that margin along the whole path, by coal sampled
+    densely; it does leave some out, more at the smaller margin, whose pairs are among the
+    larger's."""
     from app.core.collision import validate as V
 
     model = collision_model(robot, canopy.scene, influence=np.inf)
@@ -381,28 +382,32 @@ def test_validation_leaves_out_only_pairs_that_stay_far(robot, canopy):
     path = np.cumsum(rng.normal(0.0, 0.02, (40, robot.nq)), axis=0) + canopy.start
     path = np.clip(path, robot.lower, robot.upper)
     arm = (w.placement, w.joint_type, w.axis, w.cap_joint, w.cap_a, w.cap_b)
-    margin = 0.05
+    margins = np.array([0.05, 0.01])
     rows = np.ascontiguousarray(np.vstack([w.obstacles, V.box_rows(w.boxes)]))
-    near = np.zeros((len(rows), len(w.cap_radius)), dtype=bool)
-    near_self = np.zeros(len(w.self_pairs), dtype=bool)
-    V.swept_near(arm, w.cap_radius, w.reach, path, rows, w.self_pairs, margin, near, near_self)
-    assert 0 < near.sum() < near.size and 0 < near_self.sum() < near_self.size
+    near = np.zeros((2, len(rows), len(w.cap_radius)), dtype=bool)
+    near_self = np.zeros((2, len(w.self_pairs)), dtype=bool)
+    V.swept_near(arm, w.cap_radius, w.reach, path, rows, w.self_pairs, margins, near, near_self)
+    assert np.all(near[1] <= near[0]) and np.all(near_self[1] <= near_self[0])
+    assert near[1].sum() < near[0].sum()
     full = CollisionChecker(robot, model)
     full_pairs = full.pairs
     m = len(w.obstacles)
-    left_out = []
-    for p, (a, b) in enumerate(full_pairs):
-        other = b - full.geom_self.ngeoms if p < full.n_obstacle_pairs else None
-        if p < full.n_obstacle_pairs:
-            if other < len(rows) and not near[other, a]:
+    for mi, margin in enumerate(margins):
+        assert 0 < near[mi].sum() < near[mi].size
+        left_out = []
+        for p, (a, b) in enumerate(full_pairs):
+            other = b - full.geom_self.ngeoms if p < full.n_obstacle_pairs else None
+            if p < full.n_obstacle_pairs:
+                if other < len(rows) and not near[mi, other, a]:
+                    left_out.append(p)
+            elif not near_self[mi, p - full.n_obstacle_pairs]:
                 left_out.append(p)
-        elif not near_self[p - full.n_obstacle_pairs]:
-            left_out.append(p)
-    assert left_out
-    for k in range(len(path) - 1):
-        for t in np.linspace(0.0, 1.0, 8):
-            d = full.distances(path[k] + t * (path[k + 1] - path[k]))
-            assert np.all(d[left_out] > margin - 1e-9)
+        assert left_out
+        for k in range(len(path) - 1):
+            for t in np.linspace(0.0, 1.0, 8):
+                d = full.distances(path[k] + t * (path[k + 1] - path[k]))
+                assert np.all(d[left_out] > margin - 1e-9)
+    assert 0 < near_self[0].sum() < near_self[0].size
     assert m == full.n_obstacles
 
 
