@@ -939,9 +939,11 @@ def time_parameterize(
                             field="method")
     given = _path_array(robot, waypoints)
     if checker is None and scene is not None:
+        # everything the kernel's world of the motion may keep (kernel_near: the clearance
+        # per kind is exact up to _KINDS_REACH)
+        reach = max(clear_min + gap_m + _FILTER_SKIN, _KINDS_REACH)
         checker = MotionChecker(robot, scene, ignored=_far_from(robot, scene, given, max_dev,
-                                                                clear_min + gap_m + 0.05),
-                                influence=clear_min + gap_m + 0.05)
+                                                                reach), influence=reach)
 
     # distinct consecutive waypoints; each input waypoint maps onto one of them
     moved = np.concatenate([[True], np.linalg.norm(np.diff(given, axis=0), axis=1) > _DUPLICATE])

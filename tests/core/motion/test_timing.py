@@ -627,10 +627,13 @@ def test_the_clearance_per_kind_is_exact_wherever_the_response_reports_one(robot
     centre = 0.5 * (ca[upper] + cb[upper])
     centre[0] -= robot.chain.cap_radius[upper] + 0.085 + 0.02
     scene = Scene.from_primitives(np.array([[*centre, 0.02]]))
-    traj = time_parameterize(robot, np.stack([qa, qb]),
-                             checker=MotionChecker(robot, scene, influence=0.06))
-    t = np.arange(0.0, traj.duration, 0.001)
-    dense = min(CollisionChecker(robot, scene).clearance_by_kind(q)["scene"]
-                for q in traj.executed.sample(t)[0])
-    assert 0.05 < dense < 0.1
-    assert traj.clearance_by_kind["scene"] == pytest.approx(dense, abs=1e-3)
+    coal = CollisionChecker(robot, scene)
+    # as the service asks (its checker), and given the bare scene
+    for traj in (time_parameterize(robot, np.stack([qa, qb]),
+                                   checker=MotionChecker(robot, scene, influence=0.06)),
+                 time_parameterize(robot, np.stack([qa, qb]), scene=scene)):
+        t = np.arange(0.0, traj.duration, 0.001)
+        dense = min(coal.clearance_by_kind(q)["scene"] for q in traj.executed.sample(t)[0])
+        assert 0.05 < dense < 0.1
+        assert traj.clearance_by_kind["scene"] == pytest.approx(dense, abs=1e-3)
+        assert traj.min_clearance <= min(traj.clearance_by_kind.values())
