@@ -170,9 +170,10 @@ class Quintic:
     def then(self, other: "Quintic") -> "Quintic":
         """This motion followed by ``other``, on one clock; ``other`` must start where this
         one ends, in the same state (the shared point appears once)."""
-        if not (np.allclose(self.q[-1], other.q[0], atol=1e-9)
-                and np.allclose(self.qd[-1], other.qd[0], atol=1e-9)
-                and np.allclose(self.qdd[-1], other.qdd[0], atol=1e-9)):
+        end = np.stack([self.q[-1], self.qd[-1], self.qdd[-1]])
+        start = np.stack([other.q[0], other.qd[0], other.qdd[0]])
+        # np.allclose(end, start, atol=1e-9) in one expression (allclose is ~65 us a call)
+        if not np.all(np.abs(end - start) <= 1e-9 + 1e-5 * np.abs(start)):
             raise ValueError("the second motion does not start where the first ends, at the "
                              "same velocity and acceleration")
         shift = self.t[-1] - other.t[0]
