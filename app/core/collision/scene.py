@@ -10,6 +10,7 @@ into the contiguous ``(N, 7)`` array ``[ax, ay, az, bx, by, bz, radius]`` (metre
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -37,6 +38,14 @@ class Scene:
 
     def __len__(self) -> int:
         return len(self.capsules)
+
+    @cached_property
+    def names(self) -> tuple[str, ...]:
+        """Each capsule row's name as errors and reports give it (``scene.spheres[3]``,
+        ``scene.segments[0]``), made once: a request builds several collision models of one
+        scene."""
+        return tuple([f"scene.spheres[{i}]" for i in range(self.n_spheres)]
+                     + [f"scene.segments[{i}]" for i in range(self.n_segments)])
 
     @staticmethod
     def empty() -> "Scene":

@@ -159,12 +159,6 @@ def _indices(scene: Scene, values, name: str) -> set[int]:
     return out
 
 
-def _scene_name(scene: Scene, i: int) -> str:
-    if i < scene.n_spheres:
-        return f"scene.spheres[{i}]"
-    return f"scene.segments[{i - scene.n_spheres}]"
-
-
 _ARMS: dict = {}
 
 
@@ -249,9 +243,11 @@ def collision_model(
     obstacles = np.vstack([scene.capsules[rows].reshape(-1, 7)]
                           + [e.capsule.reshape(1, 7) for e in env_caps])
     kinds = np.array([K.SCENE] * len(rows) + [K.ENVIRONMENT] * len(env_caps), dtype=np.int64)
-    skip = np.array([gripper if int(i) in allowed_set else 0 for i in rows]
+    rows_list = rows.tolist()  # Python ints once (a numpy scalar per row cost ~1 us)
+    skip = np.array([gripper if i in allowed_set else 0 for i in rows_list]
                     + [0] * len(env_caps), dtype=np.int64)
-    obstacle_names = [_scene_name(scene, int(i)) for i in rows] + [e.name for e in env_caps]
+    scene_names = scene.names
+    obstacle_names = [scene_names[i] for i in rows_list] + [e.name for e in env_caps]
 
     plane = env.plane
     plane_exempt = set(plane.exempt) if plane is not None else set()
