@@ -1111,25 +1111,19 @@ def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, cl
         h = np.diff(breaks)
         gap_rad = h[:, None] ** 2 / 8.0 * _second_derivative_bound(coef, breaks)
         dev = np.linalg.norm(gap_rad, axis=1)
-        bad = set(np.flatnonzero(dev > max_dev).tolist())
-        bad |= set(_position_violations(coef, breaks, robot.lower, robot.upper).tolist())
-        if not bad and checker is not None:
-            bad = set(_collision_failures(checker, coef, breaks, clear_min, gap_m)[0])
-        if not bad:
+        bad = np.union1d(np.flatnonzero(dev > max_dev),
+                         _position_violations(coef, breaks, robot.lower, robot.upper))
+        if not len(bad) and checker is not None:
+            bad = np.unique(np.asarray(
+                _collision_failures(checker, coef, breaks, clear_min, gap_m)[0], dtype=np.int64))
+        if not len(bad):
             result = (breaks, coef, float(dev.max()))
             break
-        # split every failing piece at its middle (a point of the polyline: consecutive knots
-        # lie on one waypoint segment)
-        mids = {p: 0.5 * (knots[p] + knots[p + 1]) for p in bad}
-        new_knots, new_vertex, v = [], [], 0
-        for k in range(len(knots)):
-            if v < len(vertex) and vertex[v] == k:
-                new_vertex.append(len(new_knots))
-                v += 1
-            new_knots.append(knots[k])
-            if k in mids:
-                new_knots.append(mids[k])
-        knots, vertex = np.array(new_knots), np.array(new_vertex)
+        # split every failing piece (sorted) at its middle, a point of the polyline:
+        # consecutive knots lie on one waypoint segment; a vertex moves up by the middles
+        # inserted before it
+        vertex = vertex + np.searchsorted(bad, vertex)
+        knots = np.insert(knots, bad + 1, 0.5 * (knots[bad] + knots[bad + 1]), axis=0)
     if result is None:
         return None
     breaks, coef, dev_bound = result
