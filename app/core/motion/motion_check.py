@@ -38,7 +38,7 @@ from app.core.arrays import kernel_array
 from app.core.collision import certify as K
 from app.core.collision.validate import CollisionChecker
 from app.core.collision.world import DEFAULT_MAX_DEPTH
-from app.core.motion.quintic import positions_at
+from app.core.motion.quintic import at, positions_at
 
 
 @njit(cache=True, inline="always")
@@ -53,17 +53,6 @@ def _travel(coef, i, ta, tb, out):
             pa *= ta
             pb *= tb
         out[j] = s
-
-
-@njit(cache=True, inline="always")
-def _at(coef, i, tau, out):
-    """The configuration (rad) at ``tau`` s into interval ``i``."""
-    d = coef.shape[0] - 1
-    for j in range(coef.shape[2]):
-        v = coef[d, i, j]
-        for k in range(d - 1, -1, -1):
-            v = coef[k, i, j] + tau * v
-        out[j] = v
 
 
 @njit(cache=True)
@@ -106,7 +95,7 @@ def _interval_free(world, ws, coef, i, h, sa, sb, ra, rb, margin, max_depth, st_
         if depth >= max_depth:
             return False
         tm = 0.5 * (t0 + t1)
-        _at(coef, i, tm, qm)
+        at(coef, i, tm, qm)
         if not K.slacks(world, ws, qm, margin, sm) > 0.0:
             return False
         K.axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot, ws.pos, ws.ca,

@@ -253,18 +253,23 @@ def _interval_coefficients(t, q, qd, qdd, out):
             out[5, i, j] = (6.0 * P - 3.0 * V + 0.5 * A) / (h3 * h * h)
 
 
+@njit(cache=True, inline="always")
+def at(coef, i, tau, out):
+    """The configuration (rad) at ``tau`` into interval ``i`` of the piecewise polynomial
+    ``coef`` (d + 1, M, n), lowest power first, into ``out`` (n,) (Horner)."""
+    d = coef.shape[0] - 1
+    for j in range(coef.shape[2]):
+        v = coef[d, i, j]
+        for k in range(d - 1, -1, -1):
+            v = coef[k, i, j] + tau * v
+        out[j] = v
+
+
 @njit(cache=True)
 def positions_at(coef, interval, tau, out):
-    """The configurations (rad) at ``tau[p]`` s into interval ``interval[p]`` of the piecewise
-    polynomial ``coef`` (d + 1, M, n), lowest power first, into ``out`` (P, n) (Horner)."""
-    d = coef.shape[0] - 1
+    """``at`` for each ``tau[p]`` into interval ``interval[p]``, into ``out`` (P, n)."""
     for p in range(interval.shape[0]):
-        i, t = interval[p], tau[p]
-        for j in range(coef.shape[2]):
-            v = coef[d, i, j]
-            for k in range(d - 1, -1, -1):
-                v = coef[k, i, j] + t * v
-            out[p, j] = v
+        at(coef, interval[p], tau[p], out[p])
 
 
 # -- exact peaks ----------------------------------------------------------------------------------
@@ -553,5 +558,5 @@ def chord_samples(qu: Quintic, reach: np.ndarray, gap: float,
 
 
 __all__ = ["Quintic", "chord_samples", "subdivision", "interval_peaks", "overshoot",
-           "positions_at",
+           "at", "positions_at",
            "peaks", "position_violations"]

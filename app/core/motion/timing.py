@@ -120,6 +120,12 @@ one (``collision.certify.BOX_CAP``: beyond it a figure is a cap and reported as 
 _FILTER_SKIN = 0.05
 """Metres beyond a motion's margin that the kernel's world keeps at least (``_KINDS_REACH``)."""
 
+
+def _kernel_reach(margin: float) -> float:
+    """Metres: how near the arm an obstacle must be able to come for the kernel's world of a
+    motion with ``margin`` (m) to keep it (``_KINDS_REACH``, ``_FILTER_SKIN``)."""
+    return max(float(margin) + _FILTER_SKIN, _KINDS_REACH)
+
 _FILTER_HOP = 0.02
 """Metres of arm travel (``sum_j reach_j |dq_j|``) between the configurations the near filter
 is given (straight moves between the rows it is handed are cut to this)."""
@@ -269,8 +275,7 @@ class MotionChecker:
         if len(qs) > 1 and m.max() > 1:
             owner, frac = subdivision(m)
             qs = np.vstack([qs[owner] + frac[:, None] * (qs[owner + 1] - qs[owner]), qs[-1:]])
-        tight, wide = self._near(qs, (float(margin) + _COAL_SKIN,
-                                      max(float(margin) + _FILTER_SKIN, _KINDS_REACH)))
+        tight, wide = self._near(qs, (float(margin) + _COAL_SKIN, _kernel_reach(margin)))
         self._coal_masks, grown = _joined(self._coal_masks, tight)
         if grown:
             self._coal_near = None
@@ -941,7 +946,7 @@ def time_parameterize(
     if checker is None and scene is not None:
         # everything the kernel's world of the motion may keep (kernel_near: the clearance
         # per kind is exact up to _KINDS_REACH)
-        reach = max(clear_min + gap_m + _FILTER_SKIN, _KINDS_REACH)
+        reach = _kernel_reach(clear_min + gap_m)
         checker = MotionChecker(robot, scene, ignored=_far_from(robot, scene, given, max_dev,
                                                                 reach), influence=reach)
 
