@@ -720,7 +720,7 @@ class CollisionChecker:
         loop with its calls bound once (the validator's ~120 configurations paid ~2 us each of
         attribute look-ups and array writes around ~4 us of coal)."""
         chunks = self._chunks
-        if len(chunks) != 1 or not self.n_self_pairs:
+        if len(chunks) != 1:
             slack = np.empty((len(path), self.n_slots))
             least = np.inf
             for i, q in enumerate(path):
@@ -732,12 +732,15 @@ class CollisionChecker:
         model, data = self.robot.model, self.data
         geom, gdata, results = chunks[0]
         geom_self, gdata_self, own = self.geom_self, self.gdata_self, self._results_self
-        rows = []
-        for q in path:
-            obstacle = results[distances(model, data, geom, gdata, q)].min_distance
-            place(model, data, geom_self, gdata_self)
-            distances(geom_self, gdata_self)
-            rows.append([obstacle] + [r.min_distance for r in own])
+        if self.n_self_pairs:
+            rows = []
+            for q in path:
+                obstacle = results[distances(model, data, geom, gdata, q)].min_distance
+                place(model, data, geom_self, gdata_self)
+                distances(geom_self, gdata_self)
+                rows.append([obstacle] + [r.min_distance for r in own])
+        else:  # no self pair near (a held fruit's own pairs, far from the arm's links)
+            rows = [results[distances(model, data, geom, gdata, q)].min_distance for q in path]
         self.evaluations += len(rows)
         slack = np.array(rows, dtype=float).reshape(len(rows), self.n_slots)
         least = float(slack.min(initial=np.inf))

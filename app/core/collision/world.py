@@ -212,6 +212,7 @@ def collision_model(
     allowed=(),
     ignored=(),
     held_radius: float | None = None,
+    held_only: bool = False,
     self_collision: bool = True,
     self_margin: float = SELF_MARGIN,
 ) -> CollisionModel:
@@ -222,8 +223,11 @@ def collision_model(
     ``influence`` metres are dropped (``relevant_obstacles``). ``allowed``: scene indices (the
     fruit being picked, its stem) that may touch the gripper and nothing else; ``ignored``:
     scene indices left out. ``held_radius`` (m): a fruit of that radius is held at the tool
-    point, checked against everything but the gripper. ``self_collision``: check the arm's
-    link pairs that the SRDF leaves enabled (off only for a body with one link, or research).
+    point, checked against everything but the gripper. ``held_only``: only the held fruit's
+    pairs are checked (every other capsule exempt from every obstacle, only its self pairs),
+    for a motion whose other pairs were certified without the fruit: a retreat that retraces
+    its approach. ``self_collision``: check the arm's link pairs that the SRDF leaves enabled
+    (off only for a body with one link, or research).
     """
     env = robot.environment if environment is None else environment
     ch = robot.chain
@@ -234,6 +238,16 @@ def collision_model(
     cap_joint, cap_a, cap_b, cap_r, reach, pairs, weight = arm
     names = list(robot.capsule_names) + ([HELD_FRUIT] if held else [])
     gripper = _bits(robot.tool_capsules) | (_bits([len(names) - 1]) if held else 0)
+    # the arm's own capsules exempt from every obstacle, box and the plane: ``held_only``
+    exempt_arm = 0
+    if held_only:
+        if not held:
+            raise ValueError("held_only needs a held_radius")
+        exempt_arm = _bits(range(len(names) - 1))
+        fruit_pairs = (pairs == len(names) - 1).any(axis=1)
+        pairs = np.ascontiguousarray(pairs[fruit_pairs])
+        weight = np.ascontiguousarray(np.vstack([weight[:len(names)],
+                                                 weight[len(names):][fruit_pairs]]))
 
     keep = relevant_obstacles(robot, scene, influence) if len(scene) else np.zeros(0, bool)
     if ignored_set:
@@ -244,8 +258,8 @@ def collision_model(
                           + [e.capsule.reshape(1, 7) for e in env_caps])
     kinds = np.array([K.SCENE] * len(rows) + [K.ENVIRONMENT] * len(env_caps), dtype=np.int64)
     rows_list = rows.tolist()  # Python ints once (a numpy scalar per row cost ~1 us)
-    skip = np.array([gripper if i in allowed_set else 0 for i in rows_list]
-                    + [0] * len(env_caps), dtype=np.int64)
+    skip = np.array([(gripper if i in allowed_set else 0) | exempt_arm for i in rows_list]
+                    + [exempt_arm] * len(env_caps), dtype=np.int64)
     scene_names = scene.names
     obstacle_names = [scene_names[i] for i in rows_list] + [e.name for e in env_caps]
 
@@ -261,9 +275,9 @@ def collision_model(
     box_kinds = np.array([K.SCENE] * len(scene.boxes) + [K.ENVIRONMENT] * len(env_boxes),
                          dtype=np.int64)
     box_names = [f"scene.boxes[{i}]" for i in range(len(scene.boxes))] + [e.name for e in env_boxes]
-    box_skip = np.array([0] * len(scene.boxes)
-                        + [_bits(names.index(n) for n in e.exempt if n in names) for e in env_boxes],
-                        dtype=np.int64)
+    box_skip = np.array([exempt_arm] * len(scene.boxes)
+                        + [_bits(names.index(n) for n in e.exempt if n in names) | exempt_arm
+                           for e in env_boxes], dtype=np.int64)
 
     height = -np.inf if plane is None else plane.height
     exempt = [names.index(n) for n in plane.exempt if n in names] if plane is not None else []
@@ -280,12 +294,13 @@ def collision_model(
         boxes=np.ascontiguousarray(boxes, dtype=float).reshape(-1, 15),
         box_kind=box_kinds, box_skip=box_skip,
         plane=np.array([height], dtype=float),
-        plane_skip=np.array([_bits(exempt)], dtype=np.int64),
+        plane_skip=np.array([_bits(exempt) | exempt_arm], dtype=np.int64),
         self_pairs=np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2),
         self_margin=np.array([self_margin], dtype=float),
         slot_weight=weight,
     )
     return CollisionModel(world, K.workspace(world), names, obstacle_names, box_names,
                           plane.name if plane is not None else None,
-                          tuple((e.name, e.box, _bits(names.index(n) for n in e.exempt if n in names))
+                          tuple((e.name, e.box,
+                                 _bits(names.index(n) for n in e.exempt if n in names) | exempt_arm)
                                 for e in covered))

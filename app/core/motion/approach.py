@@ -514,10 +514,13 @@ def plan_approach(
     calyx = np.flatnonzero(scene.inside_sphere(centre, radius)).tolist()
     touching = MotionChecker(robot, scene, allowed=allowed, ignored=calyx,
                              influence=clear_min + 0.05, environment=environment)
-    # after the gripper closes the fruit moves with it: the retreat carries it
+    # after the gripper closes the fruit moves with it: the retreat carries it. The retreat
+    # retraces the approach, whose every other pair ``touching`` certifies (the same model
+    # without the fruit), so only the fruit's own pairs are left to check (the whole holding
+    # model cost the small tree's request ~3.6 ms of its ~31)
     holding = MotionChecker(robot, scene, allowed=allowed, ignored=calyx,
                             influence=clear_min + 0.05, environment=environment,
-                            held_radius=radius)
+                            held_radius=radius, held_only=True)
     strict = MotionChecker(robot, scene, ignored=calyx, influence=0.05, environment=environment)
 
     directions = _directions(z_req, alternative_tilts_deg, int(alternative_azimuths))

@@ -160,18 +160,18 @@ class MotionChecker:
     altogether. Obstacles that no configuration can bring within ``influence`` metres of the
     arm are dropped (``collision.geometry.relevant_obstacles``). ``environment``: the robot's
     surroundings (default ``robot.environment``); ``held_radius`` (m): a fruit held at the
-    tool. Bad indices raise ``InvalidGeometryError`` (field ``allowed_contacts`` / ``ignored``).
+    tool, with ``held_only`` its pairs alone (``collision_model``). Bad indices raise ``InvalidGeometryError`` (field ``allowed_contacts`` / ``ignored``).
     """
 
     def __init__(self, robot: RobotModel, scene: Scene | CollisionModel, *, allowed=(),
                  ignored=(), influence: float = 0.05, environment: Environment | None = None,
-                 held_radius: float | None = None):
+                 held_radius: float | None = None, held_only: bool = False):
         if isinstance(scene, CollisionModel):
             self.model = scene
         else:
             self.model = collision_model(robot, scene, environment, influence=influence,
                                          allowed=allowed, ignored=ignored,
-                                         held_radius=held_radius)
+                                         held_radius=held_radius, held_only=held_only)
         self.robot = robot
         self.reach = self.model.world.reach
         self._coal: CollisionChecker | None = None
