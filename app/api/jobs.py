@@ -12,7 +12,7 @@ numerical core.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from types import SimpleNamespace
 
 from app.api.settings import ServiceSettings
@@ -21,9 +21,26 @@ from app.models import PlanRequest
 from app.models.cycle import CycleRequest
 
 
+def _rebuilt(cls, model, request: dict, rest: dict) -> "_Job":
+    """A job from its pickled parts (``_Job.__reduce__``): the request validated again from
+    its plain types."""
+    return cls(request=model.model_validate(request), **rest)
+
+
 @dataclass(frozen=True, kw_only=True)
 class _Job:
-    """What every planning job carries besides its request."""
+    """What every planning job carries besides its request.
+
+    A job crosses to its worker pickled, and pickle would copy the request's models one object
+    at a time (a hard canopy's 52 obstacle models: 0.25 ms to pickle in the web process, 0.28
+    ms to unpickle in the worker). It crosses as the request's plain types
+    (``model_dump``, 0.07 ms with their pickling) and is validated again in the worker (0.19 ms
+    with the unpickling): the models' validators only check, so the request is the same."""
+
+    def __reduce__(self):
+        request = self.request  # type: ignore[attr-defined]
+        rest = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "request"}
+        return _rebuilt, (type(self), type(request), request.model_dump(), rest)
 
     robot: str
     """The shipped robot model the worker plans for."""

@@ -18,7 +18,7 @@ from app.core.errors import SettingsError, ShapeError
 from app.core.settings import LoopSettings, iapf_defaults
 from app.models import PlannerOptions, PlanRequest
 from app.models.cycle import CycleRequest
-from app.models.examples import CYCLE_EXAMPLE, PAPER_TABLE6_EXAMPLE
+from app.models.examples import CYCLE_EXAMPLE, PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 from app.models.plan import Fruit
 
 SETTINGS = ServiceSettings(time_budget_ms=400.0, max_time_budget_ms=2000.0,
@@ -84,6 +84,33 @@ def test_a_job_survives_the_trip_to_a_worker():
     job = cycle_job_from_request(_cycle(2, 300.0), SETTINGS)
     back = pickle.loads(pickle.dumps(job))
     assert back == job and back.request.fruits[1].position == job.request.fruits[1].position
+
+
+@pytest.mark.parametrize("body", [PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE, {
+    **SMALL_TREE_EXAMPLE,
+    "scene": {**SMALL_TREE_EXAMPLE["scene"], "boxes": [
+        {"center": [0.5, 0.2, 0.1], "half_extents": [0.1, 0.1, 0.1],
+         "quaternion": [0.0, 0.0, 0.3826834, 0.9238795]}]},
+    "environment": [{"name": "camera_mast", "type": "capsule", "a": [-0.25, 0.4, 0.0],
+                     "b": [-0.25, 0.4, 0.9], "radius": 0.03},
+                    {"name": "control_cabinet", "enabled": False}],
+    "planner": {"method": "apf", "seed": 7, "time_budget_ms": 250.0, "fallback": False},
+    "diagnostics": True,
+    "motion": {"velocity_scale": 0.5, "timing": True, "sample_dt": 0.01},
+}], ids=["paper", "small_tree", "everything"])
+def test_a_plan_job_crosses_as_plain_types_and_arrives_the_same(body):
+    """The request's models are not pickled one by one (``_Job.__reduce__``): only the job's
+    and the request's classes are named in the bytes, and the worker's copy equals the web
+    process's, value for value."""
+    job = job_from_request(PlanRequest.model_validate(copy.deepcopy(body)), SETTINGS)
+    data = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
+    for nested in (b"SceneSpec", b"Sphere", b"Segment", b"Fruit", b"PlannerOptions",
+                   b"MotionSpec", b"EnvironmentEntry", b"Box"):
+        assert nested not in data
+    back = pickle.loads(data)
+    assert type(back) is type(job) and back == job
+    assert back.request.model_dump() == job.request.model_dump()
+    assert back.request.model_dump_json() == job.request.model_dump_json()
 
 
 def test_the_web_process_imports_neither_the_worker_nor_the_numerics():
