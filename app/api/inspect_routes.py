@@ -15,6 +15,7 @@ from fastapi import APIRouter, Body, Depends
 from app.api.deps import Runner, Settings
 from app.api.inspect_jobs import check_job_from_request, fk_job_from_request, ik_job_from_request
 from app.api.inspect_tasks import run_check_job, run_fk_job, run_ik_job
+from app.api.middleware import ParsedBodyRoute
 from app.models import ErrorResponse
 from app.models.inspect import (
     CheckRequest,
@@ -33,7 +34,7 @@ from app.models.inspect_examples import (
     IK_RESPONSE_EXAMPLE,
 )
 
-router = APIRouter()
+router = APIRouter(route_class=ParsedBodyRoute)  # the body DuplicateKeys parsed, not again
 
 ERRORS: dict[int | str, dict[str, Any]] = {
     413: {"model": ErrorResponse, "description": "Request body over the size limit (body_too_large)."},

@@ -11,8 +11,13 @@ from __future__ import annotations
 import asyncio
 import email.message
 import json
+from collections.abc import Callable, Coroutine
+from typing import Any
 
+import jiter
+from fastapi import Request, Response
 from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.errors import body_too_large_body, error_body, error_item, overload
@@ -194,11 +199,63 @@ def _is_json(headers: list[tuple[bytes, bytes]]) -> bool:
     return False
 
 
+PARSED_BODY = "citrus.parsed_body"
+"""Scope key: ``(body, value)``, the JSON body ``DuplicateKeys`` parsed, for ``ParsedBodyRoute``."""
+
+_UNPARSED = object()
+
+
+def parse_body(body: bytes) -> tuple[Any, list | None]:
+    """``(value, None)`` for a JSON ``body`` whose objects give each key once; ``(_UNPARSED,
+    path)`` when one gives a key twice (the path to it, ``duplicate_key``); ``(_UNPARSED,
+    None)`` for what jiter does not take, left to FastAPI's parser (``json.loads``), which
+    then answers as it would have: its error with the position, or the value.
+
+    jiter is the parser of pydantic's core: it finds a repeated key as it parses, ~50 us for a
+    hard canopy's 6.7 kB where ``json.loads`` with a Python hook per object took ~280 us, and
+    FastAPI's own ``json.loads`` (~200 us) is not run again (``ParsedBodyRoute``). Whatever it
+    parses, it parses as ``json.loads`` does (``tests/api/test_middleware.py``); what it refuses
+    that ``json.loads`` takes (a UTF-8 byte order mark, nesting past 200, a lone surrogate) goes
+    the old way."""
+    try:
+        return jiter.from_json(body, catch_duplicate_keys=True, cache_mode="keys"), None
+    except ValueError as exc:
+        if str(exc).startswith("Detected duplicate key"):
+            return _UNPARSED, duplicate_key(body)
+        return _UNPARSED, None
+
+
+class ParsedBodyRoute(APIRoute):
+    """An ``APIRoute`` whose handler reads the JSON body ``DuplicateKeys`` parsed (FastAPI's
+    custom request class pattern) instead of parsing it a second time."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+
+        async def parsed(request: Request) -> Response:
+            return await handler(_ParsedRequest(request.scope, request.receive))
+
+        return parsed
+
+
+class _ParsedRequest(Request):
+    async def json(self) -> Any:
+        if not hasattr(self, "_json"):
+            body = await self.body()
+            hit = self.scope.get(PARSED_BODY)
+            if hit is not None and hit[0] == body:
+                self._json = hit[1]
+            else:
+                self._json = json.loads(body)
+        return self._json
+
+
 class DuplicateKeys:
     """ASGI middleware: a JSON body that gives one object the same key twice is refused with 422
     ``invalid_request`` (type ``duplicate_key``) naming the key, where ``json.loads`` would keep
     the last one silently (issue 15: ``{"start": [...], "start": [...]}`` planned from the
-    second). It reads the body ``BodySizeLimit`` has already bounded, and replays it."""
+    second). It reads the body ``BodySizeLimit`` has already bounded, parses it once
+    (``parse_body``: the value is left in the scope for ``ParsedBodyRoute``) and replays it."""
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -219,7 +276,9 @@ class DuplicateKeys:
             chunks.append(message.get("body", b""))
             more = message.get("more_body", False)
         body = b"".join(chunks)
-        where = duplicate_key(body) if first is None else None
+        value, where = parse_body(body) if first is None else (_UNPARSED, None)
+        if value is not _UNPARSED:
+            scope[PARSED_BODY] = (body, value)
         if where is not None:
             key = where[-1]
             note_scope(scope, reason="invalid_request")
@@ -285,4 +344,5 @@ class ShutdownGuard:
                                headers={**headers, "Connection": "close"})(scope, receive, send)
 
 
-__all__ = ["AdmissionGate", "BodySizeLimit", "DuplicateKeys", "ShutdownGuard", "duplicate_key"]
+__all__ = ["AdmissionGate", "BodySizeLimit", "DuplicateKeys", "ParsedBodyRoute", "ShutdownGuard",
+           "duplicate_key", "parse_body"]

@@ -20,11 +20,12 @@ from app.api.deps import CycleJobFn, PlanJobFn, Pool, Runner, Settings
 from app.api.jobs import Answer, cycle_job_from_request, job_from_request
 from app.api.logs import note
 from app.api.metrics import observe
+from app.api.middleware import ParsedBodyRoute
 from app.models import ErrorResponse, HealthResponse, PlanRequest, PlanResponse
 from app.models.cycle import CycleRequest, CycleResponse
 from app.models.examples import CYCLE_EXAMPLE, PAPER_TABLE6_EXAMPLE, SMALL_TREE_EXAMPLE
 
-router = APIRouter()
+router = APIRouter(route_class=ParsedBodyRoute)  # the body DuplicateKeys parsed, not again
 """The planning routes; ``create_app`` mounts them under ``API_PREFIX`` and, deprecated, at
 the root (the same handlers: the unversioned paths answer exactly as ``/v1`` does)."""
 
