@@ -208,10 +208,11 @@ def workspace(world: World) -> Workspace:
     n, k = len(world.joint_type), len(world.cap_radius)
     m, b, p = len(world.obstacles), len(world.boxes), len(world.self_pairs)
     slots = k + p
-    obs = world.obstacles
-    omid = 0.5 * (obs[:, 0:3] + obs[:, 3:6]) if m else np.zeros((1, 3))
-    orad = (0.5 * np.linalg.norm(obs[:, 3:6] - obs[:, 0:3], axis=1) + obs[:, 6]) if m else np.zeros(1)
-    chalf = 0.5 * np.linalg.norm(world.cap_b - world.cap_a, axis=1)
+    omid, orad = np.zeros((max(m, 1), 3)), np.zeros(max(m, 1))
+    chalf, slot_cap = np.empty(k), np.empty(slots, dtype=np.int64)
+    # one compiled pass: as numpy expressions these four cost ~40 us of a workspace's ~110
+    _workspace_geometry(world.obstacles, world.cap_a, world.cap_b, world.cap_joint,
+                        world.self_pairs, omid, orad, chalf, slot_cap)
     return Workspace(
         rot=np.empty((n, 3, 3)), pos=np.empty((n, 3)), ca=np.empty((k, 3)), cb=np.empty((k, 3)),
         near=np.zeros(max(m, 1), dtype=np.int64), counts=np.zeros(4, dtype=np.int64),
@@ -219,25 +220,39 @@ def workspace(world: World) -> Workspace:
         cap_min=np.empty(k), closest=np.zeros(4, dtype=np.int64), slot_min=np.empty(slots),
         queue_t=np.empty((_QUEUE, 2)), queue_c=np.empty((_QUEUE, 2, slots)),
         queue_d=np.empty(_QUEUE, dtype=np.int64), s_mid=np.empty(slots), dq=np.empty(n),
-        qm=np.empty(n),
-        omid=np.ascontiguousarray(omid), orad=np.ascontiguousarray(orad),
+        qm=np.empty(n), omid=omid, orad=orad,
         cap_ub=np.empty((max(k, 1), 2)), pair_lb=np.empty((max(k, 1), max(m, 1))),
-        chalf=np.ascontiguousarray(chalf),
+        chalf=chalf,
         near_min=np.zeros(max(m, 1), dtype=np.int64),
         near_box=np.zeros(max(b, 1), dtype=np.int64), q_ref=np.zeros(n),
         self_ref=np.full(max(p, 1), -np.inf),  # nothing skipped before a rebuild
         queue_r=np.empty((_QUEUE, 2, max(k, 1), n)), r_mid=np.empty((max(k, 1), n)),
-        slot_cap=_slot_capsules(world),
+        slot_cap=slot_cap,
     )
 
 
-def _slot_capsules(world: World) -> np.ndarray:
-    """``Workspace.slot_cap``: capsule k for slot k, then each self pair's later link."""
-    k = len(world.cap_radius)
-    a, b = world.self_pairs[:, 0], world.self_pairs[:, 1]
-    # one array expression: numpy scalars compared pair by pair cost ~40 us a workspace
-    later = np.where(world.cap_joint[b] >= world.cap_joint[a], b, a)
-    return np.concatenate([np.arange(k, dtype=np.int64), later.astype(np.int64)])
+@njit(cache=True)
+def _workspace_geometry(obstacles, cap_a, cap_b, cap_joint, self_pairs, omid, orad, chalf,
+                        slot_cap):
+    """What a workspace derives from its world: each capsule obstacle's middle and bounding
+    radius (m), each arm capsule's half length (m), and ``Workspace.slot_cap`` (capsule k for
+    slot k, then each self pair's later link)."""
+    for i in range(obstacles.shape[0]):
+        d = 0.0
+        for j in range(3):
+            omid[i, j] = 0.5 * (obstacles[i, j] + obstacles[i, 3 + j])
+            d += (obstacles[i, 3 + j] - obstacles[i, j]) ** 2
+        orad[i] = 0.5 * math.sqrt(d) + obstacles[i, 6]
+    k = cap_a.shape[0]
+    for c in range(k):
+        d = 0.0
+        for j in range(3):
+            d += (cap_b[c, j] - cap_a[c, j]) ** 2
+        chalf[c] = 0.5 * math.sqrt(d)
+        slot_cap[c] = c
+    for q in range(self_pairs.shape[0]):
+        a, b = self_pairs[q, 0], self_pairs[q, 1]
+        slot_cap[k + q] = b if cap_joint[b] >= cap_joint[a] else a
 
 
 @intrinsic

@@ -49,6 +49,31 @@ def _random_rotation(rng):
     return pin.Quaternion(q[3], q[0], q[1], q[2]).matrix()
 
 
+def test_a_workspace_derives_its_bounds_from_its_world(robot, canopy):
+    """The compiled ``_workspace_geometry`` gives what the numpy expressions give: each capsule
+    obstacle's middle and bounding radius, each arm capsule's half length, and each slot's
+    capsule (a self pair's later link); with the fruit held too, and with no obstacle."""
+    for world in (collision_model(robot, canopy.scene, influence=np.inf).world,
+                  collision_model(robot, canopy.scene, influence=np.inf, held_radius=0.04).world,
+                  collision_model(robot, Scene.empty(), Environment()).world):
+        ws = K.workspace(world)
+        obs = world.obstacles
+        m = len(obs)
+        if m:
+            np.testing.assert_allclose(ws.omid, 0.5 * (obs[:, 0:3] + obs[:, 3:6]), atol=1e-15)
+            np.testing.assert_allclose(
+                ws.orad, 0.5 * np.linalg.norm(obs[:, 3:6] - obs[:, 0:3], axis=1) + obs[:, 6],
+                atol=1e-15)
+        else:
+            assert ws.omid.shape == (1, 3) and ws.orad.shape == (1,)
+        np.testing.assert_allclose(
+            ws.chalf, 0.5 * np.linalg.norm(world.cap_b - world.cap_a, axis=1), atol=1e-15)
+        a, b = world.self_pairs[:, 0], world.self_pairs[:, 1]
+        later = np.where(world.cap_joint[b] >= world.cap_joint[a], b, a)
+        k = len(world.cap_radius)
+        np.testing.assert_array_equal(ws.slot_cap, np.concatenate([np.arange(k), later]))
+
+
 # -- the primitive distances -------------------------------------------------------------------
 
 
