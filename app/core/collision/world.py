@@ -9,6 +9,7 @@ approach and the timing all check the same pairs.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -203,6 +204,64 @@ def _arm(robot: RobotModel, held_radius: float | None, self_collision: bool) -> 
     return arrays
 
 
+class _Surroundings(NamedTuple):
+    """The surroundings' side of a world, for one arm's capsule names and exemptions."""
+
+    capsules: np.ndarray
+    """(E, 7) capsule rows."""
+    capsule_names: list[str]
+    boxes: np.ndarray
+    """(B, 15) rows of the boxes the kernel checks."""
+    box_names: list[str]
+    box_skip: list[int]
+    height: float
+    """The mounting plane (-inf: none)."""
+    plane_skip: int
+    plane_name: str | None
+    covered: tuple
+    """``CollisionModel.covered``."""
+
+
+_SURROUNDINGS: dict = {}
+
+
+def _surroundings(env: Environment, names: tuple[str, ...], exempt_arm: int) -> _Surroundings:
+    """What ``env`` adds to a world whose capsules are ``names`` (``exempt_arm``: capsule bits
+    exempt from everything), computed once per environment and arm (~90 us a model: the
+    robot's own surroundings serve every request, a request's merged ones its few models)."""
+    key = (id(env), names, exempt_arm)
+    cached = _SURROUNDINGS.get(key)
+    if cached is not None and cached[0] is env:
+        return cached[1]
+
+    def bits(entry) -> int:
+        return _bits(names.index(n) for n in entry.exempt if n in names) | exempt_arm
+
+    caps = env.capsules
+    plane = env.plane
+    plane_exempt = set(plane.exempt) if plane is not None else set()
+    # A box wholly below the mounting plane (the vehicle's body) can never be nearer a
+    # capsule than the plane is: the kernel leaves it to the plane, for every capsule the
+    # plane checks. Coal's independent check still has it.
+    covered = [e for e in env.boxes
+               if plane is not None and _below(e.box, plane.height) and plane_exempt <= set(e.exempt)]
+    boxes = [e for e in env.boxes if e not in covered]
+    out = _Surroundings(
+        capsules=np.array([e.capsule for e in caps], dtype=float).reshape(-1, 7),
+        capsule_names=[e.name for e in caps],
+        boxes=np.array([e.box for e in boxes], dtype=float).reshape(-1, 15),
+        box_names=[e.name for e in boxes], box_skip=[bits(e) for e in boxes],
+        height=-np.inf if plane is None else float(plane.height),
+        plane_skip=(bits(plane) if plane is not None else 0) | exempt_arm,
+        plane_name=plane.name if plane is not None else None,
+        covered=tuple((e.name, e.box, bits(e)) for e in covered),
+    )
+    if len(_SURROUNDINGS) > 64:
+        _SURROUNDINGS.clear()
+    _SURROUNDINGS[key] = (env, out)
+    return out
+
+
 def collision_model(
     robot: RobotModel,
     scene: Scene,
@@ -253,34 +312,22 @@ def collision_model(
     if ignored_set:
         keep[list(ignored_set)] = False
     rows = np.flatnonzero(keep)
-    env_caps = env.capsules
-    obstacles = np.vstack([scene.capsules[rows].reshape(-1, 7)]
-                          + [e.capsule.reshape(1, 7) for e in env_caps])
-    kinds = np.array([K.SCENE] * len(rows) + [K.ENVIRONMENT] * len(env_caps), dtype=np.int64)
+    env_side = _surroundings(env, tuple(names), exempt_arm)
+    n_env = len(env_side.capsule_names)
+    obstacles = np.vstack([scene.capsules[rows].reshape(-1, 7), env_side.capsules])
+    kinds = np.array([K.SCENE] * len(rows) + [K.ENVIRONMENT] * n_env, dtype=np.int64)
     rows_list = rows.tolist()  # Python ints once (a numpy scalar per row cost ~1 us)
     skip = np.array([(gripper if i in allowed_set else 0) | exempt_arm for i in rows_list]
-                    + [exempt_arm] * len(env_caps), dtype=np.int64)
+                    + [exempt_arm] * n_env, dtype=np.int64)
     scene_names = scene.names
-    obstacle_names = [scene_names[i] for i in rows_list] + [e.name for e in env_caps]
+    obstacle_names = [scene_names[i] for i in rows_list] + env_side.capsule_names
 
-    plane = env.plane
-    plane_exempt = set(plane.exempt) if plane is not None else set()
-    # A box wholly below the mounting plane (the vehicle's body) can never be nearer a
-    # capsule than the plane is: the kernel leaves it to the plane, for every capsule the
-    # plane checks. Coal's independent check still has it.
-    covered = [e for e in env.boxes
-               if plane is not None and _below(e.box, plane.height) and plane_exempt <= set(e.exempt)]
-    env_boxes = [e for e in env.boxes if e not in covered]
-    boxes = np.vstack([scene.boxes.reshape(-1, 15)] + [e.box.reshape(1, 15) for e in env_boxes])
-    box_kinds = np.array([K.SCENE] * len(scene.boxes) + [K.ENVIRONMENT] * len(env_boxes),
+    n_boxes = len(scene.boxes)
+    boxes = np.vstack([scene.boxes.reshape(-1, 15), env_side.boxes])
+    box_kinds = np.array([K.SCENE] * n_boxes + [K.ENVIRONMENT] * len(env_side.box_names),
                          dtype=np.int64)
-    box_names = [f"scene.boxes[{i}]" for i in range(len(scene.boxes))] + [e.name for e in env_boxes]
-    box_skip = np.array([exempt_arm] * len(scene.boxes)
-                        + [_bits(names.index(n) for n in e.exempt if n in names) | exempt_arm
-                           for e in env_boxes], dtype=np.int64)
-
-    height = -np.inf if plane is None else plane.height
-    exempt = [names.index(n) for n in plane.exempt if n in names] if plane is not None else []
+    box_names = [f"scene.boxes[{i}]" for i in range(n_boxes)] + env_side.box_names
+    box_skip = np.array([exempt_arm] * n_boxes + env_side.box_skip, dtype=np.int64)
 
     world = K.World(
         placement=ch.placement, joint_type=ch.joint_type, axis=ch.axis,
@@ -293,14 +340,11 @@ def collision_model(
         obstacle_kind=kinds, obstacle_skip=skip,
         boxes=np.ascontiguousarray(boxes, dtype=float).reshape(-1, 15),
         box_kind=box_kinds, box_skip=box_skip,
-        plane=np.array([height], dtype=float),
-        plane_skip=np.array([_bits(exempt) | exempt_arm], dtype=np.int64),
+        plane=np.array([env_side.height], dtype=float),
+        plane_skip=np.array([env_side.plane_skip], dtype=np.int64),
         self_pairs=np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2),
         self_margin=np.array([self_margin], dtype=float),
         slot_weight=weight,
     )
     return CollisionModel(world, K.workspace(world), names, obstacle_names, box_names,
-                          plane.name if plane is not None else None,
-                          tuple((e.name, e.box,
-                                 _bits(names.index(n) for n in e.exempt if n in names) | exempt_arm)
-                                for e in covered))
+                          env_side.plane_name, env_side.covered)
