@@ -40,14 +40,20 @@ def kind_minima(world, ws, qs, out):
 @njit(cache=True)
 def shortcut(world, ws, path, slack, margin, max_depth, resolution, keep):
     """Greedy shortcutting of ``path`` (W, n), judged with margin ``margin``: from the
-    current waypoint, the farthest later one that a certified straight move reaches (the goal first, then doubling, then bisection between the last free and the
-    first blocked index). Consecutive waypoints are taken as they are (the planner's own
-    certified segments). ``slack`` (W, slots): a buffer for the waypoints' slacks, evaluated
-    when a waypoint is first the end of a candidate (the search probes a few per step, not
-    all). The bisection stops once the last free and the first blocked waypoint are within
-    ``resolution`` (rad, joint-space Euclidean) of each other: the waypoints between them
-    differ by less than that, and telling them apart costs full certifications of the
-    longest candidates. Indices kept into ``keep``; returns how many."""
+    current waypoint, a far later one that a certified straight move reaches. The goal first;
+    then the distance to it (in waypoints) halved until a move is free; then bisection between
+    that free and the last blocked waypoint, until they are within ``resolution`` (rad,
+    joint-space Euclidean) of each other. Consecutive waypoints are taken as they are (the
+    planner's own certified segments). ``slack`` (W, slots): a buffer for the waypoints'
+    slacks, evaluated when a waypoint is first the end of a candidate (the search probes a
+    few per step, not all).
+
+    Why halving from the far end: a blocked move is refused after a few evaluations (the
+    certification goes coarse to fine), a free one costs a whole certification, and only the
+    last free move found is kept. Doubling from the current waypoint certified every shorter
+    move on the way out (on bench_hard's canopies 91 % of the smoothing's evaluations went to
+    free moves, most of them then replaced by a longer one). Indices kept into ``keep``;
+    returns how many."""
     n = path.shape[0]
     have = np.zeros(n, dtype=np.bool_)
     keep[0] = 0
@@ -58,27 +64,25 @@ def shortcut(world, ws, path, slack, margin, max_depth, resolution, keep):
             keep[count] = n - 1
             count += 1
             break
-        good, step, bad = i + 1, 1, -1
-        while True:  # doubling
-            j = min(i + 2 * step, n - 1)
-            if j == good:
+        good, bad, j = i + 1, n - 1, n - 1
+        while True:  # halving towards the current waypoint
+            j = i + (j - i) // 2
+            if j <= i + 1:
                 break
-            if not _free(world, ws, path, slack, have, margin, max_depth, i, j):
-                bad = j
+            if _free(world, ws, path, slack, have, margin, max_depth, i, j):
+                good = j
                 break
-            good, step = j, 2 * step
-        if bad >= 0:  # bisection between the last free and the first blocked index
-            lo, hi = good, bad
-            while hi - lo > 1 and _apart(path, lo, hi) > resolution:
-                mid = (lo + hi) // 2
-                if _free(world, ws, path, slack, have, margin, max_depth, i, mid):
-                    lo = mid
-                else:
-                    hi = mid
-            good = lo
-        keep[count] = good
+            bad = j
+        lo, hi = good, bad  # bisection between the last free and the first blocked index
+        while hi - lo > 1 and _apart(path, lo, hi) > resolution:
+            mid = (lo + hi) // 2
+            if _free(world, ws, path, slack, have, margin, max_depth, i, mid):
+                lo = mid
+            else:
+                hi = mid
+        keep[count] = lo
         count += 1
-        i = good
+        i = lo
     return count
 
 

@@ -95,14 +95,15 @@ _MIN_INTERVALS = 16
 
 _RESOLVE_ABOVE = 1.01  # time scale above which the grid is refined and TOPP-RA solved again
 
-SHORTCUT_RESOLUTION = 0.05
+SHORTCUT_RESOLUTION = 0.075
 """rad (joint-space Euclidean): ``smooth_path``'s bisection for the farthest waypoint a
 shortcut reaches stops once the last free and the first blocked candidates are this close:
-telling waypoints 0.05 rad apart costs full certifications of the longest candidates. On
-bench_hard's 30 first canopies (the field's paths, 165-1111 waypoints) the kernel evaluations
-go 32 217 -> 19 390 for 0.03 % more joint travel (115.64 -> 115.68 rad in all); bench_timing's
-durations 0.998-1.021 of the exact bisection's (median 1.000). 0.1 rad halved the evaluations
-but made one motion 5.6 % longer."""
+telling waypoints apart costs full certifications of the longest candidates. With the search
+halving from the far end (``checks.shortcut``), on bench_hard's canopies 0-19 (the field's
+paths, 165-1111 waypoints) the smoothing's kernel evaluations go 6 897 -> 4 639 against the
+doubling search at 0.05 rad it replaced, for 0.04 % more joint travel; over the paper scene
+and canopies 0-49 the timed durations are 0.944-1.036 of that search's (median 1.000, sum
+1.0001). 0.1 rad: 4 061 evaluations, one motion 4.98 % longer; 0.2 rad: 3 279, two over 5 %."""
 
 _COAL_SKIN = 0.01
 """Metres beyond what a motion needs at which ``MotionChecker.coal_near`` still gives coal a
@@ -370,10 +371,11 @@ def smooth_path(robot: RobotModel, scene: Scene | MotionChecker | None, waypoint
                 budget: bool = False) -> np.ndarray:
     """A shorter path through a subset of ``waypoints``, every new segment certified free.
 
-    Greedy shortcutting: from the current waypoint, the farthest later one that a straight
-    joint move reaches while keeping more than ``clearance`` metres from every obstacle becomes
-    the next, found by doubling then bisecting the index (the straight move to the goal is
-    tried first; the bisection ends within ``resolution`` rad, ``SHORTCUT_RESOLUTION``). The check is the one certification kernel with margin ``clearance`` on the
+    Greedy shortcutting: from the current waypoint, a far later one that a straight joint move
+    reaches while keeping more than ``clearance`` metres from every obstacle becomes the next:
+    the goal is tried first, then the distance to it halved until a move is free, then the
+    index bisected between that and the last blocked one, within ``resolution`` rad
+    (``SHORTCUT_RESOLUTION``; ``checks.shortcut``). The check is the one certification kernel with margin ``clearance`` on the
     request's collision model (``scene``: a ``MotionChecker``, or a bare scene checked with the
     robot's surroundings); ``time_parameterize`` re-checks the timed motion with coal. Segments that are kept are the input's own (certified by the planner's
     validator). Returns a (W', n) array, W' <= W, first and last waypoints unchanged; without

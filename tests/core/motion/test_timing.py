@@ -549,10 +549,11 @@ def test_coal_near_catches_an_obstacle_on_the_motion(robot):
 
 @pytest.mark.parametrize("resolution", [0.0, SHORTCUT_RESOLUTION])
 def test_the_compiled_shortcut_search_keeps_the_same_waypoints(robot, plans, resolution):
-    """``smooth_path``'s compiled search against the Python search it replaced (the same
-    kernel calls through ``MotionChecker.certify``): the same waypoints kept, with the exact
-    bisection (``resolution=0``) and with the default one, which stops once the last free and
-    the first blocked candidates are ``resolution`` rad apart."""
+    """``smooth_path``'s compiled search against the same search in Python (the same kernel
+    calls through ``MotionChecker.certify``): the goal, then the distance to it halved until a
+    move is free, then bisection; the same waypoints kept, with the exact bisection
+    (``resolution=0``) and with the default one, which stops once the last free and the first
+    blocked candidates are ``resolution`` rad apart."""
     for name, scene, wp in plans:
         checker = MotionChecker(robot, scene, influence=0.005)
         slack = [checker.slacks(q, 0.005) for q in wp]
@@ -566,23 +567,17 @@ def test_the_compiled_shortcut_search_keeps_the_same_waypoints(robot, plans, res
             if free(i, n - 1):
                 keep.append(n - 1)
                 break
-            good, step, bad = i + 1, 1, None
-            while True:
-                j = min(i + 2 * step, n - 1)
-                if j == good:
+            lo, hi, j = i + 1, n - 1, n - 1
+            while (j := i + (j - i) // 2) > i + 1:  # halving towards i
+                if free(i, j):
+                    lo = j
                     break
-                if not free(i, j):
-                    bad = j
-                    break
-                good, step = j, 2 * step
-            if bad is not None:
-                lo, hi = good, bad
-                while hi - lo > 1 and np.linalg.norm(wp[hi] - wp[lo]) > resolution:
-                    mid = (lo + hi) // 2
-                    lo, hi = (mid, hi) if free(i, mid) else (lo, mid)
-                good = lo
-            keep.append(good)
-            i = good
+                hi = j
+            while hi - lo > 1 and np.linalg.norm(wp[hi] - wp[lo]) > resolution:
+                mid = (lo + hi) // 2
+                lo, hi = (mid, hi) if free(i, mid) else (lo, mid)
+            keep.append(lo)
+            i = lo
         np.testing.assert_array_equal(smooth_path(robot, checker, wp, resolution=resolution),
                                       wp[keep], err_msg=name)
 
