@@ -180,12 +180,23 @@ class Client:
         return response.status, response.read()
 
     def post(self, path: str, body: bytes) -> tuple[int, bytes, float]:
-        """(status, body, ms from the send to the last byte read)."""
-        t0 = time.perf_counter()
-        self.conn.request("POST", path, body, {"Content-Type": "application/json"})
-        response = self.conn.getresponse()
-        data = response.read()
-        return response.status, data, (time.perf_counter() - t0) * 1e3
+        """(status, body, ms from the send to the last byte read). A connection the server
+        closed while it idled (uvicorn's keep-alive timeout, 5 s: bench_ompl's dense check of
+        OMPL's path can take that long) is opened again and the request sent once more (a
+        plan is safe to resend); the time is the second attempt's."""
+        for attempt in (0, 1):
+            t0 = time.perf_counter()
+            try:
+                self.conn.request("POST", path, body, {"Content-Type": "application/json"})
+                response = self.conn.getresponse()
+                data = response.read()
+            except (BrokenPipeError, ConnectionResetError, http.client.RemoteDisconnected):
+                self.conn.close()
+                if attempt:
+                    raise
+                continue
+            return response.status, data, (time.perf_counter() - t0) * 1e3
+        raise AssertionError("unreachable")
 
     def close(self) -> None:
         self.conn.close()
