@@ -1103,11 +1103,11 @@ def _scaled_profile(breaks, coef, grid, piece, knot_at, x, u, t, vlim, alim, dev
                     k, dev_bound, method, refinements)
 
 
-def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, clear_min, gap_m,
-                    rounds, grid_rounds, budget: bool = False) -> _Profile | None:
-    """TOPP-RA on a cubic spline through ``knots``, refined until it is within ``max_dev`` of
-    the polyline, inside the joint limits and certified by the kernel; None when that takes
-    more than ``rounds`` refinements or TOPP-RA fails. (Coal checks the executed motion.)"""
+def _certified_spline(robot, knots, vertex, checker, max_dev, clear_min, gap_m, rounds,
+                      budget: bool = False):
+    """``topp.refine_spline`` with the kernel's certification of each round's spline
+    (``_collision_failures``: its failing pieces are split too): ``((breaks, coef, largest
+    deviation) or None, vertex, refinements)``."""
     result = None
     refinements = 0
     for refinements in range(rounds + 1):
@@ -1120,7 +1120,7 @@ def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, cl
         dev = np.linalg.norm(gap_rad, axis=1)
         bad = np.union1d(np.flatnonzero(dev > max_dev),
                          _position_violations(coef, breaks, robot.lower, robot.upper))
-        if not len(bad) and checker is not None:
+        if not len(bad):
             bad = np.unique(np.asarray(
                 _collision_failures(checker, coef, breaks, clear_min, gap_m)[0], dtype=np.int64))
         if not len(bad):
@@ -1131,6 +1131,26 @@ def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, cl
         # inserted before it
         vertex = vertex + np.searchsorted(bad, vertex)
         knots = np.insert(knots, bad + 1, 0.5 * (knots[bad] + knots[bad + 1]), axis=0)
+    return result, vertex, refinements
+
+
+def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, clear_min, gap_m,
+                    rounds, grid_rounds, budget: bool = False) -> _Profile | None:
+    """TOPP-RA on a cubic spline through ``knots``, refined until it is within ``max_dev`` of
+    the polyline and inside the joint limits (``topp.refine_spline``) and, with ``checker``,
+    certified by the kernel (``_certified_spline``); None when that takes more than ``rounds``
+    refinements or TOPP-RA fails. (Coal checks the executed motion.)"""
+    if budget:
+        _on_time("timing")
+    if checker is None:  # the geometry alone, in one compiled call
+        ok, knots, vertex, breaks, coef, dev_max, refinements = topp.refine_spline(
+            np.ascontiguousarray(knots, dtype=float), np.ascontiguousarray(vertex, dtype=np.int64),
+            np.ascontiguousarray(robot.lower, dtype=float),
+            np.ascontiguousarray(robot.upper, dtype=float), float(max_dev), int(rounds))
+        result = (breaks, coef, float(dev_max)) if ok else None
+    else:
+        result, vertex, refinements = _certified_spline(robot, knots, vertex, checker, max_dev,
+                                                        clear_min, gap_m, rounds, budget)
     if result is None:
         return None
     breaks, coef, dev_bound = result

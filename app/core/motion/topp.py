@@ -493,6 +493,72 @@ def profile(breaks: np.ndarray, coef: np.ndarray, grid: np.ndarray, piece: np.nd
     return xs if ok else None
 
 
+@njit(cache=True, error_model="numpy")
+def refine_spline(knots, vertex, lower, upper, max_dev, rounds):
+    """``timing._spline_profile``'s geometry without a collision check, in one call: the
+    natural cubic spline through ``knots`` (K+1, n) at their chord lengths, refined until every
+    piece is within ``max_dev`` (rad) of the polyline (``h^2 / 8`` times the piece's largest
+    ``|q''|``, per joint, Euclidean over the joints) and inside ``[lower, upper]``
+    (``spline_position_flags``, 1e-9 rad of slack), every failing piece split at its middle
+    (a point of the polyline) in each round, ``rounds`` refinements at most. ``vertex``: the
+    index of each waypoint among the knots (moved up by the middles inserted before it).
+
+    Returns ``(ok, knots, vertex, breaks, coef, largest deviation, refinements)``; ``ok``
+    False when ``rounds`` refinements did not suffice. The same arithmetic as the numpy
+    expressions it replaced, which paid ~0.3 ms of Python a round."""
+    n = knots.shape[1]
+    refinements = 0
+    for refinements in range(rounds + 1):
+        K = knots.shape[0] - 1
+        breaks = np.empty(K + 1)
+        breaks[0] = 0.0
+        for i in range(K):
+            s = 0.0
+            for j in range(n):
+                d = knots[i + 1, j] - knots[i, j]
+                s += d * d
+            breaks[i + 1] = breaks[i] + math.sqrt(s)
+        coef = np.empty((4, K, n))
+        natural_spline(breaks, knots, coef)
+        bad = np.empty(K, dtype=np.bool_)
+        spline_position_flags(breaks, coef, lower, upper, 1e-9, bad)
+        dev = np.empty(K)
+        nbad = 0
+        for p in range(K):
+            h = breaks[p + 1] - breaks[p]
+            s = 0.0
+            for j in range(n):
+                a = abs(2.0 * coef[1, p, j])
+                b = abs(6.0 * coef[0, p, j] * h + 2.0 * coef[1, p, j])
+                g = h ** 2 / 8.0 * (b if (b > a or b != b) else a)
+                s += g * g
+            dev[p] = math.sqrt(s)
+            if dev[p] > max_dev:
+                bad[p] = True
+            if bad[p]:
+                nbad += 1
+        if nbad == 0:
+            return True, knots, vertex, breaks, coef, _largest(dev), refinements
+        moved = np.empty_like(vertex)
+        for v in range(vertex.shape[0]):
+            before = 0
+            for p in range(min(vertex[v], K)):
+                if bad[p]:
+                    before += 1
+            moved[v] = vertex[v] + before
+        more = np.empty((K + 1 + nbad, n))
+        r = 0
+        for p in range(K + 1):
+            more[r] = knots[p]
+            r += 1
+            if p < K and bad[p]:
+                for j in range(n):
+                    more[r, j] = 0.5 * (knots[p, j] + knots[p + 1, j])
+                r += 1
+        knots, vertex = more, moved
+    return False, knots, vertex, np.empty(0), np.empty((4, 0, n)), math.nan, refinements
+
+
 __all__ = ["grid_peaks", "grid_points", "natural_spline", "path_derivatives", "profile",
-           "smoothed_states", "smoothed_times", "solve", "spline_coefficients",
+           "refine_spline", "smoothed_states", "smoothed_times", "solve", "spline_coefficients",
            "spline_position_flags"]

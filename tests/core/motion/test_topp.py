@@ -75,3 +75,46 @@ def test_the_controllable_sets_bound_the_profile(robot):
     qdd = d1[:-1] * u[:, None] + d2[:-1] * xs[:-1, None]
     assert np.all(np.abs(qdd) <= alim * (1 + 1e-6) + 1e-9)
 
+
+
+def _numpy_refinement(robot, knots, vertex, max_dev, rounds):
+    """The spline's refinement as numpy expressions (``timing``'s helpers, the loop
+    ``refine_spline`` compiled): (ok, knots, vertex, breaks, coef, deviation, refinements)."""
+    for refinements in range(rounds + 1):
+        breaks = timing._chord_params(knots)
+        coef = topp.spline_coefficients(breaks, knots)
+        h = np.diff(breaks)
+        dev = np.linalg.norm(h[:, None] ** 2 / 8.0 * timing._second_derivative_bound(coef, breaks),
+                             axis=1)
+        bad = np.union1d(np.flatnonzero(dev > max_dev),
+                         timing._position_violations(coef, breaks, robot.lower, robot.upper))
+        if not len(bad):
+            return True, knots, vertex, breaks, coef, float(dev.max()), refinements
+        vertex = vertex + np.searchsorted(bad, vertex)
+        knots = np.insert(knots, bad + 1, 0.5 * (knots[bad] + knots[bad + 1]), axis=0)
+    return False, knots, vertex, None, None, None, refinements
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_compiled_refinement_is_the_numpy_one(robot, seed):
+    """``refine_spline`` against the same refinement in numpy on seeded polylines (sharp
+    corners, runs near the joint limits): the same knots, waypoints' indices, spline, largest
+    deviation and number of rounds, bit for bit; and the same refusal when the rounds do
+    not suffice."""
+    rng = np.random.default_rng(seed)
+    span = robot.upper - robot.lower
+    path = robot.lower + span * rng.uniform(0.02, 0.98, size=(int(rng.integers(2, 7)), robot.nq))
+    if seed % 3 == 0:
+        path[:, 1] = robot.upper[1] - 1e-3  # along a limit: the spline overshoots it
+    knots, vertex = timing._densify(path, 0.25)
+    for max_dev, rounds in ((0.05, 8), (1e-3, 8), (1e-4, 1)):
+        want = _numpy_refinement(robot, knots, vertex, max_dev, rounds)
+        got = topp.refine_spline(knots, vertex.astype(np.int64), robot.lower, robot.upper,
+                                 max_dev, rounds)
+        assert got[0] == want[0] and got[6] == want[6]
+        np.testing.assert_array_equal(got[1], want[1])
+        np.testing.assert_array_equal(got[2], want[2])
+        if want[0]:
+            np.testing.assert_array_equal(got[3], want[3])
+            np.testing.assert_array_equal(got[4], want[4])
+            assert got[5] == want[5]
