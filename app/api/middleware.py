@@ -208,8 +208,9 @@ _UNPARSED = object()
 def parse_body(body: bytes) -> tuple[Any, list | None]:
     """``(value, None)`` for a JSON ``body`` whose objects give each key once; ``(_UNPARSED,
     path)`` when one gives a key twice (the path to it, ``duplicate_key``); ``(_UNPARSED,
-    None)`` for what jiter does not take, left to FastAPI's parser (``json.loads``), which
-    then answers as it would have: its error with the position, or the value.
+    None)`` for the rest of what jiter does not take, left to FastAPI's parser
+    (``json.loads``), which then answers as it would have: its error with the position, or
+    the value.
 
     jiter is the parser of pydantic's core: it finds a repeated key as it parses, ~50 us for a
     hard canopy's 6.7 kB where ``json.loads`` with a Python hook per object took ~280 us, and
@@ -219,10 +220,10 @@ def parse_body(body: bytes) -> tuple[Any, list | None]:
     the old way."""
     try:
         return jiter.from_json(body, catch_duplicate_keys=True, cache_mode="keys"), None
-    except ValueError as exc:
-        if str(exc).startswith("Detected duplicate key"):
-            return _UNPARSED, duplicate_key(body)
-        return _UNPARSED, None
+    except ValueError:
+        # a repeated key, or a body jiter does not take: the old check (whatever jiter's
+        # message says), which finds a repeated key in what json.loads takes too
+        return _UNPARSED, duplicate_key(body)
 
 
 class ParsedBodyRoute(APIRoute):

@@ -42,8 +42,10 @@ def test_what_jiter_refuses_goes_to_json_loads_as_before(body):
 
 
 def test_a_repeated_key_is_found_with_its_path():
+    """Also in a body only ``json.loads`` takes (a byte order mark): it is still refused."""
     body = b'{"scene": {"spheres": [{"center": [0, 0, 1], "radius": 0.1, "radius": 0.2}]}}'
-    assert M.parse_body(body) == (M._UNPARSED, ["scene", "spheres", 0, "radius"])
+    for sent in (body, b"\xef\xbb\xbf" + body):
+        assert M.parse_body(sent) == (M._UNPARSED, ["scene", "spheres", 0, "radius"])
 
 
 def test_the_routes_read_the_body_parsed_once(client, paper, monkeypatch):
