@@ -122,7 +122,16 @@ def server_side(server, since: int) -> dict:
     return out
 
 
+FLOOD_BUDGET_MS = 500.0
+"""Each flood request's ``planner.time_budget_ms``: the test service's cap, not its 300 ms
+default (kept low for the fuzzers). The plans take ~30 ms alone and a few times that in the
+flood; a stall of the shared machine once pushed one small tree past 300 ms (350 ms in its
+worker, every other answer within 190 ms), a ``time_budget`` that says nothing of shedding."""
+
+
 def test_flood_sheds_the_excess_and_serves_the_rest(server, paper, tree):
+    for body in (paper, tree):
+        body["planner"] = {**body.get("planner", {}), "time_budget_ms": FLOOD_BUDGET_MS}
     bodies = [paper if i % 2 else tree for i in range(CONNECTIONS)]
     health = httpx.get(f"{server.url}/health").json()
     assert health["capacity"] == WORKERS + QUEUE_SIZE
