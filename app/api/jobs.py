@@ -34,7 +34,7 @@ class _Job:
     A job crosses to its worker pickled, and pickle would copy the request's models one object
     at a time (a hard canopy's 52 obstacle models: 0.25 ms to pickle in the web process, 0.28
     ms to unpickle in the worker). It crosses as the request's plain types
-    (``model_dump``, 0.07 ms with their pickling) and is validated again in the worker (0.19 ms
+    (``model_dump``, 0.10 ms with their pickling) and is validated again in the worker (0.20 ms
     with the unpickling): the models' validators only check, so the request is the same."""
 
     def __reduce__(self):

@@ -516,8 +516,8 @@ def plan_approach(
                              influence=clear_min + 0.05, environment=environment)
     # after the gripper closes the fruit moves with it: the retreat carries it. The retreat
     # retraces the approach, whose every other pair ``touching`` certifies (the same model
-    # without the fruit), so only the fruit's own pairs are left to check (the whole holding
-    # model cost the small tree's request ~3.6 ms of its ~31)
+    # without the fruit), so only the fruit's own pairs are left to check (with the whole
+    # holding model the small tree's retreat check took 2.7 ms, now 2.1)
     holding = MotionChecker(robot, scene, allowed=allowed, ignored=calyx,
                             influence=clear_min + 0.05, environment=environment,
                             held_radius=radius, held_only=True)
