@@ -127,6 +127,7 @@ def _kernel_reach(margin: float) -> float:
     motion with ``margin`` (m) to keep it (``_KINDS_REACH``, ``_FILTER_SKIN``)."""
     return max(float(margin) + _FILTER_SKIN, _KINDS_REACH)
 
+
 _FILTER_HOP = 0.02
 """Metres of arm travel (``sum_j reach_j |dq_j|``) between the configurations the near filter
 is given (straight moves between the rows it is handed are cut to this)."""
@@ -161,7 +162,8 @@ class MotionChecker:
     altogether. Obstacles that no configuration can bring within ``influence`` metres of the
     arm are dropped (``collision.geometry.relevant_obstacles``). ``environment``: the robot's
     surroundings (default ``robot.environment``); ``held_radius`` (m): a fruit held at the
-    tool, with ``held_only`` its pairs alone (``collision_model``). Bad indices raise ``InvalidGeometryError`` (field ``allowed_contacts`` / ``ignored``).
+    tool, with ``held_only`` its pairs alone (``collision_model``). Bad indices raise
+    ``InvalidGeometryError`` (field ``allowed_contacts`` / ``ignored``).
     """
 
     def __init__(self, robot: RobotModel, scene: Scene | CollisionModel, *, allowed=(),
@@ -603,16 +605,6 @@ def _second_derivative_bound(coef: np.ndarray, breaks: np.ndarray) -> np.ndarray
     """(K, n) max |q_j''| on each piece (q'' is linear: the larger end)."""
     h = np.diff(breaks)[:, None]
     return np.maximum(np.abs(2.0 * coef[1]), np.abs(6.0 * coef[0] * h + 2.0 * coef[1]))
-
-
-def _position_violations(coef, breaks, lower, upper) -> np.ndarray:
-    """Pieces (indices) on which some joint leaves its position limits (rad, 1e-9 of slack):
-    at an end or an extremum, the roots of q' (``topp.spline_position_flags``)."""
-    bad = np.empty(coef.shape[1], dtype=np.bool_)
-    topp.spline_position_flags(np.ascontiguousarray(breaks, dtype=float),
-                               np.ascontiguousarray(coef), np.ascontiguousarray(lower, dtype=float),
-                               np.ascontiguousarray(upper, dtype=float), 1e-9, bad)
-    return np.flatnonzero(bad)
 
 
 def _collision_failures(checker, coef, breaks, min_clearance, gap):
@@ -1103,54 +1095,48 @@ def _scaled_profile(breaks, coef, grid, piece, knot_at, x, u, t, vlim, alim, dev
                     k, dev_bound, method, refinements)
 
 
-def _certified_spline(robot, knots, vertex, checker, max_dev, clear_min, gap_m, rounds,
-                      budget: bool = False):
-    """``topp.refine_spline`` with the kernel's certification of each round's spline
-    (``_collision_failures``: its failing pieces are split too): ``((breaks, coef, largest
+def _refined_spline(robot, knots, vertex, checker, max_dev, clear_min, gap_m, rounds,
+                    budget: bool = False):
+    """The spline through ``knots`` refined by ``topp.refine_spline`` (within ``max_dev`` of
+    the polyline, inside the joint limits) and, with ``checker``, certified by the kernel
+    (``_collision_failures``): its failing pieces are split at their middles and the spline
+    refined again, ``rounds`` refinements in all. Returns ``((breaks, coef, largest
     deviation) or None, vertex, refinements)``."""
-    result = None
-    refinements = 0
-    for refinements in range(rounds + 1):
+    lower = np.ascontiguousarray(robot.lower, dtype=float)
+    upper = np.ascontiguousarray(robot.upper, dtype=float)
+    knots = np.ascontiguousarray(knots, dtype=float)
+    vertex = np.ascontiguousarray(vertex, dtype=np.int64)
+    done = 0
+    while True:
         if budget:
             _on_time("timing")
-        breaks = _chord_params(knots)
-        coef = topp.spline_coefficients(breaks, knots)  # natural cubic spline
-        h = np.diff(breaks)
-        gap_rad = h[:, None] ** 2 / 8.0 * _second_derivative_bound(coef, breaks)
-        dev = np.linalg.norm(gap_rad, axis=1)
-        bad = np.union1d(np.flatnonzero(dev > max_dev),
-                         _position_violations(coef, breaks, robot.lower, robot.upper))
+        ok, knots, vertex, breaks, coef, dev_max, r = topp.refine_spline(
+            knots, vertex, lower, upper, float(max_dev), int(rounds - done))
+        done += r
+        if not ok:
+            return None, vertex, done
+        bad = np.zeros(0, dtype=np.int64) if checker is None else np.unique(np.asarray(
+            _collision_failures(checker, coef, breaks, clear_min, gap_m)[0], dtype=np.int64))
         if not len(bad):
-            bad = np.unique(np.asarray(
-                _collision_failures(checker, coef, breaks, clear_min, gap_m)[0], dtype=np.int64))
-        if not len(bad):
-            result = (breaks, coef, float(dev.max()))
-            break
+            return (breaks, coef, float(dev_max)), vertex, done
+        if done == rounds:
+            return None, vertex, done
         # split every failing piece (sorted) at its middle, a point of the polyline:
         # consecutive knots lie on one waypoint segment; a vertex moves up by the middles
         # inserted before it
         vertex = vertex + np.searchsorted(bad, vertex)
         knots = np.insert(knots, bad + 1, 0.5 * (knots[bad] + knots[bad + 1]), axis=0)
-    return result, vertex, refinements
+        done += 1
 
 
 def _spline_profile(robot, knots, vertex, checker, vlim, alim, max_dev, step, clear_min, gap_m,
                     rounds, grid_rounds, budget: bool = False) -> _Profile | None:
     """TOPP-RA on a cubic spline through ``knots``, refined until it is within ``max_dev`` of
-    the polyline and inside the joint limits (``topp.refine_spline``) and, with ``checker``,
-    certified by the kernel (``_certified_spline``); None when that takes more than ``rounds``
-    refinements or TOPP-RA fails. (Coal checks the executed motion.)"""
-    if budget:
-        _on_time("timing")
-    if checker is None:  # the geometry alone, in one compiled call
-        ok, knots, vertex, breaks, coef, dev_max, refinements = topp.refine_spline(
-            np.ascontiguousarray(knots, dtype=float), np.ascontiguousarray(vertex, dtype=np.int64),
-            np.ascontiguousarray(robot.lower, dtype=float),
-            np.ascontiguousarray(robot.upper, dtype=float), float(max_dev), int(rounds))
-        result = (breaks, coef, float(dev_max)) if ok else None
-    else:
-        result, vertex, refinements = _certified_spline(robot, knots, vertex, checker, max_dev,
-                                                        clear_min, gap_m, rounds, budget)
+    the polyline, inside the joint limits and, with ``checker``, certified by the kernel
+    (``_refined_spline``); None when that takes more than ``rounds`` refinements or TOPP-RA
+    fails. (Coal checks the executed motion.)"""
+    result, vertex, refinements = _refined_spline(robot, knots, vertex, checker, max_dev,
+                                                  clear_min, gap_m, rounds, budget)
     if result is None:
         return None
     breaks, coef, dev_bound = result

@@ -384,7 +384,7 @@ def grid_points(breaks, step, grid, piece, knot_at, fill):
 
 @njit(cache=True, error_model="numpy")
 def spline_position_flags(breaks, coef, lower, upper, tol, bad):
-    """``timing._position_violations``: ``bad[p]`` when a joint of piece ``p`` leaves
+    """``bad[p]`` when a joint of piece ``p`` of the spline ``coef`` leaves
     ``[lower - tol, upper + tol]`` at an end or an extremum (the roots of ``q'``, a quadratic,
     and its linear case)."""
     K = coef.shape[1]

@@ -77,6 +77,14 @@ def test_the_controllable_sets_bound_the_profile(robot):
 
 
 
+def _position_violations(coef, breaks, lower, upper) -> np.ndarray:
+    """Pieces (indices) on which some joint leaves its position limits (1e-9 rad of slack)."""
+    bad = np.empty(coef.shape[1], dtype=np.bool_)
+    topp.spline_position_flags(breaks, coef, np.asarray(lower, dtype=float),
+                               np.asarray(upper, dtype=float), 1e-9, bad)
+    return np.flatnonzero(bad)
+
+
 def _numpy_refinement(robot, knots, vertex, max_dev, rounds):
     """The spline's refinement as numpy expressions (``timing``'s helpers, the loop
     ``refine_spline`` compiled): (ok, knots, vertex, breaks, coef, deviation, refinements)."""
@@ -87,7 +95,7 @@ def _numpy_refinement(robot, knots, vertex, max_dev, rounds):
         dev = np.linalg.norm(h[:, None] ** 2 / 8.0 * timing._second_derivative_bound(coef, breaks),
                              axis=1)
         bad = np.union1d(np.flatnonzero(dev > max_dev),
-                         timing._position_violations(coef, breaks, robot.lower, robot.upper))
+                         _position_violations(coef, breaks, robot.lower, robot.upper))
         if not len(bad):
             return True, knots, vertex, breaks, coef, float(dev.max()), refinements
         vertex = vertex + np.searchsorted(bad, vertex)
