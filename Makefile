@@ -25,8 +25,19 @@ setup: $(VENV)/.installed
 run: setup
 	$(VENV)/bin/citrus-planner serve --host $(HOST) --port $(PORT) --workers $(WORKERS)
 
+# Two processes for everything but the tests that time a deadline (marker `serial`), then
+# those alone, from the files that have them: on the 2-core CI machine the suite took 14
+# minutes in one process. TEST_JOBS=0 runs the first part in this process too.
+TEST_JOBS ?= 2
+SERIAL_TESTS = $(shell grep -rlF --include='test_*.py' 'mark.serial' tests)
+# Bytecode on even where the environment turns it off: pytest caches its rewrite of the ~440
+# modules it imports (the tests', hypothesis', schemathesis') only as bytecode, and 15 s of
+# each process's collection went to rewriting them again; the services the tests start
+# import the app faster too.
+test: export PYTHONDONTWRITEBYTECODE =
 test: setup
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_JOBS) -m "not serial"
+	$(PY) -m pytest -m serial $(SERIAL_TESTS)
 
 bench: setup
 	$(PY) bench/bench_core.py

@@ -26,8 +26,15 @@ def robot() -> RobotModel:
 _WARM_MOTION = "from app.api.worker import warm_motion; warm_motion('ec63m')"
 
 
-@pytest.fixture(scope="session", autouse=True)
-def kernels_compiled() -> None:
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the planning kernels before the first test (``_compile_kernels``), in the
+    process that starts the others: under xdist (``make test``) its workers then load them
+    from the cache instead of each compiling them on a fresh machine."""
+    if not hasattr(session.config, "workerinput") and not session.config.option.collectonly:
+        _compile_kernels()
+
+
+def _compile_kernels() -> None:
     """The planning kernels compiled into numba's cache (or loaded from it) once, before the
     first test: the services the tests start then load them in seconds. On a fresh machine
     the compile takes minutes, and each of a service's workers spent it inside the test's
@@ -54,3 +61,45 @@ def kernels_compiled() -> None:
     # reason to stop
     if helper.returncode != 0:
         warnings.warn(f"the motion kernels' warm-up failed: {err.decode()[-2000:]}")
+
+
+# -- distribution over processes (pytest-xdist) ---------------------------------------------------
+
+# Groups that take longest, started first so that the two workers end together (seconds in
+# one process on the 2-core machine; the rest of the suite is files of a few seconds each).
+_LONG_FIRST = (
+    "tests/reliability",                       # the session's service: fuzz, access, logs...
+    "tests/reliability/test_properties.py",   # 35-90 s, by the examples drawn
+    "tests/deploy/test_balancing.py",         # 30 s
+    "tests/core/motion/test_timing.py",       # 35 s
+    "tests/repro",                             # one reproduce run, 25-35 s, and its readers
+    "tests/viewer",                            # one service and one browser
+)
+
+
+def _shared_session_fixture(item: pytest.Item) -> str | None:
+    """The directory of the first session fixture below ``tests/`` itself that ``item``
+    uses (a service, a reproduce run, a browser), else None."""
+    for defs in item._fixtureinfo.name2fixturedefs.values():
+        fixture = defs[-1]
+        if fixture.scope == "session" and fixture.baseid not in ("", "tests"):
+            return fixture.baseid
+    return None
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under xdist, one group per file (its module fixtures built once), and one per
+    directory for the files that share a session fixture of that directory (built once, not
+    once per worker); the long groups first."""
+    if not hasattr(config, "workerinput"):
+        return
+    by_file: dict[str, str] = {}
+    for item in items:
+        path = item.nodeid.split("::", 1)[0]
+        shared = _shared_session_fixture(item)
+        if shared is not None or path not in by_file:
+            by_file[path] = shared or by_file.get(path, path)
+    order = {name: i for i, name in enumerate(_LONG_FIRST)}
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(by_file[item.nodeid.split("::", 1)[0]]))
+    items.sort(key=lambda item: order.get(by_file[item.nodeid.split("::", 1)[0]], len(order)))

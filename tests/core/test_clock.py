@@ -44,6 +44,7 @@ def _boxed_in() -> tuple[Scene, np.ndarray, np.ndarray]:
     return Scene.from_primitives(rows), np.zeros(6), goal
 
 
+@pytest.mark.serial  # the stop is timed: alone on the machine (`make test`'s second run)
 def test_plan_stops_at_the_jobs_deadline_whatever_its_own_budget(robot):
     scene, start, goal = _boxed_in()
     settings = with_overrides(iapf_defaults(), time_budget_s=5.0)

@@ -21,6 +21,10 @@ from app.models.examples import CYCLE_EXAMPLE
 from tests.reliability.conftest import AUTH, SERVER_ENV
 from tests.reliability.scenes import START, dense_request, dense_spheres, line
 
+# alone on the machine (`make test`'s second run): a plan's answer must come within its budget
+# plus a margin
+pytestmark = pytest.mark.serial
+
 BUDGET_S = float(SERVER_ENV["CITRUS_MAX_TIME_BUDGET_MS"]) / 1000.0
 MARGIN_S = float(SERVER_ENV["CITRUS_TIMEOUT_MARGIN_MS"]) / 1000.0
 

@@ -16,8 +16,12 @@ import time
 from urllib.parse import urlsplit
 
 import httpx
+import pytest
 
 from tests.reliability.conftest import AUTH, SERVER_ENV
+
+# alone on the machine (`make test`'s second run): the read timeouts are asserted to the second
+pytestmark = pytest.mark.serial
 
 READ_TIMEOUT_S = float(SERVER_ENV["CITRUS_REQUEST_READ_TIMEOUT_S"])
 MAX_CONNECTIONS = int(SERVER_ENV["CITRUS_MAX_CONNECTIONS"])

@@ -34,6 +34,10 @@ from tests.api.conftest import assert_path, wait_until
 from tests.reliability import hooks
 from tests.reliability.live import serve_in_thread
 
+# alone on the machine (`make test`'s second run): budgets and hard timeouts are asserted in
+# wall-clock time
+pytestmark = pytest.mark.serial
+
 WORKERS, QUEUE_SIZE = 2, 2
 SETTINGS = ServiceSettings(
     workers=WORKERS, queue_size=QUEUE_SIZE, time_budget_ms=1000.0, timeout_margin_ms=1000.0,

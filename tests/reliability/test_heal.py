@@ -32,6 +32,10 @@ from tests.api.conftest import wait_until
 from tests.reliability.live import raw_post, serve_in_thread
 from tests.reliability.scenes import dense_request
 
+# alone on the machine (`make test`'s second run): a freed worker and a retried replacement are
+# timed
+pytestmark = pytest.mark.serial
+
 SETTINGS = ServiceSettings(
     workers=2, queue_size=2, time_budget_ms=1000.0, max_time_budget_ms=10_000.0,
     timeout_margin_ms=2000.0, queue_timeout_ms=20_000.0, retry_after_s=1, access_log=True,

@@ -21,10 +21,15 @@ import time
 
 import httpx
 import numpy as np
+import pytest
 
 from tests.api.conftest import assert_path
 from tests.reliability.conftest import AUTH, QUEUE_SIZE, SCALE, WORKERS, scaled
 from tests.reliability.live import RawConnection, raw_post
+
+# alone on the machine (`make test`'s second run): the flood fills both cores; what it serves
+# must answer within its budget
+pytestmark = pytest.mark.serial
 
 CONNECTIONS = 48
 BURSTS = scaled(60)

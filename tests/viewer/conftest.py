@@ -59,10 +59,11 @@ def _launch(playwright, **kwargs):
         raise
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def browser_context() -> Iterator:
-    """One headless Chromium with a fresh profile for the session (each test opens its own
-    page)."""
+    """One headless Chromium with a fresh profile for the viewer's tests (each opens its own
+    page). Closed after them: Playwright's sync API keeps an event loop running in this
+    thread, and a later test's ``asyncio.run`` in the same process (xdist's order) failed."""
     from playwright.sync_api import sync_playwright
 
     if not Path(CHROMIUM).exists():

@@ -272,6 +272,7 @@ def test_checker_clearance_matches_coal(robot):
     assert nothing.clearance(np.zeros(6)) == np.inf
 
 
+@pytest.mark.serial  # its build is timed: alone on the machine (`make test`'s second run)
 def test_checker_in_chunks_matches_coal_and_builds_in_linear_time(robot):
     """More obstacles than one of the checker's GeometryModels holds (issue 15: one model of
     2000 spheres took 2-4 s to build, pinocchio's addGeometryObject being quadratic in the
