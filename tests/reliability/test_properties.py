@@ -39,7 +39,10 @@ ROBOT = load_robot()
 DENSE_STEP_RAD = 0.002
 SIMPLIFY_TOLERANCE_RAD = 0.005  # plan()'s default simplify_tolerance
 GOAL_TOLERANCE_RAD = iapf_defaults().loop.goal_tolerance
-PLAN_SETTINGS = with_overrides(iapf_defaults(), time_budget_s=5.0)  # no time-dependent outcome
+# 1 s: the few random scenes the fallback cannot solve spent their whole budget (5 s spent ~30 s
+# of the suite on them); a plan a slower machine does not finish in time is not_reached, and
+# every reached one must still keep every property below
+PLAN_SETTINGS = with_overrides(iapf_defaults(), time_budget_s=1.0)
 COAL_AGREEMENT_M = 1e-6
 
 CI_RUN = bool(os.environ.get("CI"))
