@@ -27,7 +27,8 @@ run: setup
 
 # Two processes for everything but the tests that time a deadline (marker `serial`), then
 # those alone, from the files that have them: on the 2-core CI machine the suite took 14
-# minutes in one process. TEST_JOBS=0 runs the first part in this process too.
+# minutes in one process. The groups are tests/conftest.py's, in its order (long ones
+# first). TEST_JOBS=0 runs the first part in this process too.
 TEST_JOBS ?= 2
 SERIAL_TESTS = $(shell grep -rlF --include='test_*.py' 'mark.serial' tests)
 # Bytecode on even where the environment turns it off: pytest caches its rewrite of the ~440
@@ -36,7 +37,7 @@ SERIAL_TESTS = $(shell grep -rlF --include='test_*.py' 'mark.serial' tests)
 # import the app faster too.
 test: export PYTHONDONTWRITEBYTECODE =
 test: setup
-	$(PY) -m pytest -n $(TEST_JOBS) -m "not serial"
+	$(PY) -m pytest -n $(TEST_JOBS) --dist loadgroup --no-loadscope-reorder -m "not serial"
 	$(PY) -m pytest -m serial $(SERIAL_TESTS)
 
 bench: setup

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import asyncio
 import copy
+import threading
+import time
 
 import httpx
 import pytest
@@ -50,13 +52,25 @@ class Server:
 
 @pytest.fixture
 def waits(monkeypatch):
+    """The waits of this thread's client, recorded instead of slept. ``time.sleep`` and
+    ``asyncio.sleep`` are the process's own: a service another test left running in a thread
+    (xdist's order) sleeps for real, or its loop spun and filled the list."""
     slept: list[float] = []
-    monkeypatch.setattr(client_module.time, "sleep", slept.append)
+    here = threading.get_ident()
+    real_sleep, real_async_sleep = time.sleep, asyncio.sleep
 
-    async def fake_sleep(seconds):
+    def fake_sleep(seconds):
+        if threading.get_ident() != here:
+            return real_sleep(seconds)
         slept.append(seconds)
 
-    monkeypatch.setattr(client_module.asyncio, "sleep", fake_sleep)
+    async def fake_async_sleep(seconds, *args, **kwargs):
+        if threading.get_ident() != here:
+            return await real_async_sleep(seconds, *args, **kwargs)
+        slept.append(seconds)
+
+    monkeypatch.setattr(client_module.time, "sleep", fake_sleep)
+    monkeypatch.setattr(client_module.asyncio, "sleep", fake_async_sleep)
     return slept
 
 
