@@ -68,12 +68,12 @@ def _compile_kernels() -> None:
 # Groups that take longest, started first so that the two workers end together (seconds in
 # one process on the 2-core machine; the rest of the suite is files of a few seconds each).
 _LONG_FIRST = (
-    "tests/reliability",                       # the session's service: fuzz, access, logs...
-    "tests/reliability/test_properties.py",   # 35-90 s, by the examples drawn
-    "tests/deploy/test_balancing.py",         # 30 s
-    "tests/core/motion/test_timing.py",       # 35 s
-    "tests/repro",                             # one reproduce run, 25-35 s, and its readers
-    "tests/viewer",                            # one service and one browser
+    "tests/reliability",                       # its service: fuzz, access, logs... ~60 s
+    "tests/deploy/test_balancing.py",         # ~30 s
+    "tests/repro",                             # one reproduce run, 20-35 s, and its readers
+    "tests/core/motion/test_timing.py",       # ~20-35 s
+    "tests/reliability/test_properties.py",   # ~20 s
+    "tests/viewer",                            # one service and one browser, ~30 s
 )
 
 
