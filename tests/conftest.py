@@ -93,13 +93,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     once per worker); the long groups first."""
     if not hasattr(config, "workerinput"):
         return
-    by_file: dict[str, str] = {}
+    group: dict[str, str] = {}  # test file -> its group
     for item in items:
-        path = item.nodeid.split("::", 1)[0]
         shared = _shared_session_fixture(item)
-        if shared is not None or path not in by_file:
-            by_file[path] = shared or by_file.get(path, path)
+        if shared is not None:
+            group[item.path] = shared
+        else:
+            group.setdefault(item.path, item.nodeid.split("::", 1)[0])
     order = {name: i for i, name in enumerate(_LONG_FIRST)}
     for item in items:
-        item.add_marker(pytest.mark.xdist_group(by_file[item.nodeid.split("::", 1)[0]]))
-    items.sort(key=lambda item: order.get(by_file[item.nodeid.split("::", 1)[0]], len(order)))
+        item.add_marker(pytest.mark.xdist_group(group[item.path]))
+    items.sort(key=lambda item: order.get(group[item.path], len(order)))
