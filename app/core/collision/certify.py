@@ -82,9 +82,10 @@ OBSTACLE, BOX, PLANE, LINK = 0, 1, 2, 3
 """What ``Workspace.closest[3]`` says the closest pair's other body is: a capsule obstacle, a
 box, the mounting plane, or another of the arm's capsules."""
 
-ALL, NEAR, MIN = 0, 1, 2
+ALL, NEAR, MIN, FIRST = 0, 1, 2, 3
 """Evaluation modes: every capsule obstacle (rebuilding the near list), only those on the
-near list, or the exact minimum with a bounding-sphere broad phase (no contacts recorded)."""
+near list, the exact minimum with a bounding-sphere broad phase (no contacts recorded), or
+``MIN`` that stops at the first pair within its margin (``free_slacks``)."""
 
 BOX_CAP = 0.1
 """Metres: a box farther than this from a capsule (by a cheap bound) counts as this far. The
@@ -386,7 +387,8 @@ def place(world, ws, q):
 
 
 @njit(cache=True, inline="always")
-def _broad_phase(ca, cb, rad, obs, skips, kinds, omid, orad, chalf, cap_ub, pair_lb, near):
+def _broad_phase(ca, cb, rad, obs, skips, kinds, omid, orad, chalf, cap_ub, pair_lb, near,
+                 stop_at):
     """Near list for ``MIN`` mode into ``near`` (``Workspace.near_min``, never the loop's near
     list, which NEAR mode relies on): the capsule obstacles that can hold some capsule's least
     clearance; ``pair_lb[k, i]`` and ``cap_ub[k]`` for the evaluation's test per pair.
@@ -403,7 +405,10 @@ def _broad_phase(ca, cb, rad, obs, skips, kinds, omid, orad, chalf, cap_ub, pair
     slack is what the certification's rule adds its travel bound to, and a slot that left out
     an obstacle nearer to its capsule than the others would overstate it (a bound on the least
     of all clearances alone, the broad phase before, let a wrist's slot read up to 12 cm too
-    much while the base held the minimum)."""
+    much while the base held the minimum).
+
+    The upper bound also proves a contact: a pair whose bound is within ``stop_at`` (m;
+    ``-inf``: never) is at least that close, and the phase returns -1 at once (``FIRST``)."""
     ncap = rad.shape[0]
     for k in range(ncap):
         cap_ub[k, 0] = np.inf
@@ -418,6 +423,8 @@ def _broad_phase(ca, cb, rad, obs, skips, kinds, omid, orad, chalf, cap_ub, pair
             dy = 0.5 * (ca[k, 1] + cb[k, 1]) - omid[i, 1]
             dz = 0.5 * (ca[k, 2] + cb[k, 2]) - omid[i, 2]
             d = math.sqrt(dx * dx + dy * dy + dz * dz) - rad[k]
+            if d - obs[i, 6] <= stop_at:
+                return -1
             if d - obs[i, 6] < cap_ub[k, c]:
                 cap_ub[k, c] = d - obs[i, 6]
             pair_lb[k, i] = d - chalf[k] - orad[i]
@@ -448,7 +455,11 @@ def evaluate(world, ws, q, mode, d_contact, d_contact_self, d_near):
     (a lower bound, so every certificate made of it stays sound; nor can it repel). ``MIN``
     computes every slot and the least clearance exactly, leaving out the capsule-obstacle
     pairs that its broad phase shows cannot be their capsule's nearest of their kind (so the
-    per-kind minima ``ws.kind_min`` are exact too). The plane is
+    per-kind minima ``ws.kind_min`` are exact too). ``FIRST`` is ``MIN`` that returns
+    ``-inf`` at the first pair within ``d_contact`` (self pairs: ``d_contact_self``), the
+    margins of a free configuration: a configuration that is not free costs only the pairs
+    visited until then, and one that is comes out exactly as ``MIN`` (``free_slacks``). The
+    plane is
     always visited; a box beyond ``BOX_CAP`` counts as that far. Pairs within ``d_contact``
     (self pairs: within ``d_contact_self``; < 0: none) are recorded in ``ws.contacts`` for the
     repulsion; per-kind and per-capsule minima go to ``ws.kind_min`` and ``ws.cap_min``, the
@@ -507,10 +518,16 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
     elif mode == NEAR:
         count = counts[C_NEAR]
     else:
+        stop_at = -np.inf
+        if mode == FIRST:
+            stop_at = d_contact
         count = _broad_phase(ca, cb, rad, obs, obs_skip, obs_kind, omid, orad, chalf, cap_ub,
-                             pair_lb, near_min)
+                             pair_lb, near_min, stop_at)
+        if count < 0:
+            return -np.inf
     n_near = 0
-    exact = mode == MIN
+    exact = mode == MIN or mode == FIRST
+    stop = mode == FIRST
     for ii in range(count):
         i = ii if mode == ALL else (near[ii] if mode == NEAR else near_min[ii])
         skip = obs_skip[i]
@@ -529,6 +546,8 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
                 ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2],
                 obs[i, 0], obs[i, 1], obs[i, 2], obs[i, 3], obs[i, 4], obs[i, 5])
             d = dist - rad[k] - obs[i, 6]
+            if stop and d <= d_contact:
+                return -np.inf
             if d < slot_min[k]:
                 slot_min[k] = d
             if d < omin:
@@ -566,9 +585,13 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
             if capsule_box_bound(ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2],
                                  rad[k], boxes, i) > BOX_CAP:
                 d = BOX_CAP
+                if stop and d <= d_contact:
+                    return -np.inf
             else:
                 d, px, py, pz, nx, ny, nz = capsule_box(
                     ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], rad[k], boxes, i)
+                if stop and d <= d_contact:
+                    return -np.inf
                 if d <= d_contact:
                     contacts[nc, 0], contacts[nc, 1] = d, k
                     contacts[nc, 2], contacts[nc, 3], contacts[nc, 4] = px, py, pz
@@ -598,6 +621,8 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
                 continue
             d, px, py, pz, nx, ny, nz = capsule_plane(
                 ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], rad[k], height)
+            if stop and d <= d_contact:
+                return -np.inf
             if d < slot_min[k]:
                 slot_min[k] = d
             if d < kind_env:
@@ -643,6 +668,8 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
             ca[k1, 0], ca[k1, 1], ca[k1, 2], cb[k1, 0], cb[k1, 1], cb[k1, 2],
             ca[k2, 0], ca[k2, 1], ca[k2, 2], cb[k2, 0], cb[k2, 1], cb[k2, 2])
         d = dist - r1 - r2
+        if stop and d <= d_contact_self:
+            return -np.inf
         if rebuild:
             self_ref[p] = d
         slot_min[ncap + p] = d
@@ -705,6 +732,18 @@ def slacks(world, ws, q, margin, out):
     """Evaluate ``q`` exactly and write each slot's slack (m) to ``out``; the least of them
     (positive: every pair keeps its margin)."""
     evaluate(world, ws, q, MIN, -1.0, -1.0, -1.0)
+    return slacks_of(world, ws, margin, np.inf, out)
+
+
+@njit(cache=True, inline="always")
+def free_slacks(world, ws, q, margin, out):
+    """``slacks`` of a configuration that is free with ``margin`` (and the world's self
+    margin); for one that is not, ``-inf`` as soon as a pair within its margin is found
+    (``FIRST``: the rest is not computed, and ``out`` is left unspecified). Where only a free
+    configuration's slacks are used (a tree's new node, a midpoint of a move being certified),
+    a blocked one costs the pairs visited until the first contact instead of every pair."""
+    if evaluate(world, ws, q, FIRST, margin, world.self_margin[0], -1.0) == -np.inf:
+        return -np.inf
     return slacks_of(world, ws, margin, np.inf, out)
 
 
@@ -845,7 +884,7 @@ def certify(world, ws, qa, sa, qb, sb, margin, max_depth):
         tm = 0.5 * (t0 + t1)
         for j in range(n):
             qm[j] = qa[j] + tm * (qb[j] - qa[j])
-        if not slacks(world, ws, qm, margin, sm) > 0.0:
+        if not free_slacks(world, ws, qm, margin, sm) > 0.0:
             return -np.inf
         axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot, ws.pos, ws.ca, ws.cb,
                    rm)
@@ -887,7 +926,7 @@ def certify_path(world, ws, path, margin, max_depth, out):
     vertex or segment that is not free with ``margin`` (vertex k: 2k, segment k-k+1: 2k+1),
     -1 if none."""
     for i in range(path.shape[0]):
-        if not slacks(world, ws, path[i], margin, out[i]) > 0.0:
+        if not free_slacks(world, ws, path[i], margin, out[i]) > 0.0:
             return 2 * i
     for i in range(path.shape[0] - 1):
         if certify(world, ws, path[i], out[i], path[i + 1], out[i + 1], margin,

@@ -96,7 +96,7 @@ def _interval_free(world, ws, coef, i, h, sa, sb, ra, rb, margin, max_depth, st_
             return False
         tm = 0.5 * (t0 + t1)
         at(coef, i, tm, qm)
-        if not K.slacks(world, ws, qm, margin, sm) > 0.0:
+        if not K.free_slacks(world, ws, qm, margin, sm) > 0.0:
             return False
         K.axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot, ws.pos, ws.ca,
                      ws.cb, ws.r_mid)
@@ -145,7 +145,7 @@ def _kernel_failures(world, ws, t, q, coef, margin, max_depth, failed):
         a, b = stack[size, 0], stack[size, 1]
         for k in (a, b):
             if good[k] == 0:
-                good[k] = 1 if K.slacks(world, ws, q[k], margin, slack[k]) > 0.0 else -1
+                good[k] = 1 if K.free_slacks(world, ws, q[k], margin, slack[k]) > 0.0 else -1
                 if good[k] > 0:  # a point that is not free bounds nothing
                     K.axis_radii(world.joint_type, world.axis, world.cap_joint, ws.rot,
                                  ws.pos, ws.ca, ws.cb, arms[k])

@@ -191,7 +191,7 @@ def _extend(world, ws, trees, prm, t, near, target, q_new, s_new):
             for j in range(n):
                 q_new[j] = nodes[t, near, j] + s * (target[j] - nodes[t, near, j])
             outcome = _ADVANCED
-        if K.slacks(world, ws, q_new, prm.margin, s_new) > 0.0 and K.certify(
+        if K.free_slacks(world, ws, q_new, prm.margin, s_new) > 0.0 and K.certify(
                 world, ws, nodes[t, near], slack[t, near], q_new, s_new, prm.margin,
                 prm.max_depth) > -np.inf:
             k = count[t]
@@ -386,12 +386,12 @@ def _shortcut_kernel(world, ws, path, path_clear, draws, margin, max_depth, dead
         if chord >= old - 1e-9:
             continue
         if f1 > 0.0:
-            if not K.slacks(world, ws, p1, margin, c1) > 0.0:
+            if not K.free_slacks(world, ws, p1, margin, c1) > 0.0:
                 continue
         else:
             c1[:] = cur_c[i1]
         if f2 > 0.0:
-            if not K.slacks(world, ws, p2, margin, c2) > 0.0:
+            if not K.free_slacks(world, ws, p2, margin, c2) > 0.0:
                 continue
         else:
             c2[:] = cur_c[i2]

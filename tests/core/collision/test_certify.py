@@ -185,6 +185,44 @@ def test_broad_phase_keeps_every_slot_exact(robot):
     assert skipped > 0
 
 
+def test_the_first_contact_mode_agrees_with_the_exact_slacks(robot):
+    """``free_slacks`` stops at the first pair within its margin (``FIRST``, the broad phase's
+    upper bound included): it must call a configuration free exactly when ``slacks`` does,
+    with the same slack in every slot, over worlds with every kind of body (the canopy's
+    spheres and branches, the surroundings' boxes and plane, capsule surroundings, the arm's
+    own pairs) and several margins, on configurations of every outcome."""
+    mast = Environment.parse([
+        {"name": "camera_mast", "type": "capsule", "a": [-0.25, 0.4, -0.02],
+         "b": [-0.25, 0.4, 0.9], "radius": 0.03}])
+    seen = {"free": 0, "scene": 0, "environment": 0, "self": 0}
+    for seed in range(4):
+        model = collision_model(robot, random_canopy(seed, n_spheres=40, n_segments=12).scene,
+                                mast if seed % 2 else None, influence=np.inf)
+        w, ws = model.world, model.ws
+        exact, first = np.empty(K.n_slots(w)), np.empty(K.n_slots(w))
+        rng = np.random.default_rng(seed)
+        lo, hi = robot.lower, robot.upper
+        for q in rng.uniform(lo, hi, (400, robot.nq)):
+            for margin in (0.0, 0.002, 0.01, 0.05):
+                least = K.slacks(w, ws, q, margin, exact)
+                kinds = ws.kind_min.copy()
+                got = K.free_slacks(w, ws, q, margin, first)
+                if least > 0.0:
+                    assert got == least
+                    np.testing.assert_array_equal(first, exact)
+                    seen["free"] += 1
+                else:
+                    assert got == -np.inf
+                    # which kind was within its margin (the self pairs keep their own)
+                    if kinds[K.SELF] - w.self_margin[0] <= 0.0:
+                        seen["self"] += 1
+                    elif kinds[K.SCENE] <= margin:
+                        seen["scene"] += 1
+                    else:
+                        seen["environment"] += 1
+    assert min(seen.values()) > 50, seen
+
+
 def test_every_slot_bound_holds_against_dense_sampling(robot):
     """The stated motion bounds: a capsule's points move no farther than its slot's bound, and
     a self pair's distance changes by no more than the relative bound of its slot (the joints
