@@ -511,6 +511,7 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
     best, b_kind, b_k, b_other, b_body = np.inf, 0, 0, 0, OBSTACLE
     nc = 0
     rebuild = mode == ALL and d_near >= 0.0
+    stop = mode == FIRST  # return -inf at the first pair within its margin
 
     # capsule obstacles
     if mode == ALL:
@@ -518,16 +519,13 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
     elif mode == NEAR:
         count = counts[C_NEAR]
     else:
-        stop_at = -np.inf
-        if mode == FIRST:
-            stop_at = d_contact
+        stop_at = d_contact if stop else -np.inf
         count = _broad_phase(ca, cb, rad, obs, obs_skip, obs_kind, omid, orad, chalf, cap_ub,
                              pair_lb, near_min, stop_at)
         if count < 0:
             return -np.inf
     n_near = 0
-    exact = mode == MIN or mode == FIRST
-    stop = mode == FIRST
+    exact = mode == MIN or stop
     for ii in range(count):
         i = ii if mode == ALL else (near[ii] if mode == NEAR else near_min[ii])
         skip = obs_skip[i]
@@ -585,18 +583,16 @@ def evaluate_arrays(placement, joint_type, axis, cap_joint, cap_a, cap_b, rad, o
             if capsule_box_bound(ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2],
                                  rad[k], boxes, i) > BOX_CAP:
                 d = BOX_CAP
-                if stop and d <= d_contact:
-                    return -np.inf
             else:
                 d, px, py, pz, nx, ny, nz = capsule_box(
                     ca[k, 0], ca[k, 1], ca[k, 2], cb[k, 0], cb[k, 1], cb[k, 2], rad[k], boxes, i)
-                if stop and d <= d_contact:
-                    return -np.inf
                 if d <= d_contact:
                     contacts[nc, 0], contacts[nc, 1] = d, k
                     contacts[nc, 2], contacts[nc, 3], contacts[nc, 4] = px, py, pz
                     contacts[nc, 5], contacts[nc, 6], contacts[nc, 7] = nx, ny, nz
                     nc += 1
+            if stop and d <= d_contact:
+                return -np.inf  # (FIRST records nothing: a contact row written just now is unread)
             if d < slot_min[k]:
                 slot_min[k] = d
             if d < bmin:
